@@ -1,0 +1,1 @@
+"""Benchmarks: ``python -m bench <name> [--quick]``; the last output line is one JSON object."""

@@ -1,0 +1,26 @@
+# Conda environment for clusters that run with --sdm conda (no channel is reachable here;
+# local runs use .venv). Pins mirror envs/requirements.txt; tests/test_envs.py keeps them in step.
+name: grip
+channels: [conda-forge]
+dependencies:
+  - python=3.11
+  - pip
+  - pip:
+      - torch==2.13.0
+      - anny==0.6.2
+      - warp-lang==1.19.0
+      - smplx==0.1.28
+      - roma==1.8.0
+      - numpy==2.4.6
+      - scipy==1.17.1
+      - h5py==3.16.0
+      - trimesh==5.2.4
+      - tqdm==4.70.1
+      - matplotlib==3.11.2
+      - PyYAML==6.0.4
+      - snakemake==9.27.1
+      - jsonschema==4.26.0
+      - pytest==9.2.0
+      - hypothesis==6.173.2
+      - ruff==0.17.7
+      - -e ..

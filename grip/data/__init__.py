@@ -1,0 +1,1 @@
+"""Data: the canonical sequence file (``sequence``), later adapters and shards."""

@@ -1,0 +1,1 @@
+"""Geometry helpers: rotations (6D, matrix, axis-angle)."""

@@ -15,6 +15,9 @@ dependencies:
       - scipy==1.17.1
       - h5py==3.16.0
       - trimesh==5.2.4
+      - pymeshlab==2025.7.post1
+      - manifold3d==3.5.4
+      - pybullet==3.2.7
       - tqdm==4.70.1
       - matplotlib==3.11.2
       - PyYAML==6.0.4

@@ -1,0 +1,155 @@
+"""Compute the sensor features of a sequence, batched over frames.
+
+Per frame t and hand h (hands ordered (left, right)):
+* ambient: 1024 points in a half ball of radius 0.2 m on the palm side, centred at the
+  middle finger's base joint and rotated with the wrist; ``d`` = signed distance to the
+  object surface; feature ``exp(-5 max(d, 0))`` (1 inside the object);
+* proximity: the 99 sampled hand vertices; ``exp(-50 max(d, 0))``; signed ``d`` kept;
+* future cues: for k = 1..n, the mean over the 99 vertices of ``max(d, 0)`` at frame
+  t + k and its rate of change (m/s), frames past the end repeat the last one;
+* voxel variant of the ambient sensor: occupied where ``d < 5 mm``.
+
+Distances are taken in the object's frame (``R^T (p - t)``) against a structure built
+once per object (``grip.geometry.distance.MeshDistance``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+
+from grip.body.base import BodyModel
+from grip.data.sequence import Sequence
+from grip.geometry.distance import MeshDistance
+from grip.geometry.rotations import axis_angle_to_matrix
+from grip.sensors.hemisphere import hemisphere_points, palm_axes_in_wrist_frame
+
+HAND_INPUTS = ("flat", "mean", "sequence")
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Sensor settings (saved with every shard; ``digest`` names them)."""
+
+    n_ambient: int = 1024
+    ambient_radius: float = 0.2
+    ambient_weight: float = 5.0
+    proximity_weight: float = 50.0
+    n_future: int = 10
+    voxel_threshold: float = 0.005
+    hand_input: str = "mean"  # stage-1 hands: "flat", "mean" or "sequence" (the file's own fingers)
+    seed: int = 0
+    chunk_frames: int = 2048
+
+    def __post_init__(self) -> None:
+        if self.hand_input not in HAND_INPUTS:
+            raise ValueError(f"hand_input must be one of {HAND_INPUTS}, got {self.hand_input!r}")
+        if self.n_future < 0 or self.n_ambient < 1:
+            raise ValueError("n_future must be >= 0 and n_ambient >= 1")
+
+    def digest(self) -> str:
+        """Short hash of the settings that change the features (not chunking)."""
+        values = {k: v for k, v in asdict(self).items() if k != "chunk_frames"}
+        return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()[:16]
+
+
+@dataclass
+class SensorFeatures:
+    """Arrays for T frames (see the module docstring)."""
+
+    ambient: np.ndarray  # (T, 2, A) float32 in [0, 1]
+    ambient_sd: np.ndarray  # (T, 2, A) float32, metres
+    proximity: np.ndarray  # (T, 2, 99) float32 in [0, 1]
+    proximity_sd: np.ndarray  # (T, 2, 99) float32, metres
+    future: np.ndarray  # (T, 2, n, 2) float32: mean distance (m), its rate (m/s)
+    voxel: np.ndarray  # (T, 2, A) bool
+
+    def as_dict(self, include_voxel: bool = True) -> dict[str, np.ndarray]:
+        out = {k: v for k, v in self.__dict__.items() if include_voxel or k != "voxel"}
+        return out
+
+
+class SensorRig:
+    """Everything fixed for one body shape and config: the poser and the ambient points."""
+
+    def __init__(self, body: BodyModel, shape: torch.Tensor, config: SensorConfig) -> None:
+        self.body, self.config = body, config
+        self.poser = body.hand_poser(shape)
+        canonical = torch.tensor(hemisphere_points(config.n_ambient, config.ambient_radius, config.seed))
+        axes = palm_axes_in_wrist_frame(body, shape)  # (2, 3, 3)
+        self.ambient_local = (axes[:, None] @ canonical[None, :, :, None])[..., 0].to(body.dtype)  # (2, A, 3)
+
+    def hand_points(self, rotations: torch.Tensor, translation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """World ambient points (B, 2, A, 3) and sampled vertices (B, 2, 99, 3)."""
+        pose = self.poser.pose(rotations, translation)
+        wrist_rot = pose.wrist_frames[..., :3, :3]  # (B, 2, 3, 3)
+        ambient = torch.einsum("bhij,haj->bhai", wrist_rot, self.ambient_local)
+        return ambient + pose.middle_base[:, :, None, :], pose.samples
+
+
+def sequence_rotations(body: BodyModel, seq: Sequence, config: SensorConfig,
+                       fingers: torch.Tensor | None = None) -> torch.Tensor:  # fmt: skip
+    """(T, J, 3, 3) body rotations with the stage's hands: ``fingers`` (T, 2, 15, 3, 3) if given."""
+    if seq.n_joints != body.n_joints:
+        raise ValueError(f"sequence {seq.sequence_id} has {seq.n_joints} joints, body model {body.name} has "
+                         f"{body.n_joints}")  # fmt: skip
+    rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=body.dtype))
+    if fingers is None and config.hand_input != "sequence":
+        template = body.flat_hand() if config.hand_input == "flat" else body.mean_hand()
+        fingers = template.to(body.dtype).expand(seq.n_frames, 2, 15, 3, 3)
+    return rot if fingers is None else body.set_fingers(rot, fingers)
+
+
+def compute_sensors(body: BodyModel, seq: Sequence, distance: MeshDistance, config: SensorConfig = SensorConfig(),
+                    fingers: torch.Tensor | None = None, rig: SensorRig | None = None) -> SensorFeatures:  # fmt: skip
+    """All sensor features of ``seq`` against its object (``distance`` built from its cleaned mesh).
+
+    Args:
+        fingers: optional (T, 2, 15, 3, 3) finger rotations (stage 2: the predicted hands);
+            by default the stage-1 hands of ``config.hand_input``.
+        rig: a ``SensorRig`` to reuse across sequences with the same body shape.
+    """
+    rig = rig or SensorRig(body, torch.as_tensor(seq.shape, dtype=body.dtype), config)
+    rotations = sequence_rotations(body, seq, config, fingers)
+    transl = torch.as_tensor(seq.root_transl, dtype=body.dtype)
+    obj_rot = torch.as_tensor(seq.object_rotation, dtype=body.dtype)
+    obj_t = torch.as_tensor(seq.object_transl, dtype=body.dtype)
+    ambient_sd, proximity_sd = [], []
+    with torch.no_grad():
+        for start in range(0, seq.n_frames, config.chunk_frames):
+            sl = slice(start, start + config.chunk_frames)
+            ambient, samples = rig.hand_points(rotations[sl], transl[sl])
+            points = torch.cat([ambient, samples], dim=2)  # (B, 2, A + 99, 3)
+            local = (points - obj_t[sl, None, None]) @ obj_rot[sl, None]  # R^T (p - t), row-vector form
+            sd = distance.signed_distance(local)
+            ambient_sd.append(sd[:, :, : config.n_ambient])
+            proximity_sd.append(sd[:, :, config.n_ambient :])
+    return _features(torch.cat(ambient_sd), torch.cat(proximity_sd), seq.fps, config)
+
+
+def _features(ambient_sd: torch.Tensor, proximity_sd: torch.Tensor, fps: float, config: SensorConfig) -> SensorFeatures:
+    ambient_d = ambient_sd.clamp_min(0)
+    proximity_d = proximity_sd.clamp_min(0)
+    mean = proximity_d.mean(dim=-1)  # (T, 2)
+    future = future_cues(mean, config.n_future, fps)
+    return SensorFeatures(
+        ambient=torch.exp(-config.ambient_weight * ambient_d).numpy(),
+        ambient_sd=ambient_sd.numpy(),
+        proximity=torch.exp(-config.proximity_weight * proximity_d).numpy(),
+        proximity_sd=proximity_sd.numpy(),
+        future=future.numpy(),
+        voxel=(ambient_sd < config.voxel_threshold).numpy(),
+    )
+
+
+def future_cues(mean_distance: torch.Tensor, n_future: int, fps: float) -> torch.Tensor:
+    """(T, 2) mean distance per frame -> (T, 2, n, 2): distance and rate (m/s) at t+1..t+n, edges repeated."""
+    T = mean_distance.shape[0]
+    frames = torch.arange(T)[:, None] + torch.arange(0, n_future + 1)[None, :]  # (T, n + 1): t .. t+n
+    ahead = mean_distance[frames.clamp(max=T - 1)]  # (T, n + 1, 2)
+    rate = (ahead[:, 1:] - ahead[:, :-1]) * fps
+    return torch.stack([ahead[:, 1:], rate], dim=-1).permute(0, 2, 1, 3).contiguous()

@@ -10,6 +10,8 @@ configfile: "config/config.yaml"
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/demo.smk"
+include: "workflow/rules/meshes.smk"
+include: "workflow/rules/sensors.smk"
 
 
 rule all:

@@ -7,7 +7,7 @@ import importlib
 import json
 import sys
 
-BENCHMARKS = {"fk": "bench.fk"}
+BENCHMARKS = {"fk": "bench.fk", "sensors": "bench.sensors", "shards": "bench.shards"}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -16,7 +16,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="a run of under a minute")
     args = parser.parse_args(argv)
     result = importlib.import_module(BENCHMARKS[args.name]).run(quick=args.quick)
-    print(json.dumps(result))
+    sys.stderr.flush()
+    print(json.dumps(result), flush=True)
     return 0
 
 

@@ -72,6 +72,36 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def cmd_clean_mesh(args: argparse.Namespace) -> int:
+    from grip.mesh.clean import CleanConfig, MeshError, clean_mesh
+
+    config = CleanConfig(scale=args.scale, units=args.units, face_budget=args.face_budget,
+                         max_hole_edges=args.max_hole_edges, merge_parts=not args.no_merge)  # fmt: skip
+    report_path = args.report or str(Path(args.out).with_suffix(".json"))
+    try:
+        report = clean_mesh(args.src, args.out, report_path, config)
+    except MeshError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    summary = {k: report[k] for k in ("watertight", "volume_m3", "warnings") if k in report}
+    print(json.dumps({"out": args.out, "report": report_path, **summary}, indent=2))
+    return 0
+
+
+def cmd_sensors(args: argparse.Namespace) -> int:
+    from grip.data.shards import ShardConfig
+    from grip.sensors import SensorConfig
+    from grip.sensors.precompute import precompute_shards
+
+    config = SensorConfig(hand_input=args.hand_input, n_future=args.future, n_ambient=args.ambient_points,
+                          ambient_radius=args.ambient_radius, seed=args.seed)  # fmt: skip
+    shard_config = ShardConfig(max_bytes=int(args.max_shard_mb * 2**20), compression=args.compression)
+    report = precompute_shards([Path(p) for p in args.sequences], Path(args.out), config,
+                               Path(args.mesh) if args.mesh else None, shard_config)  # fmt: skip
+    print(json.dumps({"shards": report.shards, "done": len(report.done), "failed": report.failed}, indent=2))
+    return 1 if report.failed else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from grip import __version__
 
@@ -90,6 +120,31 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("body-assets", help="regenerate the versioned Anny hand-asset file")
     p.add_argument("--out", default=None, help="output JSON (default: the packaged asset)")
     p.set_defaults(func=cmd_body_assets)
+
+    p = sub.add_parser("clean-mesh", help="clean an object mesh (pymeshlab): repair, merge parts, orient, scale")
+    p.add_argument("src", help="input mesh (OBJ, STL, PLY, OFF)")
+    p.add_argument("--out", required=True, help="output PLY")
+    p.add_argument("--report", default=None, help="JSON report (default: next to --out)")
+    p.add_argument("--scale", type=float, default=1.0, help="scale after unit conversion (e.g. the URDF scale)")
+    p.add_argument("--units", default="m", choices=["m", "cm", "mm"], help="units of the input file")
+    p.add_argument("--face-budget", type=int, default=None, help="decimate to at most this many faces")
+    p.add_argument("--max-hole-edges", type=int, default=100, help="close holes up to this boundary size")
+    p.add_argument("--no-merge", action="store_true", help="keep overlapping parts separate")
+    p.set_defaults(func=cmd_clean_mesh)
+
+    p = sub.add_parser("sensors", help="precompute the hand sensors of sequences into HDF5 shards")
+    p.add_argument("sequences", nargs="+", help="canonical sequence files (.h5)")
+    p.add_argument("--out", required=True, help="shard folder")
+    p.add_argument("--mesh", default=None, help="cleaned object mesh (default: each file's object/mesh)")
+    p.add_argument("--hand-input", default="mean", choices=["flat", "mean", "sequence"],
+                   help="stage-1 hands: flat, the model's mean hand, or the file's own fingers")  # fmt: skip
+    p.add_argument("--future", type=int, default=10, help="future frames of the future cues")
+    p.add_argument("--ambient-points", type=int, default=1024)
+    p.add_argument("--ambient-radius", type=float, default=0.2, help="metres")
+    p.add_argument("--seed", type=int, default=0, help="seed of the ambient point sample")
+    p.add_argument("--max-shard-mb", type=float, default=1024.0)
+    p.add_argument("--compression", default="gzip", choices=["lzf", "gzip", "none"])
+    p.set_defaults(func=cmd_sensors)
 
     p = sub.add_parser("validate", help="validate canonical sequence files (schema v1)")
     p.add_argument("files", nargs="+", help="sequence .h5 files")

@@ -14,8 +14,14 @@ wildcard_constraints:
     dataset=r"[A-Za-z0-9][A-Za-z0-9_.-]*",
 
 
+wildcard_constraints:
+    object=r"[A-Za-z0-9][A-Za-z0-9_.-]*",
+
+
 def demo_outputs():
     return [
         f"results/{DATASET}/demo/summary.json",
         f"results/{DATASET}/demo/demo.png",
+        f"results/{DATASET}/meshes/box.json",
+        f"results/{DATASET}/sensors",
     ]

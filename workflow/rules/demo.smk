@@ -6,6 +6,7 @@ rule demo:
     output:
         summary="results/{dataset}/demo/summary.json",
         sequence="results/{dataset}/demo/sequence.h5",
+        mesh="results/{dataset}/demo/box.ply",
         figure=report(
             "results/{dataset}/demo/demo.png",
             caption="../report/demo.rst",

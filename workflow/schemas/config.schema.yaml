@@ -22,6 +22,32 @@ properties:
         enum: [neutral, male, female]
         default: neutral
     additionalProperties: false
+  meshes:
+    type: object
+    properties:
+      scale:
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0
+      face_budget:
+        type: integer
+        minimum: 100
+        default: 20000
+    additionalProperties: false
+    default: {}
+  sensors:
+    type: object
+    properties:
+      hand_input:
+        type: string
+        enum: [flat, mean, sequence]
+        default: mean
+      n_future:
+        type: integer
+        minimum: 0
+        default: 10
+    additionalProperties: false
+    default: {}
   seed:
     type: integer
     default: 0

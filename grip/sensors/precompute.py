@@ -1,0 +1,109 @@
+"""Precompute sensor features of many sequences into HDF5 shards (the ``sensors`` stage).
+
+Per sequence the shard holds the sensor features (``grip.sensors.features``) plus
+what training and inference read next to them: the body's joint rotations in 6D
+(``body_rot6d`` (T, J, 6)), and the ground-truth finger rotations in 6D where the
+file has them (``hands_gt_rot6d`` (T, 2, 15, 6)). Distance structures are built once
+per cleaned mesh and cached under ``cache_dir()/grip/distance`` by mesh hash.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from grip.body import BodyModel, load_body_model
+from grip.body.hands import file_digest
+from grip.data.sequence import Sequence, SequenceFormatError, read_sequence
+from grip.geometry.distance import DistanceGridConfig, MeshDistance
+from grip.geometry.rotations import axis_angle_to_6d
+from grip.paths import cache_dir
+from grip.sensors.features import SensorConfig, SensorRig, compute_sensors
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class PrecomputeReport:
+    """What a precompute run did: written shards, sequences done and failed (with reasons)."""
+
+    shards: list[str] = field(default_factory=list)
+    done: list[str] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)
+
+
+def resolve_mesh(seq: Sequence, seq_path: Path, override: Path | None = None) -> Path:
+    """The cleaned mesh of a sequence: ``override``, else ``object_mesh`` relative to the file's folder."""
+    mesh = override if override is not None else Path(seq.object_mesh)
+    if override is None and not mesh.is_absolute():
+        mesh = seq_path.parent / mesh
+    if not mesh.is_file():
+        raise SequenceFormatError(seq_path, "object/mesh", f"mesh file {mesh} does not exist")
+    return mesh
+
+
+def distance_for_mesh(mesh_path: Path, grid: DistanceGridConfig | None = None) -> MeshDistance:
+    """The cached distance structure of a cleaned mesh (built on first use)."""
+    from grip.mesh.clean import load_clean_mesh
+
+    grid = grid or DistanceGridConfig()
+    key = hashlib.sha256(f"{file_digest(mesh_path)}{sorted(asdict(grid).items())}".encode()).hexdigest()[:20]
+    cached = cache_dir() / "grip" / "distance" / f"{key}.npz"
+    if cached.is_file():
+        return MeshDistance.load(cached)
+    mesh = load_clean_mesh(mesh_path)
+    distance = MeshDistance.build(mesh.vertices, mesh.faces, grid, watertight=bool(mesh.is_watertight))
+    cached.parent.mkdir(parents=True, exist_ok=True)
+    distance.save(cached)
+    return distance
+
+
+def sequence_features(body: BodyModel, seq: Sequence, distance: MeshDistance, config: SensorConfig,
+                      rig: SensorRig | None = None) -> dict[str, np.ndarray]:  # fmt: skip
+    """Sensor features plus body and ground-truth hand rotations in 6D, all (T, ...)."""
+    features = compute_sensors(body, seq, distance, config, rig=rig).as_dict(include_voxel=False)
+    features["voxel"] = (features["ambient_sd"] < config.voxel_threshold).astype(np.uint8)
+    features["body_rot6d"] = axis_angle_to_6d(torch.as_tensor(seq.joint_rotvec())).numpy().astype(np.float32)
+    if seq.hands_gt is not None:
+        features["hands_gt_rot6d"] = axis_angle_to_6d(torch.as_tensor(seq.hands_gt)).numpy().astype(np.float32)
+    return features
+
+
+def precompute_shards(sequence_paths: list[Path], out_dir: Path, config: SensorConfig | None = None,
+                      mesh_override: Path | None = None, shard_config=None, body: BodyModel | None = None,
+                      progress: bool = True) -> PrecomputeReport:  # fmt: skip
+    """Sensors of every sequence into shards under ``out_dir``; a bad sequence is reported and skipped."""
+    from grip.data.shards import ShardConfig, ShardWriter
+
+    config = config or SensorConfig()
+    report = PrecomputeReport()
+    distances: dict[Path, MeshDistance] = {}
+    provenance = {"sensor_config": config.digest(), "sensor_config_json": str(asdict(config))}
+    with ShardWriter(out_dir, shard_config or ShardConfig(), provenance=provenance) as writer:
+        for path in tqdm(sequence_paths, desc="sensors", unit="seq", disable=not progress):
+            path = Path(path)
+            try:
+                seq = read_sequence(path)
+                if body is None or body.name != seq.body_model:
+                    body = load_body_model(seq.body_model)
+                mesh = resolve_mesh(seq, path, mesh_override)
+                if mesh not in distances:
+                    distances[mesh] = distance_for_mesh(mesh)
+                features = sequence_features(body, seq, distances[mesh], config)
+            except (SequenceFormatError, ValueError, OSError) as exc:
+                report.failed[str(path)] = str(exc)
+                log.error("sensors: %s", exc)
+                continue
+            attrs = {"source": str(path), "input_sha256": file_digest(path), "mesh": str(mesh),
+                     "mesh_sha256": file_digest(mesh), "object_id": seq.object_id, "fps": str(seq.fps)}  # fmt: skip
+            writer.add(seq.sequence_id, features, attrs)
+            report.done.append(seq.sequence_id)
+        shards = writer.close()
+    report.shards = [str(p) for p in shards]
+    return report

@@ -1,0 +1,40 @@
+"""The sensors stage end to end: sequence files + cleaned mesh -> shards, equal to the in-memory features."""
+
+import dataclasses
+
+import numpy as np
+import trimesh
+
+from grip.data.sequence import write_sequence
+from grip.data.shards import iter_sequence, list_sequences
+from grip.demo import BOX_HALF, make_demo_sequence
+from grip.mesh.clean import clean_mesh
+from grip.sensors import SensorConfig, compute_sensors
+from grip.sensors.precompute import distance_for_mesh, precompute_shards
+
+
+def test_shards_hold_the_in_memory_features_and_bad_files_are_skipped(tmp_path, anny, monkeypatch):
+    monkeypatch.setenv("GRIP_CACHE_DIR", str(tmp_path / "cache"))
+    raw = tmp_path / "box_raw.ply"
+    trimesh.creation.box(extents=2 * BOX_HALF).export(raw)
+    clean_mesh(raw, tmp_path / "box.ply")
+    seq, _, _ = make_demo_sequence(anny, n_frames=40)
+    seq.object_mesh = "box.ply"
+    paths = [write_sequence(seq, tmp_path / "a.h5")]
+    other = dataclasses.replace(seq, sequence_id="b", root_transl=seq.root_transl + 0.01)
+    paths.append(write_sequence(other, tmp_path / "b.h5"))
+    broken = tmp_path / "broken.h5"
+    broken.write_bytes(b"not an hdf5 file")
+    config = SensorConfig(hand_input="mean", n_future=5)
+    report = precompute_shards([paths[0], broken, paths[1]], tmp_path / "shards", config, body=anny, progress=False)
+    assert report.done == [seq.sequence_id, "b"]
+    assert list(report.failed) == [str(broken)] and "not a readable HDF5" in report.failed[str(broken)]
+    assert list_sequences(tmp_path / "shards") == {seq.sequence_id: 40, "b": 40}
+    stored = iter_sequence(tmp_path / "shards", seq.sequence_id)
+    expected = compute_sensors(anny, seq, distance_for_mesh(tmp_path / "box.ply"), config)
+    assert np.abs(stored["proximity_sd"] - expected.proximity_sd).max() < 1e-6
+    assert np.abs(stored["ambient"] - expected.ambient).max() < 1e-3  # float16 storage
+    assert stored["future"].shape == (40, 2, 5, 2)
+    assert stored["body_rot6d"].shape == (40, anny.n_joints, 6)
+    assert stored["hands_gt_rot6d"].shape == (40, 2, 15, 6)
+    assert (tmp_path / "cache" / "grip" / "distance").is_dir()  # the structure is cached per mesh

@@ -1,0 +1,28 @@
+# Object-mesh cleaning (pymeshlab): one job per object.
+
+
+rule clean_mesh:
+    input:
+        raw="results/{dataset}/demo/{object}.ply",
+    output:
+        mesh="results/{dataset}/meshes/{object}.ply",
+        report=report(
+            "results/{dataset}/meshes/{object}.json",
+            caption="../report/clean_mesh.rst",
+            category="Meshes",
+        ),
+    log:
+        "logs/clean_mesh/{dataset}/{object}.log",
+    params:
+        grip_version=GRIP_VERSION,
+        scale=lambda wildcards: config["meshes"]["scale"],
+        face_budget=lambda wildcards: config["meshes"]["face_budget"],
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    conda:
+        CONDA_ENV
+    shell:
+        "grip clean-mesh {input.raw} --out {output.mesh} --report {output.report} --scale {params.scale}"
+        " --face-budget {params.face_budget} > {log} 2>&1"

@@ -12,6 +12,7 @@ include: "workflow/rules/common.smk"
 include: "workflow/rules/demo.smk"
 include: "workflow/rules/meshes.smk"
 include: "workflow/rules/sensors.smk"
+include: "workflow/rules/render.smk"
 
 
 rule all:

@@ -7,7 +7,7 @@ import importlib
 import json
 import sys
 
-BENCHMARKS = {"fk": "bench.fk", "sensors": "bench.sensors", "shards": "bench.shards"}
+BENCHMARKS = {"fk": "bench.fk", "render": "bench.render", "sensors": "bench.sensors", "shards": "bench.shards"}
 
 
 def main(argv: list[str] | None = None) -> int:

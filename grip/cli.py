@@ -102,6 +102,38 @@ def cmd_sensors(args: argparse.Namespace) -> int:
     return 1 if report.failed else 0
 
 
+def cmd_render(args: argparse.Namespace) -> int:
+    import torch
+
+    from grip.body import load_body_model
+    from grip.data.sequence import SequenceFormatError, read_sequence
+    from grip.geometry.rotations import axis_angle_to_matrix
+    from grip.render import RenderError
+    from grip.render.preview import object_mesh_path, render_preview
+
+    try:
+        seq = read_sequence(args.sequence)
+        body = load_body_model(seq.body_model, model_dir=args.smplx_dir, gender=seq.gender)
+        rotations = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=body.dtype))
+        if args.upgraded:
+            upgraded = read_sequence(args.upgraded)
+            output = axis_angle_to_matrix(torch.as_tensor(upgraded.joint_rotvec(), dtype=body.dtype))
+            label = "upgraded hands"
+        elif seq.hands_gt is not None:
+            gt = axis_angle_to_matrix(torch.as_tensor(seq.hands_gt, dtype=body.dtype))
+            output, label = body.set_fingers(rotations, gt), "ground-truth hands"
+        else:
+            raise SequenceFormatError(args.sequence, "hands_gt/finger_rotvec", "absent: pass --upgraded FILE")
+        mesh = args.mesh or object_mesh_path(seq, args.sequence)
+        result = render_preview(body, seq, mesh, rotations, output, args.mp4, args.png,
+                                size=(args.width, args.height), output_label=label)  # fmt: skip
+    except (SequenceFormatError, RenderError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(result, indent=2))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from grip import __version__
 
@@ -145,6 +177,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-shard-mb", type=float, default=1024.0)
     p.add_argument("--compression", default="gzip", choices=["lzf", "gzip", "none"])
     p.set_defaults(func=cmd_sensors)
+
+    p = sub.add_parser("render", help="render a sequence: side-by-side MP4 (input vs upgraded hands), contact sheet")
+    p.add_argument("sequence", help="canonical sequence file (.h5) with the input hands")
+    p.add_argument("--upgraded", default=None, help="sequence file with the upgraded hands (default: its ground truth)")
+    p.add_argument("--mesh", default=None, help="object mesh (default: the file's object/mesh)")
+    p.add_argument("--mp4", default=None, help="output MP4")
+    p.add_argument("--png", default=None, help="output contact sheet PNG")
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (SMPL-X sequences only)")
+    p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("validate", help="validate canonical sequence files (schema v1)")
     p.add_argument("files", nargs="+", help="sequence .h5 files")

@@ -20,7 +20,7 @@ def _grip(*args: str) -> subprocess.CompletedProcess:
 def test_help_lists_the_stages():
     out = _grip("--help")
     assert out.returncode == 0
-    for stage in ("demo", "body-info", "body-assets", "validate"):
+    for stage in ("demo", "body-info", "body-assets", "clean-mesh", "sensors", "render", "validate"):
         assert stage in out.stdout
 
 

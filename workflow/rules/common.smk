@@ -16,6 +16,7 @@ wildcard_constraints:
 
 wildcard_constraints:
     object=r"[A-Za-z0-9][A-Za-z0-9_.-]*",
+    sequence=r"[A-Za-z0-9][A-Za-z0-9_.-]*",
 
 
 def demo_outputs():
@@ -24,4 +25,6 @@ def demo_outputs():
         f"results/{DATASET}/demo/demo.png",
         f"results/{DATASET}/meshes/box.json",
         f"results/{DATASET}/sensors",
+        f"results/{DATASET}/previews/demo_reach_box.mp4",
+        f"results/{DATASET}/previews/demo_reach_box.png",
     ]

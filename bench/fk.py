@@ -12,17 +12,9 @@ import time
 
 import torch
 
+from bench.timing import best_rate
 from grip.body.anny_backend import AnnyBody
-
-
-def _rate(fn, frames: int, repeats: int) -> float:
-    fn()  # warm-up
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return frames / best
+from grip.geometry.rotations import axis_angle_to_matrix
 
 
 def run(quick: bool = False) -> dict:
@@ -37,17 +29,14 @@ def run(quick: bool = False) -> dict:
     poser_build = time.perf_counter() - start
     repeats = 3 if quick else 10
     hand_batch, body_batch = 1024, 64
-    rot = torch.linalg.matrix_exp(torch.zeros(hand_batch, body.n_joints, 3, 3))
     rotvec = 0.3 * torch.randn(hand_batch, body.n_joints, 3)
-    from grip.geometry.rotations import axis_angle_to_matrix
-
     rot = axis_angle_to_matrix(rotvec)
     transl = torch.randn(hand_batch, 3)
     with torch.no_grad():
-        hand = _rate(lambda: poser.pose(rot, transl), hand_batch, repeats)
-        hand_small = _rate(lambda: poser.pose(rot[:64], transl[:64]), 64, repeats)
-        surfaces = _rate(lambda: poser.surfaces(rot[:256], transl[:256]), 256, repeats)
-        full = _rate(lambda: body.forward(shape, rot[:body_batch], transl[:body_batch]), body_batch, repeats)
+        hand = best_rate(lambda: poser.pose(rot, transl), hand_batch, repeats)
+        hand_small = best_rate(lambda: poser.pose(rot[:64], transl[:64]), 64, repeats)
+        surfaces = best_rate(lambda: poser.surfaces(rot[:256], transl[:256]), 256, repeats)
+        full = best_rate(lambda: body.forward(shape, rot[:body_batch], transl[:body_batch]), body_batch, repeats)
     return {
         "benchmark": "fk",
         "quick": quick,

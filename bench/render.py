@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from bench.timing import best_rate
 from grip.body.anny_backend import AnnyBody
 from grip.demo import BOX_HALF, make_demo_sequence
 from grip.render.preview import CHUNK, SequencePoser, SequenceScene, plan_cameras, render_preview, render_video
@@ -41,17 +42,6 @@ from grip.render.scene import Renderer, gl_context
 SIZE = (640, 480)
 TARGET_FPS = 50.0
 TARGET_MP4_S = 10.0
-
-
-def _best_rate(fn, frames: int, repeats: int) -> float:
-    """frames / best wall time of ``fn()`` over ``repeats`` runs (after one warm-up)."""
-    fn()
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return frames / best
 
 
 def _frame_rates(body, seq, mesh, rotations: np.ndarray, n_frames: int, repeats: int) -> dict:
@@ -98,17 +88,17 @@ def _frame_rates(body, seq, mesh, rotations: np.ndarray, n_frames: int, repeats:
                     return
 
     rates = {
-        "upload_frames_per_s": _best_rate(upload, len(frames), repeats),
-        "upload_draw_frames_per_s": _best_rate(upload_draw, len(frames), repeats),
-        "draw_readback_frames_per_s": _best_rate(render_only, len(frames), repeats),
-        "render_readback_frames_per_s": _best_rate(upload_render, len(frames), repeats),
-        "end_to_end_frames_per_s": _best_rate(end_to_end, n_frames, repeats),
+        "upload_frames_per_s": best_rate(upload, len(frames), repeats),
+        "upload_draw_frames_per_s": best_rate(upload_draw, len(frames), repeats),
+        "draw_readback_frames_per_s": best_rate(render_only, len(frames), repeats),
+        "render_readback_frames_per_s": best_rate(upload_render, len(frames), repeats),
+        "end_to_end_frames_per_s": best_rate(end_to_end, n_frames, repeats),
     }
     msaa = Renderer(samples=4)
     scene_msaa = SequenceScene(msaa, poser)
     scene_msaa.update(*frames[0])
     scene_msaa.show("output")
-    rates["render_readback_msaa4_frames_per_s"] = _best_rate(
+    rates["render_readback_msaa4_frames_per_s"] = best_rate(
         lambda: [msaa.render(camera, out=out) for _ in range(20)], 20, max(1, repeats - 1)
     )
     msaa.release()

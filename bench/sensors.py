@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from bench.timing import best_rate
 from grip.body.anny_backend import AnnyBody
 from grip.demo import make_demo_sequence
 from grip.geometry.distance import MeshDistance, exact_signed_distance
@@ -52,16 +53,6 @@ def _tile(seq, repeats: int):
     return dataclasses.replace(seq, **tile, hands_gt=None, contact=None, phase=None)
 
 
-def _rate(fn, count: int, repeats: int) -> float:
-    fn()
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return count / best
-
-
 def run(quick: bool = False) -> dict:
     torch.manual_seed(0)
     body = AnnyBody(dtype=torch.float32)
@@ -76,13 +67,13 @@ def run(quick: bool = False) -> dict:
         config = SensorConfig(hand_input="mean")
         rig = SensorRig(body, torch.as_tensor(seq.shape, dtype=body.dtype), config)
         repeats = 2 if quick else 5
-        fps = _rate(lambda: compute_sensors(body, seq, distance, config, rig=rig), seq.n_frames, repeats)
+        fps = best_rate(lambda: compute_sensors(body, seq, distance, config, rig=rig), seq.n_frames, repeats)
 
         rotations = sequence_rotations(body, seq, config)
         ambient, samples = rig.hand_points(rotations, torch.as_tensor(seq.root_transl, dtype=torch.float32))
         offset = torch.as_tensor(seq.object_transl[:, None, None], dtype=torch.float32)
         points = (torch.cat([ambient, samples], dim=2) - offset).reshape(-1, 3)  # object frame (R = I here)
-        qps = _rate(lambda: distance.signed_distance(points), points.shape[0], repeats)
+        qps = best_rate(lambda: distance.signed_distance(points), points.shape[0], repeats)
         sd = distance.signed_distance(points)
         near = points[sd.abs() < 0.02]
         gen = torch.Generator().manual_seed(0)

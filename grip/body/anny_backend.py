@@ -86,13 +86,6 @@ class AnnyBody(BodyModel):
         wrist, middle, fingers = self._side_joints(side)
         return HandSpec(side=side, wrist=wrist, middle_base=middle, finger_joints=fingers, **assets)
 
-    def _descendants(self, joint: int) -> list[int]:
-        out = [joint]
-        for j, p in enumerate(self.parents):
-            if p in out:
-                out.append(j)
-        return out
-
     # -- shape ---------------------------------------------------------------------------
     @property
     def shape_dim(self) -> int:

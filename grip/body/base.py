@@ -110,6 +110,14 @@ class BodyModel(ABC):
     def default_shape(self) -> torch.Tensor:
         """(S,) the average body."""
 
+    def _descendants(self, joint: int) -> list[int]:
+        """``joint`` and every joint below it (parents precede children)."""
+        out = [joint]
+        for j, p in enumerate(self.parents):
+            if p in out:
+                out.append(j)
+        return out
+
     def identity_rotations(self, batch: int) -> torch.Tensor:
         """(B, J, 3, 3) all-identity rotation parameters."""
         return torch.eye(3, dtype=self.dtype).expand(batch, self.n_joints, 3, 3).clone()

@@ -212,13 +212,6 @@ class SmplxBody(BodyModel):
         fingers = canonical_finger_joints(side)
         return HandSpec(side=side, wrist=WRIST[side], middle_base=int(fingers[6]), finger_joints=fingers, **assets)
 
-    def _descendants(self, joint: int) -> list[int]:
-        out = [joint]
-        for j, p in enumerate(self.parents):
-            if p in out:
-                out.append(j)
-        return out
-
     def _cached_hand_assets(self) -> dict[str, dict[str, np.ndarray]]:
         path = cache_dir() / "grip" / f"smplx_hands_v{hand_assets.ASSET_VERSION}_{self.model_id}.json"
         if path.is_file():

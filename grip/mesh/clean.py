@@ -4,7 +4,8 @@
 pymeshlab, repairs it (duplicate and unreferenced vertices, duplicate and zero-area faces,
 non-manifold edges and vertices, holes up to ``max_hole_edges`` boundary edges), unions
 overlapping connected components into one manifold with manifold3d (a component that is not
-watertight is replaced by its convex hull), orients every face coherently and outwards,
+watertight is replaced by its convex hull; parts that only touch or leave a numerical gap are
+bridged by thin prisms), orients every face coherently and outwards,
 optionally decimates to a face budget, converts to metres, applies the scale, and writes a
 binary PLY atomically. It returns a JSON-serialisable report of what it did and measured.
 """
@@ -35,7 +36,9 @@ LARGEST_PLAUSIBLE_M = 3.0
 SMALLEST_PLAUSIBLE_M = 0.01
 BRIDGE_GAP_FRACTION = 1e-3  # gaps between parts below this fraction of the bbox diagonal are bridged
 BRIDGE_DEPTH_FRACTION = 1e-5  # how far (fraction of the diagonal) a bridge reaches into the parts it joins
+BRIDGE_MIN_PIECE_FRACTION = 1e-6  # pieces smaller than this fraction of diagonal^3 are not bridged
 MAX_BRIDGE_ROUNDS = 5
+MAX_BRIDGE_PIECES = 100  # beyond this many separate pieces the pairwise gap search is skipped
 SLIVER_VOLUME_FRACTION = 1e-12  # union pieces below this fraction of diagonal^3 are numerical slivers: dropped
 
 
@@ -93,7 +96,8 @@ def clean_mesh(
         repairs["faces_removed_by_decimation"], broke = _decimate(ms, config.face_budget, warnings)
         report["decimation_broke_watertightness"] = broke
     verts, faces = _arrays(ms, src)
-    mesh = trimesh.Trimesh(verts * (UNITS_TO_METRES[config.units] * config.scale), faces, process=False)
+    metres = (verts * (UNITS_TO_METRES[config.units] * config.scale)).astype(np.float32)  # as the PLY stores them
+    mesh = trimesh.Trimesh(metres.astype(np.float64), faces, process=False)
     data = trimesh.exchange.ply.export_ply(mesh, encoding="binary", vertex_normal=False, include_attributes=False)
     _atomic_write(out_ply, data)
     report["after"] = _counts(_meshset(mesh.vertices, mesh.faces))
@@ -187,25 +191,34 @@ def _sizes(ms: pymeshlab.MeshSet) -> tuple[int, int]:
     return ms.current_mesh().vertex_number(), ms.current_mesh().face_number()
 
 
+_REMOVALS = (  # (report key, pymeshlab filter, 0: counts vertices / 1: counts faces), run in this order
+    ("duplicate_vertices_removed", "meshing_remove_duplicate_vertices", 0),
+    ("unreferenced_vertices_removed", "meshing_remove_unreferenced_vertices", 0),
+    ("duplicate_faces_removed", "meshing_remove_duplicate_faces", 1),
+    ("null_faces_removed", "meshing_remove_null_faces", 1),
+    ("unreferenced_vertices_removed", "meshing_remove_unreferenced_vertices", 0),
+)
+
+
 def _repair(ms: pymeshlab.MeshSet, max_hole_edges: int, src: Path) -> dict[str, int]:
-    """Run the pymeshlab repair filters in order; return how many elements each one touched."""
+    """Run the pymeshlab repair filters in order; return how many elements each one touched.
+
+    Non-manifold edges are repaired by splitting vertices rather than deleting faces: parts that
+    only share an edge (e.g. convex pieces welded by the duplicate-vertex merge) come apart whole.
+    """
     counts: dict[str, int] = {}
-    steps = (
-        ("duplicate_vertices_removed", "meshing_remove_duplicate_vertices", 0),
-        ("unreferenced_vertices_removed", "meshing_remove_unreferenced_vertices", 0),
-        ("duplicate_faces_removed", "meshing_remove_duplicate_faces", 1),
-        ("null_faces_removed", "meshing_remove_null_faces", 1),
-        ("non_manifold_edge_faces_removed", "meshing_repair_non_manifold_edges", 1),
-        ("non_manifold_vertices_split", "meshing_repair_non_manifold_vertices", 0),
-    )
-    for key, name, which in steps:
-        before = _sizes(ms)
+    for key, name, which in _REMOVALS:
+        before = _sizes(ms)[which]
         getattr(ms, name)()
-        counts[key] = abs(_sizes(ms)[which] - before[which])
+        counts[key] = counts.get(key, 0) + before - _sizes(ms)[which]
+    counts["non_manifold_edges_repaired"] = int(ms.get_topological_measures()["non_two_manifold_edges"])
+    if counts["non_manifold_edges_repaired"]:
+        ms.meshing_repair_non_manifold_edges(method="Split Vertices")
+    counts["non_manifold_vertices_repaired"] = int(ms.get_topological_measures()["non_two_manifold_vertices"])
+    if counts["non_manifold_vertices_repaired"]:
+        ms.meshing_repair_non_manifold_vertices()
+    ms.meshing_remove_unreferenced_vertices()  # the splits leave unused copies behind: bookkeeping, not a repair
     counts["holes_closed"], counts["hole_faces_added"] = _close_holes(ms, max_hole_edges, src)
-    before = _sizes(ms)[0]
-    ms.meshing_remove_unreferenced_vertices()
-    counts["unreferenced_vertices_removed"] += before - _sizes(ms)[0]
     return counts
 
 
@@ -214,7 +227,7 @@ def _close_holes(ms: pymeshlab.MeshSet, max_hole_edges: int, src: Path) -> tuple
     if ms.get_topological_measures()["boundary_edges"] == 0:
         return 0, 0
     try:
-        result = ms.meshing_close_holes(maxholesize=int(max_hole_edges)) or {}
+        result = ms.meshing_close_holes(maxholesize=int(max_hole_edges) + 1) or {}  # pymeshlab's bound is exclusive
     except pymeshlab.PyMeshLabException as exc:
         raise MeshError(src, f"closing holes failed ({' '.join(str(exc).split())})") from exc
     return int(result.get("closed_holes", 0)), int(result.get("new_faces", 0))
@@ -229,12 +242,12 @@ def _merge_components(
     gaps rather than overlap: pieces still apart after the union are bridged where their facing
     surfaces are closer than ``BRIDGE_GAP_FRACTION`` of the bounding-box diagonal.
     """
-    parts = trimesh.Trimesh(verts, faces, process=False).split(only_watertight=False)
+    parts = _split(verts, faces)
     solids, hulled = [], 0
     for index, part in enumerate(parts):
         solid, kind = _component_solid(part)
         if kind != "solid":
-            what = "is flat: dropped from the union" if kind == "flat" else "is not watertight: replaced by its hull"
+            what = "is flat: dropped" if kind == "flat" else "is not watertight: replaced by its convex hull"
             warnings.append(f"component {index} ({len(part.faces)} faces) {what}")
         if solid is not None:
             solids.append(solid)
@@ -243,7 +256,7 @@ def _merge_components(
         raise MeshError(src, "no component encloses a volume (all are flat)")
     diagonal = float(np.linalg.norm(verts.max(axis=0) - verts.min(axis=0)))
     union = manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add)
-    union, bridges = _bridge_gaps(union, BRIDGE_GAP_FRACTION * diagonal, BRIDGE_DEPTH_FRACTION * diagonal)
+    union, bridges = _bridge_gaps(union, diagonal)
     pieces = union.decompose()
     kept = [piece for piece in pieces if piece.volume() > SLIVER_VOLUME_FRACTION * diagonal**3]
     union = manifold3d.Manifold.compose(kept) if len(kept) < len(pieces) else union
@@ -264,6 +277,22 @@ def _merge_components(
     return np.asarray(out.vert_properties, np.float64)[:, :3], np.asarray(out.tri_verts, np.int64), stats
 
 
+def _component_labels(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F,) connected-component label of each face (faces connected through shared edges)."""
+    adjacency = trimesh.Trimesh(verts, faces, process=False).face_adjacency
+    return trimesh.graph.connected_component_labels(adjacency, node_count=len(faces))
+
+
+def _split(verts: np.ndarray, faces: np.ndarray) -> list[trimesh.Trimesh]:
+    """The connected components as separate meshes, untouched (trimesh's own split would fill their holes)."""
+    labels = _component_labels(verts, faces)
+    parts = []
+    for label in range(int(labels.max()) + 1):
+        used, local = np.unique(faces[labels == label], return_inverse=True)
+        parts.append(trimesh.Trimesh(verts[used], local.reshape(-1, 3), process=False))
+    return parts
+
+
 def _component_solid(part: trimesh.Trimesh) -> tuple[manifold3d.Manifold | None, str]:
     """The component as a manifold3d solid and how it was made: "solid" (itself), "hull" (convex hull) or "flat"."""
     solid = _as_manifold(part)
@@ -273,11 +302,18 @@ def _component_solid(part: trimesh.Trimesh) -> tuple[manifold3d.Manifold | None,
     return (None, "flat") if hull.is_empty() else (hull, "hull")
 
 
-def _bridge_gaps(union: manifold3d.Manifold, gap: float, depth: float) -> tuple[manifold3d.Manifold, int]:
-    """Join the separate pieces of ``union`` whose facing surfaces are closer than ``gap``; return (solid, bridges)."""
+def _bridge_gaps(union: manifold3d.Manifold, diagonal: float) -> tuple[manifold3d.Manifold, int]:
+    """Join the pieces of ``union`` whose surfaces come within ``BRIDGE_GAP_FRACTION * diagonal``.
+
+    Returns (solid, bridges added). Pieces under ``BRIDGE_MIN_PIECE_FRACTION * diagonal**3`` (numerical
+    fragments) are not bridged.
+    """
+    gap, depth = BRIDGE_GAP_FRACTION * diagonal, BRIDGE_DEPTH_FRACTION * diagonal
     added = 0
     for _ in range(MAX_BRIDGE_ROUNDS):
-        pieces = [piece for piece in union.decompose() if piece.volume() > depth**3]
+        pieces = [piece for piece in union.decompose() if piece.volume() > BRIDGE_MIN_PIECE_FRACTION * diagonal**3]
+        if len(pieces) > MAX_BRIDGE_PIECES:
+            break
         bridges = [
             bridge
             for i, a in enumerate(pieces)
@@ -293,29 +329,61 @@ def _bridge_gaps(union: manifold3d.Manifold, gap: float, depth: float) -> tuple[
 
 
 def _bridges(a: trimesh.Trimesh, b: trimesh.Trimesh, gap: float, depth: float) -> list[manifold3d.Manifold]:
-    """Thin prisms filling the gap where a face of one solid lies within ``gap`` of the other.
+    """Thin prisms filling the gap where a flat patch (facet) of one solid lies within ``gap`` of the other.
 
-    Each face that may come that close is sampled on a barycentric grid; the samples within
-    ``gap`` and their closest points on the other solid, pushed ``depth`` into each solid, span one
-    convex prism, so the union fuses the two while adding about (contact area) x (gap) of volume.
+    Each face that may come that close is sampled on a barycentric grid; per facet, the samples
+    within ``gap`` and their closest points on the other solid, pushed ``depth`` into each solid,
+    span one convex prism, so the union fuses the two while adding about (contact area) x (gap).
     """
     prisms = []
     for near, far in ((a, b), (b, a)):
-        tri = near.vertices[near.faces]
+        tri = near.triangles
         longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
         faces = np.flatnonzero(_distances(far, near.vertices, gap)[1][near.faces].min(axis=1) <= gap + longest)
         samples = np.einsum("pk,fkj->fpj", _BARYCENTRIC_GRID, tri[faces])
         closest, distance = _distances(far, samples.reshape(-1, 3), gap)
         closest, distance = closest.reshape(samples.shape), distance.reshape(samples.shape[:2])
-        for i, normal in enumerate(near.face_normals[faces]):
-            keep = distance[i] <= gap
-            if keep.sum() < 3:
-                continue
-            points = np.vstack([samples[i, keep] - depth * normal, closest[i, keep] + depth * normal])
-            prism = manifold3d.Manifold.hull_points(points)
-            if not prism.is_empty():
+        labels = _facet_labels(near)[faces]
+        for label in np.unique(labels):
+            patch = labels == label
+            normal = near.face_normals[faces[patch][0]]
+            prism = _prism(
+                samples[patch].reshape(-1, 3),
+                closest[patch].reshape(-1, 3),
+                distance[patch].ravel(),
+                normal,
+                gap,
+                depth,
+            )
+            if prism is not None:
                 prisms.append(prism)
     return prisms
+
+
+def _facet_labels(mesh: trimesh.Trimesh) -> np.ndarray:
+    """(F,) int: faces in the same facet (coplanar adjacent faces) share a label; other faces have their own."""
+    labels = np.arange(len(mesh.faces))
+    for index, facet in enumerate(mesh.facets):
+        labels[facet] = len(mesh.faces) + index
+    return labels
+
+
+def _prism(
+    points: np.ndarray, closest: np.ndarray, distance: np.ndarray, normal: np.ndarray, gap: float, depth: float
+) -> manifold3d.Manifold | None:
+    """The convex prism from one face's samples within ``gap`` across to the other solid, or None if degenerate.
+
+    Its near side is pushed ``depth`` back along the face normal (into the face's solid), its far
+    side ``depth`` further along the way across (into the other solid: past a closest point, that
+    way leads inside); samples whose closest point lies behind the face are ignored.
+    """
+    across = np.where(distance[:, None] > depth, (closest - points) / np.maximum(distance, depth)[:, None], normal)
+    keep = (distance <= gap) & (across @ normal > 0.0)
+    if keep.sum() < 3:
+        return None
+    hull = np.vstack([points[keep] - depth * normal, closest[keep] + depth * across[keep]])
+    prism = manifold3d.Manifold.hull_points(hull)
+    return None if prism.is_empty() else prism
 
 
 def _distances(mesh: trimesh.Trimesh, points: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
@@ -360,7 +428,7 @@ def _as_manifold(part: trimesh.Trimesh) -> manifold3d.Manifold | None:
     if not (part.is_watertight and part.is_winding_consistent):
         return None
     faces = np.asarray(part.faces, np.uint64)
-    if part.volume < 0:
+    if _signed_volumes(part.vertices, part.faces).sum() < 0:
         faces = faces[:, ::-1]
     mesh = manifold3d.Mesh64(
         vert_properties=np.ascontiguousarray(part.vertices, np.float64), tri_verts=np.ascontiguousarray(faces)
@@ -383,19 +451,29 @@ def _orient(ms: pymeshlab.MeshSet) -> dict[str, int]:
         new = _meshset(verts, faces)
         ms.clear()
         ms.add_mesh(new.current_mesh())
-    changed = int(np.any(faces != before, axis=1).sum()) if faces.shape == before.shape else len(faces)
-    return {"faces_flipped": changed}
+    if faces.shape != before.shape or not np.array_equal(np.sort(faces, axis=1), np.sort(before, axis=1)):
+        return {"faces_flipped": len(faces)}  # the filter reordered faces: count all as touched
+    return {"faces_flipped": int(np.any(_cyclic_canonical(faces) != _cyclic_canonical(before), axis=1).sum())}
+
+
+def _cyclic_canonical(faces: np.ndarray) -> np.ndarray:
+    """Faces rotated so their smallest vertex index comes first (same orientation, comparable row by row)."""
+    shift = np.argmin(faces, axis=1)
+    return np.take_along_axis(faces, (shift[:, None] + np.arange(3)) % 3, axis=1)
 
 
 def _inward_faces(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(F,) bool: the faces of connected components whose signed volume is negative (oriented inwards)."""
-    centred = verts - verts.mean(axis=0)
-    tri = centred[faces]
-    signed = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
-    adjacency = trimesh.Trimesh(verts, faces, process=False).face_adjacency
-    labels = trimesh.graph.connected_component_labels(adjacency, node_count=len(faces))
+    signed = _signed_volumes(verts, faces)
+    labels = _component_labels(verts, faces)
     per_component = np.bincount(labels, weights=signed)
     return per_component[labels] < 0
+
+
+def _signed_volumes(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F,) signed volume of the tetrahedron from the vertex centroid to each face (sums to a closed part's volume)."""
+    tri = (np.asarray(verts, np.float64) - np.mean(verts, axis=0))[faces]
+    return np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
 
 
 def _decimate(ms: pymeshlab.MeshSet, budget: int, warnings: list[str]) -> tuple[int, bool]:

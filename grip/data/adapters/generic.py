@@ -1,0 +1,233 @@
+"""The generic input format: one ``.npz`` (no object arrays) or HDF5 file per sequence.
+
+The recommended way to bring any dataset in: write the fields below (docs/generic_format.md)
+and point the workflow at the folder. Units metres / radians, z-up world, object pose
+``v_world = R @ v + t`` (column vectors), any frame rate (resampled to 30 fps).
+
+=================  ==================  ============================================================
+field              shape / type        meaning
+=================  ==================  ============================================================
+body_model         str                 ``anny`` (104 joints) or ``smplx`` (55 joints)
+gender             str, optional       ``neutral`` (default; Anny), ``male`` / ``female`` (SMPL-X)
+shape              (S,) float          Anny phenotype or SMPL-X betas
+fps                float > 0           frames per second of the arrays below
+root_orient        (T, 3) float        axis-angle of joint 0
+root_transl        (T, 3) float        root translation (the model's convention)
+pose               (T, J-1, 3) float   axis-angle of joints 1..J-1, fingers included (the INPUT hands)
+object_id          str                 object name (letters, digits, ``_.+-``)
+object_mesh        str                 mesh path, relative to the file's folder or absolute
+object_rotation    (T, 3, 3) float     object rotation matrices, or instead:
+object_rotvec      (T, 3) float        object axis-angles (give exactly one of the two)
+object_transl      (T, 3) float        object translation
+hands_gt           (T, 2, 15, 3), opt  ground-truth fingers, (left, right), thumb..pinky
+contact            (T, 2) bool, opt    hand in contact with the object (0/1 integers accepted)
+phase              (T,) int, opt       index into (rest, approach, grasp, manipulation, release, retreat)
+=================  ==================  ============================================================
+
+``.npz`` files are read member by member without pickle (``allow_pickle=False``
+semantics); strings are 0-d unicode arrays (``np.savez(f, body_model="smplx", ...)``).
+In HDF5 the arrays are datasets at the root and the strings / ``fps`` either root
+attributes or scalar datasets.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+import h5py
+import numpy as np
+import roma
+import torch
+
+from grip.data.adapters.base import (
+    SMPLX_GENDERS,
+    Adapter,
+    AdapterError,
+    SequenceEntry,
+    check_rotations,
+    existing_mesh,
+    float_array,
+    is_safe_id,
+    numeric_array,
+    pickle_error,
+    positive_number,
+    require,
+    same_frames,
+    text_value,
+)
+from grip.data.safe_pickle import PickleDataError, load_npz_arrays
+from grip.data.sequence import PHASES, Sequence
+
+log = logging.getLogger(__name__)
+
+N_JOINTS = {"anny": 104, "smplx": 55}
+FIELDS = (
+    "body_model",
+    "gender",
+    "shape",
+    "fps",
+    "root_orient",
+    "root_transl",
+    "pose",
+    "object_id",
+    "object_mesh",
+    "object_rotation",
+    "object_rotvec",
+    "object_transl",
+    "hands_gt",
+    "contact",
+    "phase",
+)
+SUFFIXES = (".npz", ".h5", ".hdf5")
+MAX_DATASET_BYTES = 4 << 30  # a dataset declaring more is refused before it is read
+
+
+@dataclass
+class GenericAdapter(Adapter):
+    """Generic ``.npz`` / HDF5 files (docs/generic_format.md) -> canonical sequences."""
+
+    name: ClassVar[str] = "generic"
+
+    def list_sequences(self, root: str | Path) -> list[SequenceEntry]:
+        """Every ``.npz`` / ``.h5`` / ``.hdf5`` under ``root``; id = relative path without suffix."""
+        root = Path(root)
+        entries: dict[str, SequenceEntry] = {}
+        for path in sorted(p for p in root.rglob("*") if p.suffix in SUFFIXES and p.is_file()):
+            sequence_id = path.relative_to(root).with_suffix("").as_posix()
+            if not is_safe_id(sequence_id):
+                log.warning("generic: skipping %s: its name is not a safe sequence id", path)
+                continue
+            if sequence_id in entries:
+                raise AdapterError(path, "sequence_id", f"{sequence_id!r} is also {entries[sequence_id].path}")
+            entries[sequence_id] = SequenceEntry(sequence_id, path)
+        return [entries[key] for key in sorted(entries)]
+
+    def sequence_id_for(self, path: Path) -> str:
+        return path.stem
+
+    def _read(self, path: Path, sequence_id: str) -> Sequence:
+        fields = _read_fields(path)
+        return sequence_from_fields(fields, path, sequence_id)
+
+
+def _read_fields(path: Path) -> dict[str, Any]:
+    """The known fields present in an ``.npz`` or HDF5 file."""
+    if path.suffix == ".npz":
+        try:
+            data = load_npz_arrays(path)
+        except PickleDataError as exc:
+            raise pickle_error(exc) from exc
+        return {key: value for key, value in data.items() if key in FIELDS}
+    try:
+        with h5py.File(path, "r") as f:
+            out = {}
+            for key in FIELDS:
+                if key in f:
+                    node = f[key]
+                    if not isinstance(node, h5py.Dataset):
+                        raise AdapterError(path, key, "is not a dataset")
+                    if node.size * node.dtype.itemsize > MAX_DATASET_BYTES:
+                        raise AdapterError(path, key, f"declares {node.shape} {node.dtype}, over {MAX_DATASET_BYTES} B")
+                    out[key] = node[()]
+                elif key in f.attrs:
+                    out[key] = f.attrs[key]
+            return out
+    except AdapterError:
+        raise
+    except (OSError, KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise AdapterError(path, "<file>", f"is not a readable HDF5 file ({exc})") from exc
+
+
+def sequence_from_fields(fields: dict[str, Any], path: Path, sequence_id: str) -> Sequence:
+    """A canonical sequence (at the source rate) from generic fields; ``AdapterError`` naming the field."""
+    body_model = text_value(require(fields, "body_model", path, "body_model"), path, "body_model")
+    if body_model not in N_JOINTS:
+        raise AdapterError(path, "body_model", f"{body_model!r} is not one of {tuple(N_JOINTS)}")
+    gender = text_value(fields["gender"], path, "gender") if "gender" in fields else "neutral"
+    allowed = SMPLX_GENDERS if body_model == "smplx" else ("neutral",)
+    if gender not in allowed:
+        raise AdapterError(path, "gender", f"{gender!r} is not one of {allowed} for {body_model}")
+    shape = numeric_array(require(fields, "shape", path, "shape"), path, "shape")
+    if shape.ndim != 1 or shape.size == 0 or not np.isfinite(shape).all():
+        raise AdapterError(path, "shape", f"must be a non-empty finite (S,) array, got shape {shape.shape}")
+    fps = positive_number(require(fields, "fps", path, "fps"), path, "fps")
+
+    def per_frame(key: str, trailing: tuple[int | None, ...]) -> np.ndarray:
+        return float_array(require(fields, key, path, key), path, key, trailing)
+
+    arrays = {
+        "root_orient": per_frame("root_orient", (3,)),
+        "root_transl": per_frame("root_transl", (3,)),
+        "pose": per_frame("pose", (N_JOINTS[body_model] - 1, 3)),
+        "object_transl": per_frame("object_transl", (3,)),
+    }
+    if ("object_rotation" in fields) == ("object_rotvec" in fields):
+        raise AdapterError(path, "object_rotation", "give exactly one of object_rotation (T,3,3) / object_rotvec (T,3)")
+    if "object_rotation" in fields:
+        rotation = per_frame("object_rotation", (3, 3))
+        check_rotations(rotation, path, "object_rotation")
+        arrays["object_rotation"] = rotation
+    else:
+        rotvec = per_frame("object_rotvec", (3,))
+        arrays["object_rotvec"] = rotvec
+        rotation = roma.rotvec_to_rotmat(torch.as_tensor(rotvec)).numpy()
+    if "hands_gt" in fields:
+        arrays["hands_gt"] = per_frame("hands_gt", (2, 15, 3))
+    contact = _contact(fields["contact"], path) if "contact" in fields else None
+    phase = _phase(fields["phase"], path) if "phase" in fields else None
+    same_frames(
+        {**arrays, **({} if contact is None else {"contact": contact}), **({} if phase is None else {"phase": phase})},
+        path,
+    )
+    object_id = text_value(require(fields, "object_id", path, "object_id"), path, "object_id")
+    if not is_safe_id(object_id) or "/" in object_id:
+        raise AdapterError(path, "object_id", f"{object_id!r} is not a plain name (letters, digits, '_.+-')")
+    mesh_field = text_value(require(fields, "object_mesh", path, "object_mesh"), path, "object_mesh")
+    mesh, digest = existing_mesh(path.parent / Path(mesh_field), path, "object_mesh")
+    return Sequence(
+        sequence_id=sequence_id,
+        body_model=body_model,
+        gender=gender,
+        shape=shape,
+        root_orient=arrays["root_orient"],
+        root_transl=arrays["root_transl"],
+        pose=arrays["pose"],
+        fps=fps,
+        object_id=object_id,
+        object_mesh=mesh,
+        object_mesh_sha256=digest,
+        object_rotation=rotation,
+        object_transl=arrays["object_transl"],
+        hands_gt=arrays.get("hands_gt"),
+        contact=contact,
+        phase=phase,
+        provenance={"source_fps": f"{fps:g}"},
+    )
+
+
+def _contact(value: Any, path: Path) -> np.ndarray:
+    """(T, 2) bool from bool or 0/1 integers."""
+    if isinstance(value, np.ndarray) and value.dtype == np.bool_:
+        array = value
+    else:
+        numbers = numeric_array(value, path, "contact")
+        if not np.isin(numbers, (0.0, 1.0)).all():
+            raise AdapterError(path, "contact", "must be bool (or 0/1)")
+        array = numbers.astype(bool)
+    if array.ndim != 2 or array.shape[1] != 2 or array.shape[0] < 1:
+        raise AdapterError(path, "contact", f"has shape {array.shape}, expected (T, 2)")
+    return array
+
+
+def _phase(value: Any, path: Path) -> np.ndarray:
+    """(T,) int8 indices into ``PHASES``."""
+    if not isinstance(value, np.ndarray) or value.dtype.kind not in "iu":
+        raise AdapterError(path, "phase", "must be an integer array")
+    if value.ndim != 1 or value.shape[0] < 1:
+        raise AdapterError(path, "phase", f"has shape {value.shape}, expected (T,)")
+    if ((value < 0) | (value >= len(PHASES))).any():
+        raise AdapterError(path, "phase", f"values must index {PHASES}")
+    return value.astype(np.int8)

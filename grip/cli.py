@@ -134,6 +134,36 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_ingest(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from grip.body.smplx_backend import SmplxModelError
+    from grip.data.adapters import get_adapter, sequence_path
+    from grip.data.sequence import SequenceFormatError, write_sequence
+
+    options = {"smplx_dir": args.smplx_dir} if args.adapter in ("grab", "intercap") else {}
+    adapter = get_adapter(args.adapter, **options)
+    entries = adapter.list_sequences(args.root)
+    if args.only:
+        entries = [e for e in entries if e.id in set(args.only)]
+    if not args.list and not args.out:
+        print("error: --out is required unless --list is given", file=sys.stderr)
+        return 2
+    if args.list:
+        for e in entries:
+            print(f"{e.id}\t{e.object_id or ''}\t{e.subject or ''}\t{e.split or ''}\t{e.path}")
+        return 0
+    failed = {}
+    for entry in tqdm(entries, desc=f"ingest {args.adapter}", unit="seq"):
+        try:
+            write_sequence(adapter.read(entry), sequence_path(args.out, entry.id))
+        except (SequenceFormatError, SmplxModelError, ValueError, OSError) as exc:
+            failed[entry.id] = str(exc)
+            print(f"FAIL  {exc}", file=sys.stderr)
+    print(json.dumps({"sequences": len(entries), "written": len(entries) - len(failed), "failed": failed}, indent=2))
+    return 1 if failed else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from grip import __version__
 
@@ -152,6 +182,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("body-assets", help="regenerate the versioned Anny hand-asset file")
     p.add_argument("--out", default=None, help="output JSON (default: the packaged asset)")
     p.set_defaults(func=cmd_body_assets)
+
+    p = sub.add_parser("ingest", help="convert a dataset (generic, GRAB, InterCap) into canonical sequence files")
+    p.add_argument("--adapter", required=True, choices=["generic", "grab", "intercap"])
+    p.add_argument("--root", required=True, help="the dataset's root folder")
+    p.add_argument("--out", default=None, help="output folder for <sequence id>.h5 files")
+    p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (GRAB, InterCap: hand PCA basis)")
+    p.add_argument("--only", nargs="*", default=None, help="sequence ids to convert (default: all)")
+    p.add_argument("--list", action="store_true", help="only list the sequences (id, object, subject, split, path)")
+    p.set_defaults(func=cmd_ingest)
 
     p = sub.add_parser("clean-mesh", help="clean an object mesh (pymeshlab): repair, merge parts, orient, scale")
     p.add_argument("src", help="input mesh (OBJ, STL, PLY, OFF)")

@@ -44,3 +44,20 @@ def test_body_info_reports_closed_hands():
     info = json.loads(out.stdout)
     assert info["model"] == "anny" and info["hands"]["right"]["watertight"]
     assert info["hands"]["left"]["finger_joints"][0] == "finger1-1.L"
+
+
+def test_ingest_lists_and_converts_a_generic_dataset_and_reports_bad_files(tmp_path):
+    from grip.data.sequence import read_sequence
+    from tests.adapters.formats import generic_fields, write_box_ply, write_generic
+
+    root = tmp_path / "raw"
+    write_box_ply(root / "subject1" / "box.ply")  # object_mesh is relative to each file
+    fields = generic_fields(n_frames=6)
+    write_generic(root / "subject1" / "take1.npz", fields)
+    write_generic(root / "subject1" / "take2.npz", {k: v for k, v in fields.items() if k != "fps"})
+    listing = _grip("ingest", "--adapter", "generic", "--root", str(root), "--list")
+    assert listing.returncode == 0 and "subject1/take1" in listing.stdout and "subject1/take2" in listing.stdout
+    out = _grip("ingest", "--adapter", "generic", "--root", str(root), "--out", str(tmp_path / "canonical"))
+    assert out.returncode == 1 and "fps" in out.stderr  # take2 lacks its frame rate; take1 is still written
+    seq = read_sequence(tmp_path / "canonical" / "subject1" / "take1.h5")
+    assert seq.n_frames == 6 and seq.sequence_id == "subject1/take1"

@@ -7,6 +7,8 @@ import importlib
 import json
 import sys
 
+import grip  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch loads OpenMP)
+
 BENCHMARKS = {"fk": "bench.fk", "render": "bench.render", "sensors": "bench.sensors", "shards": "bench.shards"}
 
 

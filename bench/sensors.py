@@ -75,13 +75,14 @@ def run(quick: bool = False) -> dict:
         points = (torch.cat([ambient, samples], dim=2) - offset).reshape(-1, 3)  # object frame (R = I here)
         qps = best_rate(lambda: distance.signed_distance(points), points.shape[0], repeats)
         sd = distance.signed_distance(points)
+        # before the exact check, whose brute force would dominate the peak memory
+        peak = _precompute_peak_memory(body, base, distance, config, 10_000 if quick else 100_000, Path(tmp))
         near = points[sd.abs() < 0.02]
         gen = torch.Generator().manual_seed(0)
         check = near[torch.randperm(near.shape[0], generator=gen)[: 600 if quick else 3000]]
         exact = exact_signed_distance(check.double(), torch.tensor(mesh.vertices), torch.tensor(mesh.faces))
         err = (distance.signed_distance(check).double() - exact).abs()
         sign_ok = ((distance.signed_distance(check) < 0) == (exact < 0))[exact.abs() > 1e-5].float().mean()
-        peak = _precompute_peak_memory(body, base, distance, config, 10_000 if quick else 100_000, Path(tmp))
     return {
         "benchmark": "sensors",
         "quick": quick,

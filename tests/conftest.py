@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import grip  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch loads OpenMP)
+
+# isort: split
 import pytest
 import torch
 

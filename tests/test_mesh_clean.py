@@ -101,6 +101,10 @@ def test_overlapping_boxes_union_volume(tmp_path):
     assert report["extents_m"] == pytest.approx([3.0, 1.5, 1.0])
     assert load_clean_mesh(tmp_path / "boxes.ply").volume == pytest.approx(union, rel=1e-6)
 
+    apart = clean_mesh(tmp_path / "boxes.obj", tmp_path / "apart.ply", config=CleanConfig(merge_parts=False))
+    assert apart["after"]["components"] == 2 and "components_merged" not in apart["repairs"]
+    assert apart["volume_m3"] == pytest.approx(3.0, rel=1e-6)  # overlap counted twice: why parts are merged
+
 
 @pytest.mark.parametrize("max_hole_edges", [3, 4])
 def test_open_component_is_closed_or_replaced_by_its_hull(tmp_path, max_hole_edges):
@@ -167,6 +171,8 @@ def test_units_become_metres(tmp_path, units, factor):
     assert report["extents_m"] == pytest.approx([80 * factor] * 3)
     assert report["volume_m3"] == pytest.approx((80 * factor) ** 3, rel=1e-6)
     assert load_clean_mesh(tmp_path / "cube.ply").extents == pytest.approx([80 * factor] * 3)
+    with pytest.raises(ValueError, match="units"):
+        clean_mesh(src, tmp_path / "cube.ply", config=CleanConfig(units="inch"))
 
 
 def test_decimation_respects_the_face_budget(tmp_path):
@@ -212,6 +218,9 @@ def test_missing_file_raises_mesh_error_naming_it(tmp_path):
     assert str(src) in str(info.value)
     with pytest.raises(MeshError, match=r"missing\.ply"):
         load_clean_mesh(tmp_path / "missing.ply")
+    _garbage(tmp_path / "garbage.ply")
+    with pytest.raises(MeshError, match=r"garbage\.ply"):
+        load_clean_mesh(tmp_path / "garbage.ply")
 
 
 @pytest.mark.parametrize(("side", "units", "needle"), [(5.0, "m", "> 3"), (5.0, "mm", "< 0.01"), (0.1, "m", None)])

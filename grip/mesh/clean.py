@@ -34,7 +34,7 @@ UNITS_TO_METRES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 SUPPORTED_SUFFIXES = (".obj", ".stl", ".ply", ".off")
 LARGEST_PLAUSIBLE_M = 3.0
 SMALLEST_PLAUSIBLE_M = 0.01
-BRIDGE_GAP_FRACTION = 1e-3  # gaps between parts below this fraction of the bbox diagonal are bridged
+BRIDGE_GAP_FRACTION = 3e-4  # gaps between parts below this fraction of the bbox diagonal are bridged
 BRIDGE_DEPTH_FRACTION = 1e-5  # how far (fraction of the diagonal) a bridge reaches into the parts it joins
 BRIDGE_MIN_PIECE_FRACTION = 1e-6  # pieces smaller than this fraction of diagonal^3 are not bridged
 MAX_BRIDGE_ROUNDS = 5
@@ -82,19 +82,8 @@ def clean_mesh(
     ms = _load(src)
     report: dict[str, Any] = {"input": str(src), "output": str(out_ply), "config": asdict(config)}
     report["before"] = _counts(ms)
-    repairs: dict[str, int] = {}
     warnings: list[str] = []
-    repairs.update(_repair(ms, config.max_hole_edges, src))
-    verts, faces = _arrays(ms, src)
-    if config.merge_parts and _counts(ms)["components"] > 1:
-        verts, faces, merged = _merge_components(verts, faces, warnings, src)
-        repairs.update(merged)
-        ms = _meshset(verts, faces)
-    repairs.update(_orient(ms))
-    report["decimation_broke_watertightness"] = False
-    if config.face_budget is not None:
-        repairs["faces_removed_by_decimation"], broke = _decimate(ms, config.face_budget, warnings)
-        report["decimation_broke_watertightness"] = broke
+    ms, repairs, broke = _process(ms, config, warnings, src)
     verts, faces = _arrays(ms, src)
     metres = (verts * (UNITS_TO_METRES[config.units] * config.scale)).astype(np.float32)  # as the PLY stores them
     mesh = trimesh.Trimesh(metres.astype(np.float64), faces, process=False)
@@ -102,6 +91,7 @@ def clean_mesh(
     _atomic_write(out_ply, data)
     report["after"] = _counts(_meshset(mesh.vertices, mesh.faces))
     report["repairs"] = repairs
+    report["decimation_broke_watertightness"] = broke
     report.update(_measure(mesh, warnings))
     report["warnings"] = warnings
     report["mesh_sha256"] = hashlib.sha256(data).hexdigest()
@@ -110,6 +100,22 @@ def clean_mesh(
         _atomic_write(Path(report_json), (json.dumps(report, indent=2) + "\n").encode())
     log.info("cleaned %s -> %s in %.2f s (%s)", src, out_ply, report["elapsed_s"], report["after"])
     return report
+
+
+def _process(
+    ms: pymeshlab.MeshSet, config: CleanConfig, warnings: list[str], src: Path
+) -> tuple[pymeshlab.MeshSet, dict[str, int], bool]:
+    """Repair, merge parts, orient and decimate (file units); return (mesh, repair counts, decimation broke it)."""
+    repairs = _repair(ms, config.max_hole_edges, src)
+    if config.merge_parts and _counts(ms)["components"] > 1:
+        verts, faces, merged = _merge_components(*_arrays(ms, src), warnings, src)
+        repairs.update(merged)
+        ms = _meshset(verts, faces)
+    repairs.update(_orient(ms))
+    broke = False
+    if config.face_budget is not None:
+        repairs["faces_removed_by_decimation"], broke = _decimate(ms, config.face_budget, warnings)
+    return ms, repairs, broke
 
 
 def load_clean_mesh(path: str | Path) -> trimesh.Trimesh:
@@ -243,17 +249,16 @@ def _merge_components(
     surfaces are closer than ``BRIDGE_GAP_FRACTION`` of the bounding-box diagonal.
     """
     parts = _split(verts, faces)
-    solids, hulled = [], 0
-    for index, part in enumerate(parts):
-        solid, kind = _component_solid(part)
-        if kind != "solid":
-            what = "is flat: dropped" if kind == "flat" else "is not watertight: replaced by its convex hull"
-            warnings.append(f"component {index} ({len(part.faces)} faces) {what}")
-        if solid is not None:
-            solids.append(solid)
-            hulled += kind == "hull"
+    made = [_component_solid(part) for part in parts]
+    solids = [solid for solid, _ in made if solid is not None]
     if not solids:
         raise MeshError(src, "no component encloses a volume (all are flat)")
+    hulled = [index for index, (_, kind) in enumerate(made) if kind == "hull"]
+    flat = [index for index, (_, kind) in enumerate(made) if kind == "flat"]
+    if hulled:
+        warnings.append(f"{_listed(hulled)} not watertight: replaced by convex hull(s) in the union")
+    if flat:
+        warnings.append(f"{_listed(flat)} flat (no volume): dropped from the union")
     diagonal = float(np.linalg.norm(verts.max(axis=0) - verts.min(axis=0)))
     union = manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add)
     union, bridges = _bridge_gaps(union, diagonal)
@@ -269,12 +274,18 @@ def _merge_components(
     out = union.to_mesh64()
     stats = {
         "components_merged": len(solids) - n_after,
-        "components_replaced_by_hull": hulled,
-        "components_dropped_flat": len(parts) - len(solids),
+        "components_replaced_by_hull": len(hulled),
+        "components_dropped_flat": len(flat),
         "gap_bridges_added": bridges,
         "slivers_removed": len(pieces) - len(kept),
     }
     return np.asarray(out.vert_properties, np.float64)[:, :3], np.asarray(out.tri_verts, np.int64), stats
+
+
+def _listed(indices: list[int], most: int = 10) -> str:
+    """Text like "12 component(s) (0, 3, ... and 2 more) were", naming at most ``most`` indices."""
+    more = f" and {len(indices) - most} more" if len(indices) > most else ""
+    return f"{len(indices)} component(s) ({', '.join(map(str, indices[:most]))}{more}) were"
 
 
 def _component_labels(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -394,6 +405,8 @@ def _distances(mesh: trimesh.Trimesh, points: np.ndarray, reach: float) -> tuple
     be, so trimesh is queried on that part only (in chunks, to bound its memory).
     """
     closest, distance = np.zeros_like(points), np.full(len(points), np.inf)
+    if len(points) == 0:
+        return closest, distance
     low, high = points.min(axis=0) - reach, points.max(axis=0) + reach
     tri = mesh.triangles
     near = np.flatnonzero(((tri.max(axis=1) >= low) & (tri.min(axis=1) <= high)).all(axis=1))

@@ -109,3 +109,24 @@ def test_save_load_round_trip(tmp_path, box):
 def test_empty_mesh_is_an_error():
     with pytest.raises(ValueError, match="empty mesh"):
         MeshDistance.build(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64))
+
+
+def test_real_mesh_against_the_exact_reference(tmp_path, record_property):
+    """pybullet_data's duck (cleaned, 16 cm, 4,212 faces): <= 0.1 mm within 2 cm, right sign inside."""
+    import pybullet_data
+
+    from grip.mesh.clean import CleanConfig, clean_mesh, load_clean_mesh
+
+    clean_mesh(f"{pybullet_data.getDataPath()}/duck.obj", tmp_path / "duck.ply", config=CleanConfig(scale=0.1))
+    mesh = load_clean_mesh(tmp_path / "duck.ply")
+    assert mesh.is_watertight
+    dist = MeshDistance.build(mesh.vertices, mesh.faces)
+    p = _near_points(mesh, 500, 0.02, seed=9)
+    exact = exact_signed_distance(torch.tensor(p), torch.tensor(mesh.vertices), torch.tensor(mesh.faces)).numpy()
+    fast = dist.signed_distance(torch.tensor(p, dtype=torch.float32)).double().numpy()
+    near = np.abs(exact) < 0.02
+    err = np.abs(fast - exact)[near]
+    record_property("duck_max_error_mm", float(err.max() * 1e3))
+    assert near.sum() > 400 and err.max() < 1e-4
+    assert ((fast < 0) == (exact < 0))[np.abs(exact) > 1e-5].all()
+    assert (exact < 0).sum() > 100  # inside points were checked

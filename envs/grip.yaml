@@ -18,6 +18,12 @@ dependencies:
       - pymeshlab==2025.7.post1
       - manifold3d==3.5.4
       - pybullet==3.2.7
+      - rtree==1.4.1
+      - moderngl==5.13.0
+      - glcontext==3.1.0
+      - ImageIO==2.38.1
+      - imageio-ffmpeg==0.8.1
+      - pillow==13.0.0
       - tqdm==4.70.1
       - matplotlib==3.11.2
       - PyYAML==6.0.4

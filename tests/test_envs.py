@@ -32,3 +32,25 @@ def test_torch_is_pinned_to_the_cpu_wheel_everywhere():
     assert '"torch==2.13.0"' in (ROOT / "pyproject.toml").read_text()
     for name, version in pip_pins.items():
         assert lock.get(name) == version, name
+
+
+def test_every_imported_third_party_package_is_pinned():
+    """A module that grip, bench or tests import must come from a distribution pinned in requirements.txt."""
+    import ast
+    import importlib.metadata as md
+    import sys
+
+    modules = set()
+    for folder in ("grip", "bench", "tests"):
+        for path in (ROOT / folder).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.Import):
+                    modules |= {a.name.split(".")[0] for a in node.names}
+                elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                    modules.add(node.module.split(".")[0])
+    ours = {"grip", "bench", "tests", "__future__"}
+    third = sorted(m for m in modules if m not in sys.stdlib_module_names and m not in ours)
+    distributions = md.packages_distributions() | {"manifold3d": ["manifold3d"]}  # a bare .so module
+    pins = {name.lower() for name in _pins((ROOT / "envs" / "requirements.txt").read_text().splitlines())}
+    missing = {m: distributions.get(m) for m in third if not {d.lower() for d in distributions.get(m, [])} & pins}
+    assert not missing, f"imported but not pinned in envs/requirements.txt: {missing}"

@@ -35,9 +35,17 @@ def test_demo_workflow_runs_then_has_nothing_to_do(tmp_path):
         assert (tmp_path / "results" / "demo" / "demo" / name).is_file()
     assert (tmp_path / "logs" / "demo" / "demo.log").is_file()
     assert (tmp_path / "benchmarks" / "demo" / "demo.tsv").is_file()
+    for name in ("meshes/box.ply", "meshes/box.json", "sensors/index.json", "previews/demo_reach_box.mp4",
+                 "previews/demo_reach_box.png"):  # fmt: skip
+        assert (tmp_path / "results" / "demo" / name).is_file(), name
     second = _snakemake(tmp_path, "--dry-run")
     assert second.returncode == 0
     assert "Nothing to be done" in second.stdout + second.stderr
+    report = _snakemake(tmp_path, "--report", str(tmp_path / "report.html"))
+    assert report.returncode == 0, report.stderr[-2000:]
+    html = (tmp_path / "report.html").read_text(errors="replace")
+    for item in ("demo_reach_box.mp4", "demo_reach_box.png", "box.json", "demo.png", "Previews", "Meshes"):
+        assert item in html, item
 
 
 def test_lint_is_clean():

@@ -18,6 +18,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="a run of under a minute")
     args = parser.parse_args(argv)
     result = importlib.import_module(BENCHMARKS[args.name]).run(quick=args.quick)
+    sys.stderr.write("\n")  # end any progress bar's line, so the JSON has its own last line
     sys.stderr.flush()
     print(json.dumps(result), flush=True)
     return 0

@@ -97,7 +97,8 @@ def cmd_sensors(args: argparse.Namespace) -> int:
                           ambient_radius=args.ambient_radius, seed=args.seed)  # fmt: skip
     shard_config = ShardConfig(max_bytes=int(args.max_shard_mb * 2**20), compression=args.compression)
     report = precompute_shards([Path(p) for p in args.sequences], Path(args.out), config,
-                               Path(args.mesh) if args.mesh else None, shard_config)  # fmt: skip
+                               Path(args.mesh) if args.mesh else None, shard_config,
+                               smplx_dir=Path(args.smplx_dir) if args.smplx_dir else None)  # fmt: skip
     print(json.dumps({"shards": report.shards, "done": len(report.done), "failed": report.failed}, indent=2))
     return 1 if report.failed else 0
 
@@ -215,6 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the ambient point sample")
     p.add_argument("--max-shard-mb", type=float, default=1024.0)
     p.add_argument("--compression", default="gzip", choices=["lzf", "gzip", "none"])
+    p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (SMPL-X sequences only)")
     p.set_defaults(func=cmd_sensors)
 
     p = sub.add_parser("render", help="render a sequence: side-by-side MP4 (input vs upgraded hands), contact sheet")

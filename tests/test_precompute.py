@@ -38,3 +38,33 @@ def test_shards_hold_the_in_memory_features_and_bad_files_are_skipped(tmp_path, 
     assert stored["body_rot6d"].shape == (40, anny.n_joints, 6)
     assert stored["hands_gt_rot6d"].shape == (40, 2, 15, 6)
     assert (tmp_path / "cache" / "grip" / "distance").is_dir()  # the structure is cached per mesh
+
+
+def test_smplx_sequences_use_the_model_folder(tmp_path, smplx_dir, smplx_body, monkeypatch):
+    """An SMPL-X sequence (on the FORMAT FIXTURE model) goes through the same stage with --smplx-dir."""
+    from grip.data.sequence import Sequence
+
+    monkeypatch.setenv("GRIP_CACHE_DIR", str(tmp_path / "cache"))
+    raw = tmp_path / "box_raw.ply"
+    trimesh.creation.box(extents=2 * BOX_HALF).export(raw)
+    clean_mesh(raw, tmp_path / "box.ply")
+    T = 8
+    import torch
+
+    rot = smplx_body.identity_rotations(1)
+    wrist = smplx_body.hand_poser().pose(rot, torch.zeros(1, 3, dtype=rot.dtype))
+    centre = wrist.middle_base[0, 1].double().numpy() + np.array([0.0, 0.0, -0.08])
+    seq = Sequence(
+        sequence_id="smplx_take", body_model="smplx", shape=np.zeros(10), root_orient=np.zeros((T, 3)),
+        root_transl=np.zeros((T, 3)), pose=np.zeros((T, 54, 3)), fps=30.0, object_id="box",
+        object_mesh="box.ply", object_mesh_sha256="", object_rotation=np.tile(np.eye(3), (T, 1, 1)),
+        object_transl=np.tile(centre, (T, 1)),
+    )  # fmt: skip
+    path = write_sequence(seq, tmp_path / "smplx_take.h5")
+    without = precompute_shards([path], tmp_path / "none", SensorConfig(), progress=False)
+    assert "smpl-x.is.tue.mpg.de" in without.failed[str(path)]  # no model folder: says what to download
+    report = precompute_shards([path], tmp_path / "shards", SensorConfig(), smplx_dir=smplx_dir, progress=False)
+    assert report.done == ["smplx_take"] and not report.failed
+    stored = iter_sequence(tmp_path / "shards", "smplx_take")
+    assert stored["body_rot6d"].shape == (T, 55, 6)
+    assert 0.0 < float(stored["proximity"][:, 1].max()) <= 1.0  # the right hand is near the box

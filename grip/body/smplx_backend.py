@@ -155,6 +155,7 @@ class SmplxBody(BodyModel):
     ) -> None:
         import smplx
 
+        self.gender = gender
         self.path = resolve_model_file(model_dir, gender)
         arrays = read_model_arrays(self.path)
         self.dtype = dtype

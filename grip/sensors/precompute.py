@@ -77,8 +77,12 @@ def sequence_features(body: BodyModel, seq: Sequence, distance: MeshDistance, co
 
 def precompute_shards(sequence_paths: list[Path], out_dir: Path, config: SensorConfig | None = None,
                       mesh_override: Path | None = None, shard_config=None, body: BodyModel | None = None,
-                      progress: bool = True) -> PrecomputeReport:  # fmt: skip
-    """Sensors of every sequence into shards under ``out_dir``; a bad sequence is reported and skipped."""
+                      progress: bool = True, smplx_dir: Path | None = None) -> PrecomputeReport:  # fmt: skip
+    """Sensors of every sequence into shards under ``out_dir``; a bad sequence is reported and skipped.
+
+    ``body``: a model to use for every sequence (default: each file's own, Anny or SMPL-X from
+    ``smplx_dir``).
+    """
     from grip.data.shards import ShardConfig, ShardWriter
 
     config = config or SensorConfig()
@@ -90,13 +94,13 @@ def precompute_shards(sequence_paths: list[Path], out_dir: Path, config: SensorC
             path = Path(path)
             try:
                 seq = read_sequence(path)
-                if body is None or body.name != seq.body_model:
-                    body = load_body_model(seq.body_model)
+                if body is None or body.name != seq.body_model or getattr(body, "gender", seq.gender) != seq.gender:
+                    body = load_body_model(seq.body_model, model_dir=smplx_dir, gender=seq.gender)
                 mesh = resolve_mesh(seq, path, mesh_override)
                 if mesh not in distances:
                     distances[mesh] = distance_for_mesh(mesh)
                 features = sequence_features(body, seq, distances[mesh], config)
-            except (SequenceFormatError, ValueError, OSError) as exc:
+            except (SequenceFormatError, ValueError, OSError) as exc:  # SmplxModelError is an OSError
                 report.failed[str(path)] = str(exc)
                 log.error("sensors: %s", exc)
                 continue

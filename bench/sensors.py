@@ -114,7 +114,8 @@ def _precompute_peak_memory(body, base, distance, config, frames: int, folder: P
     n = max(1, frames // seq.n_frames)
     with ShardWriter(folder / "shards", provenance={"sensor_config": config.digest()}) as writer:
         for i in range(n):
-            features = compute_sensors(body, seq, distance, config, rig=rig).as_dict(include_voxel=False)
+            features = compute_sensors(body, seq, distance, config, rig=rig).as_dict()
+            features.pop("voxel")  # as measured: the stored ambient_sd gives it
             writer.add(f"seq{i:05d}", features)
     seconds = time.perf_counter() - start
     size = sum(p.stat().st_size for p in (folder / "shards").glob("*.h5"))

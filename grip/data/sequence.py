@@ -104,11 +104,6 @@ _OPTIONAL = {
     "contact/in_contact": ((2,), "b", True),
     "contact/phase": ((), "i", True),
 }
-_ATTR_TO_FIELD = {
-    "hands_gt/finger_rotvec": "hands_gt",
-    "contact/in_contact": "contact",
-    "contact/phase": "phase",
-}
 
 
 def _arrays_of(seq: Sequence) -> dict[str, np.ndarray | None]:

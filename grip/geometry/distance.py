@@ -130,9 +130,6 @@ class MeshDistance:
         self._tri = tri  # (F, 3, 3)
         normals = torch.linalg.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         self._normals = normals / normals.norm(dim=-1, keepdim=True).clamp_min(1e-20)
-        self._fine_sd = torch.as_tensor(fine["sd"], dtype=torch.float32)
-        self._fine_face = torch.as_tensor(fine["face"], dtype=torch.int64)
-        self._coarse_sd = torch.as_tensor(coarse["sd"], dtype=torch.float32)
 
     # -- construction -------------------------------------------------------------------
     @classmethod

@@ -68,9 +68,8 @@ class SensorFeatures:
     future: np.ndarray  # (T, 2, n, 2) float32: mean distance (m), its rate (m/s)
     voxel: np.ndarray  # (T, 2, A) bool
 
-    def as_dict(self, include_voxel: bool = True) -> dict[str, np.ndarray]:
-        out = {k: v for k, v in self.__dict__.items() if include_voxel or k != "voxel"}
-        return out
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return dict(self.__dict__)
 
 
 class SensorRig:

@@ -67,8 +67,8 @@ def distance_for_mesh(mesh_path: Path, grid: DistanceGridConfig | None = None) -
 def sequence_features(body: BodyModel, seq: Sequence, distance: MeshDistance, config: SensorConfig,
                       rig: SensorRig | None = None) -> dict[str, np.ndarray]:  # fmt: skip
     """Sensor features plus body and ground-truth hand rotations in 6D, all (T, ...)."""
-    features = compute_sensors(body, seq, distance, config, rig=rig).as_dict(include_voxel=False)
-    features["voxel"] = (features["ambient_sd"] < config.voxel_threshold).astype(np.uint8)
+    features = compute_sensors(body, seq, distance, config, rig=rig).as_dict()
+    features["voxel"] = features["voxel"].astype(np.uint8)
     features["body_rot6d"] = axis_angle_to_6d(torch.as_tensor(seq.joint_rotvec())).numpy().astype(np.float32)
     if seq.hands_gt is not None:
         features["hands_gt_rot6d"] = axis_angle_to_6d(torch.as_tensor(seq.hands_gt)).numpy().astype(np.float32)

@@ -153,3 +153,20 @@ def test_mean_hand_is_a_relaxed_pose_distinct_from_flat(body):
 
     angle = geodesic_angle(mean.double(), flat.double())
     assert 0.01 < float(angle.mean()) < 0.6
+
+
+def test_arm_chains_run_from_shoulder_to_the_hands_wrist(body):
+    for hand in body.hands:
+        arm = body.arm_joints(hand.side)
+        assert arm.chain[0] == arm.shoulder and arm.chain[-1] == arm.wrist == hand.wrist
+        assert arm.elbow in arm.chain and set(arm.denoise) <= set(arm.chain)
+        for child, parent in zip(arm.chain[1:], arm.chain[:-1], strict=True):
+            assert body.parents[child] == parent  # a connected chain, trunk outwards
+
+
+def test_body_joints_leave_out_root_and_hands(body):
+    joints = set(body.body_joints().tolist())
+    fingers = set(body.finger_joint_index().reshape(-1).tolist())
+    assert 0 not in joints and not joints & fingers
+    for hand in body.hands:
+        assert set(body.arm_joints(hand.side).chain) <= joints

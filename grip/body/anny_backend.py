@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from grip.body import hands as hand_assets
-from grip.body.base import HANDS, BodyModel, BodyOutput, HandSpec
+from grip.body.base import HANDS, ArmJoints, BodyModel, BodyOutput, HandSpec
 from grip.body.kinematics import Rig, SkinnedPoints
 from grip.geometry.rotations import rigid
 from grip.paths import PACKAGE_DIR, configure_model_caches
@@ -76,6 +76,16 @@ class AnnyBody(BodyModel):
     # -- indices ---------------------------------------------------------------------
     def bone(self, label: str) -> int:
         return self.joint_names.index(label)
+
+    def arm_joints(self, side: str) -> ArmJoints:
+        s = SIDE_SUFFIX[side]
+        chain = tuple(self.bone(b + s) for b in ("upperarm01", "upperarm02", "lowerarm01", "lowerarm02", "wrist"))
+        return ArmJoints(side, chain[0], chain[2], chain[4], chain, (chain[0], chain[2]))
+
+    def body_joints(self) -> np.ndarray:
+        hand = {j for h in self.hands for j in self._descendants(h.wrist)[1:]}
+        skip = {0} | hand | {j for j, n in enumerate(self.joint_names) if n.startswith(("toe", "eye"))}
+        return np.array([j for j in range(self.n_joints) if j not in skip], dtype=np.int64)
 
     def _side_joints(self, side: str) -> tuple[int, int, np.ndarray]:
         s = SIDE_SUFFIX[side]

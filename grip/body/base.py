@@ -59,6 +59,23 @@ class HandSpec:
     fingertip_vertices: np.ndarray
 
 
+@dataclass(frozen=True)
+class ArmJoints:
+    """Joint indices of one arm, from the trunk outwards.
+
+    ``chain`` are the joints arm inverse kinematics moves (shoulder to wrist,
+    twist bones included where the model has them); ``denoise`` are the joints
+    ANet corrects (shoulder and elbow; the wrist is the last entry of ``chain``).
+    """
+
+    side: str
+    shoulder: int
+    elbow: int
+    wrist: int
+    chain: tuple[int, ...]
+    denoise: tuple[int, ...]
+
+
 @dataclass
 class BodyOutput:
     """Full-body forward result: vertices (B, V, 3), joint positions (B, J, 3)."""
@@ -97,6 +114,14 @@ class BodyModel(ABC):
     dtype: torch.dtype
 
     # -- shape and pose conventions ------------------------------------------------
+    @abstractmethod
+    def arm_joints(self, side: str) -> ArmJoints:
+        """The joints of the ``side`` ("left" or "right") arm."""
+
+    @abstractmethod
+    def body_joints(self) -> np.ndarray:
+        """(Nb,) joint indices the networks read as the body pose: no root, no hands, no toes or eyes."""
+
     @property
     def n_joints(self) -> int:
         return len(self.parents)

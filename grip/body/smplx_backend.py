@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from grip.body import hands as hand_assets
-from grip.body.base import HANDS, BodyModel, BodyOutput, HandSpec
+from grip.body.base import HANDS, ArmJoints, BodyModel, BodyOutput, HandSpec
 from grip.body.kinematics import Rig, SkinnedPoints
 from grip.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle, rigid
 from grip.paths import cache_dir
@@ -56,6 +56,8 @@ OPTIONAL_KEYS = ("dynamic_lmk_faces_idx", "dynamic_lmk_bary_coords")
 SMPLX_FINGER_ORDER = ("index", "middle", "pinky", "ring", "thumb")
 CANONICAL = ("thumb", "index", "middle", "ring", "pinky")
 WRIST = {"left": 20, "right": 21}
+SHOULDER = {"left": 16, "right": 17}
+ELBOW = {"left": 18, "right": 19}
 HAND_START = {"left": 25, "right": 40}
 
 
@@ -189,6 +191,15 @@ class SmplxBody(BodyModel):
         per_side = self._cached_hand_assets()
         self.hands = tuple(self._hand_spec(side, per_side[side]) for side in HANDS)
         self.finger_frames = self._finger_frames().to(dtype)
+
+    # -- joints ------------------------------------------------------------------------
+    def arm_joints(self, side: str) -> ArmJoints:
+        chain = (SHOULDER[side], ELBOW[side], WRIST[side])
+        return ArmJoints(side, chain[0], chain[1], chain[2], chain, chain[:2])
+
+    def body_joints(self) -> np.ndarray:
+        """Joints 1-24: the 21 body joints, jaw and eyes (the paper's 24-joint body input)."""
+        return np.arange(1, 25, dtype=np.int64)
 
     # -- shape ---------------------------------------------------------------------------
     @property

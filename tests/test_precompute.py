@@ -38,6 +38,13 @@ def test_shards_hold_the_in_memory_features_and_bad_files_are_skipped(tmp_path, 
     assert stored["body_rot6d"].shape == (40, anny.n_joints, 6)
     assert stored["hands_gt_rot6d"].shape == (40, 2, 15, 6)
     assert (tmp_path / "cache" / "grip" / "distance").is_dir()  # the structure is cached per mesh
+    # Ground-truth hands: the right hand closes onto the box, so its samples get close; the
+    # stage-1 mean hand does not change over the grasp frames.
+    gt_sd = stored["proximity_gt_sd"]
+    assert gt_sd.shape == (40, 2, 99)
+    assert gt_sd[-1, 1].min() < 0.005 and gt_sd[-1, 1].mean() < stored["proximity_sd"][-1, 1].mean()
+    assert np.allclose(stored["body_shape"], seq.shape[None].astype(np.float32))
+    assert np.abs(stored["object_velocity"]).max() == 0.0  # the demo box does not move
 
 
 def test_smplx_sequences_use_the_model_folder(tmp_path, smplx_dir, smplx_body, monkeypatch):

@@ -104,13 +104,15 @@ def sequence_rotations(body: BodyModel, seq: Sequence, config: SensorConfig,
 
 
 def compute_sensors(body: BodyModel, seq: Sequence, distance: MeshDistance, config: SensorConfig = SensorConfig(),
-                    fingers: torch.Tensor | None = None, rig: SensorRig | None = None) -> SensorFeatures:  # fmt: skip
+                    fingers: torch.Tensor | None = None, rig: SensorRig | None = None,
+                    ambient: bool = True) -> SensorFeatures:  # fmt: skip
     """All sensor features of ``seq`` against its object (``distance`` built from its cleaned mesh).
 
     Args:
         fingers: optional (T, 2, 15, 3, 3) finger rotations (stage 2: the predicted hands);
             by default the stage-1 hands of ``config.hand_input``.
         rig: a ``SensorRig`` to reuse across sequences with the same body shape.
+        ambient: False skips the ambient points (their features come back empty, (T, 2, 0)).
     """
     rig = rig or SensorRig(body, torch.as_tensor(seq.shape, dtype=body.dtype), config)
     rotations = sequence_rotations(body, seq, config, fingers)
@@ -121,12 +123,13 @@ def compute_sensors(body: BodyModel, seq: Sequence, distance: MeshDistance, conf
     with torch.no_grad():
         for start in range(0, seq.n_frames, config.chunk_frames):
             sl = slice(start, start + config.chunk_frames)
-            ambient, samples = rig.hand_points(rotations[sl], transl[sl])
-            points = torch.cat([ambient, samples], dim=2)  # (B, 2, A + 99, 3)
+            ambient_points, samples = rig.hand_points(rotations[sl], transl[sl])
+            points = torch.cat([ambient_points, samples], dim=2) if ambient else samples  # (B, 2, A + 99, 3)
             local = (points - obj_t[sl, None, None]) @ obj_rot[sl, None]  # R^T (p - t), row-vector form
             sd = distance.signed_distance(local)
-            ambient_sd.append(sd[:, :, : config.n_ambient])
-            proximity_sd.append(sd[:, :, config.n_ambient :])
+            n_ambient = config.n_ambient if ambient else 0
+            ambient_sd.append(sd[:, :, :n_ambient])
+            proximity_sd.append(sd[:, :, n_ambient:])
     return _features(torch.cat(ambient_sd), torch.cat(proximity_sd), seq.fps, config)
 
 

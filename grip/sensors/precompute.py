@@ -22,7 +22,7 @@ from grip.body import BodyModel, load_body_model
 from grip.body.hands import file_digest
 from grip.data.sequence import Sequence, SequenceFormatError, read_sequence
 from grip.geometry.distance import DistanceGridConfig, MeshDistance
-from grip.geometry.rotations import axis_angle_to_6d
+from grip.geometry.rotations import axis_angle_to_6d, axis_angle_to_matrix
 from grip.paths import cache_dir
 from grip.sensors.features import SensorConfig, SensorRig, compute_sensors
 
@@ -66,12 +66,25 @@ def distance_for_mesh(mesh_path: Path, grid: DistanceGridConfig | None = None) -
 
 def sequence_features(body: BodyModel, seq: Sequence, distance: MeshDistance, config: SensorConfig,
                       rig: SensorRig | None = None) -> dict[str, np.ndarray]:  # fmt: skip
-    """Sensor features plus body and ground-truth hand rotations in 6D, all (T, ...)."""
+    """Sensor features plus what training reads, all (T, ...).
+
+    Beside the stage-1 sensors: ``body_rot6d`` (T, J, 6) (the file's hands), ``body_shape``
+    (T, S), ``object_velocity`` (T, 3) m/s (world, backward difference, first frame 0) and,
+    when the file has ground-truth hands, ``hands_gt_rot6d`` (T, 2, 15, 6) and
+    ``proximity_gt_sd`` (T, 2, 99) (signed distances of the ground-truth hands' samples).
+    """
+    rig = rig or SensorRig(body, torch.as_tensor(seq.shape, dtype=body.dtype), config)
     features = compute_sensors(body, seq, distance, config, rig=rig).as_dict()
     features["voxel"] = features["voxel"].astype(np.uint8)
     features["body_rot6d"] = axis_angle_to_6d(torch.as_tensor(seq.joint_rotvec())).numpy().astype(np.float32)
+    features["body_shape"] = np.broadcast_to(seq.shape.astype(np.float32), (seq.n_frames, seq.shape.size)).copy()
+    velocity = np.diff(seq.object_transl, axis=0, prepend=seq.object_transl[:1]) * seq.fps
+    features["object_velocity"] = velocity.astype(np.float32)
     if seq.hands_gt is not None:
         features["hands_gt_rot6d"] = axis_angle_to_6d(torch.as_tensor(seq.hands_gt)).numpy().astype(np.float32)
+        gt_fingers = axis_angle_to_matrix(torch.as_tensor(seq.hands_gt, dtype=body.dtype))
+        gt = compute_sensors(body, seq, distance, config, fingers=gt_fingers, rig=rig, ambient=False)
+        features["proximity_gt_sd"] = gt.proximity_sd
     return features
 
 

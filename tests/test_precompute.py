@@ -3,11 +3,13 @@
 import dataclasses
 
 import numpy as np
+import torch
 import trimesh
 
 from grip.data.sequence import write_sequence
 from grip.data.shards import iter_sequence, list_sequences
 from grip.demo import BOX_HALF, make_demo_sequence
+from grip.geometry.rotations import axis_angle_to_matrix
 from grip.mesh.clean import clean_mesh
 from grip.sensors import SensorConfig, compute_sensors
 from grip.sensors.precompute import distance_for_mesh, precompute_shards
@@ -38,11 +40,12 @@ def test_shards_hold_the_in_memory_features_and_bad_files_are_skipped(tmp_path, 
     assert stored["body_rot6d"].shape == (40, anny.n_joints, 6)
     assert stored["hands_gt_rot6d"].shape == (40, 2, 15, 6)
     assert (tmp_path / "cache" / "grip" / "distance").is_dir()  # the structure is cached per mesh
-    # Ground-truth hands: the right hand closes onto the box, so its samples get close; the
-    # stage-1 mean hand does not change over the grasp frames.
-    gt_sd = stored["proximity_gt_sd"]
-    assert gt_sd.shape == (40, 2, 99)
-    assert gt_sd[-1, 1].min() < 0.005 and gt_sd[-1, 1].mean() < stored["proximity_sd"][-1, 1].mean()
+    # Ground-truth hands: their samples' distances, as the in-memory sensors give them on those fingers.
+    gt_fingers = axis_angle_to_matrix(torch.as_tensor(seq.hands_gt, dtype=anny.dtype))
+    expected_gt = compute_sensors(anny, seq, distance_for_mesh(tmp_path / "box.ply"), config, fingers=gt_fingers)
+    assert stored["proximity_gt_sd"].shape == (40, 2, 99)
+    assert np.abs(stored["proximity_gt_sd"] - expected_gt.proximity_sd).max() < 1e-6
+    assert np.abs(stored["proximity_gt_sd"] - stored["proximity_sd"]).max() > 0.005  # not the stage-1 hands
     assert np.allclose(stored["body_shape"], seq.shape[None].astype(np.float32))
     assert np.abs(stored["object_velocity"]).max() == 0.0  # the demo box does not move
 

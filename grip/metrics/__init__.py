@@ -1,0 +1,55 @@
+"""Hand-quality and contact metrics as pure functions on arrays (hands ordered left, right; metres in,
+mm / cm^3 out)."""
+
+from grip.metrics.config import DEFAULT_CONFIG, MetricConfig
+from grip.metrics.penetration import (
+    HeatmapSimilarity,
+    PenetrationVolume,
+    contact_heatmap,
+    contact_ratio,
+    hand_signed_distance,
+    heatmap_similarity,
+    intersection_volume,
+    lattice_winding,
+    max_penetration_depth,
+    solid,
+)
+from grip.metrics.pose import (
+    ContactConsistency,
+    TimingError,
+    acceleration_error,
+    contact_consistency,
+    contact_events,
+    contact_runs,
+    jitter,
+    mpjpe,
+    mpvpe,
+    timing_error,
+    velocity_error,
+)
+
+__all__ = [
+    "DEFAULT_CONFIG",
+    "ContactConsistency",
+    "HeatmapSimilarity",
+    "MetricConfig",
+    "PenetrationVolume",
+    "TimingError",
+    "acceleration_error",
+    "contact_consistency",
+    "contact_events",
+    "contact_heatmap",
+    "contact_ratio",
+    "contact_runs",
+    "hand_signed_distance",
+    "heatmap_similarity",
+    "intersection_volume",
+    "jitter",
+    "lattice_winding",
+    "max_penetration_depth",
+    "mpjpe",
+    "mpvpe",
+    "solid",
+    "timing_error",
+    "velocity_error",
+]

@@ -1,0 +1,180 @@
+"""Training on REAL shards of the demo sequence: batches, losses, resume, RNet's inputs, ANet."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+from safetensors.torch import load_file
+
+from grip.data.sequence import read_sequence, write_sequence
+from grip.data.shards import iter_sequence, read_index
+from grip.demo import BOX_HALF, make_demo_sequence
+from grip.geometry.rotations import geodesic_angle, sixd_to_matrix
+from grip.mesh.clean import clean_mesh
+from grip.models import CNet, CNetConfig, InputSpec, LossConfig, RNetConfig, SpecMismatchError, load_model
+from grip.models.config import ANetConfig
+from grip.models.handfk import CanonicalHand
+from grip.models.losses import cnet_loss
+from grip.sensors import SensorConfig, compute_sensors
+from grip.sensors.precompute import distance_for_mesh, precompute_shards
+from grip.train import TrainConfig, rnet_inputs_from_cnet, sensor_config_from_shards, train_anet, train_cnet, train_rnet
+from grip.train.data import (
+    anet_batch,
+    anet_dataset,
+    arm_noise_std,
+    cnet_dataset,
+    cnet_inputs,
+    cnet_targets,
+    sequence_windows,
+)
+from grip.train.trainer import resolve_device
+
+SENSOR = SensorConfig(n_ambient=64)
+SMALL = CNetConfig(encoder_widths=(64, 32), latent=16, decoder_width=32, decoder_blocks=1)
+FAST = TrainConfig(batch_size=16, max_epochs=2)
+TRAIN, VAL = ["demo_reach_box"], ["shifted"]
+
+
+@pytest.fixture(scope="module")
+def shards(tmp_path_factory, anny):
+    """Shards of two real 40-frame sequences (the demo reach-and-grasp, and the same 1 cm away)."""
+    root = tmp_path_factory.mktemp("demo_shards")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("GRIP_CACHE_DIR", str(root / "cache"))
+        trimesh.creation.box(extents=2 * BOX_HALF).export(root / "box_raw.ply")
+        clean_mesh(root / "box_raw.ply", root / "box.ply")
+        seq, _, _ = make_demo_sequence(anny, n_frames=40)
+        seq.object_mesh = "box.ply"
+        shifted = dataclasses.replace(seq, sequence_id="shifted", root_transl=seq.root_transl + 0.01)
+        paths = [write_sequence(seq, root / "demo.h5"), write_sequence(shifted, root / "shifted.h5")]
+        report = precompute_shards(paths, root / "shards", SENSOR, body=anny, progress=False)
+    assert report.done == TRAIN + VAL
+    return root
+
+
+def collate(dataset, indices: list[int]) -> dict[str, torch.Tensor]:
+    items = [dataset[i] for i in indices]
+    return {k: torch.stack([item[k] for item in items]) for k in items[0]}
+
+
+def test_windows_give_frames_t_and_t_plus_1(shards, anny):
+    folder = shards / "shards"
+    assert sensor_config_from_shards(folder) == SENSOR
+    config = dataclasses.replace(SMALL, n_future=3)
+    dataset = cnet_dataset(folder, config, TRAIN)
+    spec = InputSpec.from_body(anny, SENSOR)
+    stored = iter_sequence(folder, TRAIN[0])
+    joints = list(spec.body_joints)
+    for t in (0, 17, 39):  # the last frame's t+1 repeats it
+        inputs = cnet_inputs(collate(dataset, [t]), spec, config)
+        nxt = min(t + 1, 39)
+        assert torch.equal(inputs["body_rot6d"][0], torch.from_numpy(stored["body_rot6d"][[t, nxt]][:, joints]))
+        assert torch.equal(inputs["ambient"][0], torch.from_numpy(stored["ambient"][[t, nxt]]))
+        assert torch.equal(inputs["future"][0], torch.from_numpy(stored["future"][t, :, :3]))
+    windows = sequence_windows(stored, ["body_rot6d", "ambient"], future=1)  # the inference path, same windows
+    assert torch.equal(windows["ambient"][17], collate(dataset, [17])["ambient"][0])
+    target, gt_sd = cnet_targets(collate(dataset, [5]))
+    assert target.shape == (1, 2, 2, 15, 6) and gt_sd.shape == (1, 2, 2, 99)
+
+
+@pytest.mark.parametrize("consistency", ["latent", "output"])
+def test_cnet_loss_decreases_on_a_real_batch(consistency, shards, anny):
+    config = dataclasses.replace(SMALL, consistency=consistency)
+    dataset = cnet_dataset(shards / "shards", config, TRAIN + VAL)
+    batch = collate(dataset, list(range(0, 80, 2)))
+    spec = InputSpec.from_body(anny, SENSOR)
+    torch.manual_seed(0)
+    model = CNet(config, spec)
+    hand = CanonicalHand(anny)
+    optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
+    inputs, (target, gt_sd) = cnet_inputs(batch, spec, config), cnet_targets(batch)
+    losses, vertex = [], []
+    for _ in range(30):
+        loss, logged, _ = cnet_loss(model(inputs), target, gt_sd, hand, LossConfig(), 0, 50.0, consistency == "output")
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(float(loss.detach()))
+        vertex.append(logged["vertex"])
+    assert ("consistency" in logged) == (consistency == "output")
+    assert losses[-1] < 0.5 * losses[0] and vertex[-1] < 0.5 * vertex[0]
+
+
+def test_resume_reproduces_the_uninterrupted_run(shards, anny, tmp_path):
+    folder = shards / "shards"
+    whole = train_cnet(folder, tmp_path / "whole", FAST, TRAIN, VAL, anny, SMALL, progress=False)
+    once = dataclasses.replace(FAST, max_epochs=1)
+    first = train_cnet(folder, tmp_path / "split", once, TRAIN, VAL, anny, SMALL, progress=False)
+    assert first.epochs == 1
+    with pytest.raises(FileExistsError, match="resume=True"):
+        train_cnet(folder, tmp_path / "split", FAST, TRAIN, VAL, anny, SMALL, progress=False)
+    other = dataclasses.replace(SMALL, latent=8)
+    with pytest.raises(SpecMismatchError, match=r"'model_config\.latent'"):
+        train_cnet(folder, tmp_path / "split", FAST, TRAIN, VAL, anny, other, progress=False, resume=True)
+    resumed = train_cnet(folder, tmp_path / "split", FAST, TRAIN, VAL, anny, SMALL, progress=False, resume=True)
+    assert resumed.epochs == whole.epochs == 2
+    a, b = load_file(str(whole.state_path)), load_file(str(resumed.state_path))
+    assert a.keys() == b.keys() and any(k.startswith("optim.") for k in a)
+    for key in a:  # weights, Adam moments, RNG states: bit for bit
+        assert torch.equal(a[key], b[key]), key
+    for x, y in zip(
+        load_file(str(whole.model_path)).values(), load_file(str(resumed.model_path)).values(), strict=True
+    ):
+        assert torch.equal(x, y)
+    rows = [list(csv.DictReader(r.log_path.read_text().splitlines())) for r in (whole, resumed)]
+    assert len(rows[0]) == 2 and [{**r, "seconds": ""} for r in rows[0]] == [{**r, "seconds": ""} for r in rows[1]]
+    assert whole.curves_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert whole.best_metric == pytest.approx(float(rows[0][whole.best_epoch]["val_vertex_mm"]))
+    model = load_model(whole.model_path, anny, SENSOR, kind="cnet")
+    assert model.config == SMALL
+
+
+def test_rnet_inputs_are_recomputed_on_the_hands_and_rnet_trains(shards, anny, tmp_path, monkeypatch):
+    monkeypatch.setenv("GRIP_CACHE_DIR", str(shards / "cache"))
+    torch.manual_seed(0)
+    cnet = CNet(SMALL, InputSpec.from_body(anny, SENSOR)).eval()
+    ids = rnet_inputs_from_cnet(cnet, shards / "shards", tmp_path / "rnet", anny, progress=False)
+    assert ids == ["demo_reach_box@cnet", "demo_reach_box@perturbed0", "shifted@cnet", "shifted@perturbed0"]
+    stored = iter_sequence(tmp_path / "rnet", "demo_reach_box@cnet")
+    source = read_index(shards / "shards")["sequences"]["demo_reach_box"]["attrs"]
+    seq = read_sequence(source["source"])
+    fingers = sixd_to_matrix(torch.from_numpy(stored["hands_in_rot6d"]).double())
+    expected = compute_sensors(anny, seq, distance_for_mesh(shards / "box.ply"), SENSOR, fingers=fingers, ambient=False)
+    assert np.abs(stored["proximity_in"] - expected.proximity).max() < 2e-3  # exact, up to float16 storage
+    gt = sixd_to_matrix(torch.from_numpy(stored["hands_gt_rot6d"]))
+    perturbed = iter_sequence(tmp_path / "rnet", "demo_reach_box@perturbed0")
+    angle = geodesic_angle(sixd_to_matrix(torch.from_numpy(perturbed["hands_in_rot6d"])), gt)
+    assert 0.40 < float(angle.mean()) < 0.56  # |N(0, 0.3^2 I)| has mean 0.3 sqrt(8 / pi) = 0.48 rad
+    assert np.abs(perturbed["proximity_in"] - stored["proximity_in"]).max() > 0.01
+    small, once = RNetConfig(width=32, blocks=2), dataclasses.replace(FAST, max_epochs=1)
+    result = train_rnet(tmp_path / "rnet", tmp_path / "rnet_run", once, TRAIN, VAL, anny, small, progress=False)
+    assert result.epochs == 1 and np.isfinite(result.best_metric)
+    assert load_model(result.model_path, anny, SENSOR, kind="rnet").config == small
+
+
+def test_anet_noise_and_training(shards, anny, tmp_path):
+    config = ANetConfig(width=32, encoder_blocks=1, decoder_blocks=1, latent=8)
+    once = dataclasses.replace(FAST, max_epochs=1)
+    result = train_anet(shards / "shards", tmp_path / "anet", once, TRAIN, VAL, anny, config, progress=False)
+    assert result.epochs == 1 and 0 < result.best_metric < 5  # degrees
+    model = load_model(result.model_path, anny, SENSOR, kind="anet")
+    batch = collate(anet_dataset(shards / "shards", config, TRAIN), list(range(40)))
+    std = arm_noise_std(model.spec, (0.01, 0.03))
+    _, noisy, gt = anet_batch(batch, model, std, torch.Generator().manual_seed(0))
+    angle = geodesic_angle(noisy, gt)  # (B, F, K): K = left shoulder, left elbow, right shoulder, right elbow
+    assert float(angle[:, 0].max()) < 1e-5  # the current frame is clean
+    shoulders, elbows = angle[:, 1:, [0, 2]].mean(), angle[:, 1:, [1, 3]].mean()
+    assert 0.012 < float(shoulders) < 0.020 and 0.040 < float(elbows) < 0.056  # 1.6 std
+
+
+def test_cuda_is_refused_when_absent():
+    if torch.cuda.is_available():
+        assert resolve_device("cuda").type == "cuda"
+    else:
+        with pytest.raises(RuntimeError, match="CUDA is not available"):
+            resolve_device("cuda")

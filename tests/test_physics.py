@@ -211,3 +211,16 @@ def test_bad_input_raises_value_error_naming_the_problem(box_checker, cache):
         PhysicsConfig(mass=0.0)
     with pytest.raises(ValueError, match="vhacd resolution"):
         PhysicsConfig(vhacd_resolution=10)
+
+
+def test_gate_shortcut_stops_after_a_failed_rule_and_agrees_otherwise():
+    box = trimesh.creation.box(extents=(0.04, 0.04, 0.04))
+    plate = trimesh.creation.box(extents=(0.2, 0.2, 0.01))
+    plate.apply_translation((0, 0, -0.025))
+    with StabilityChecker(box.vertices, box.faces) as checker:
+        falling = checker.check([], np.eye(3), np.zeros(3), stop_on_rule_failure=True)
+        assert not falling.rule_stable and not falling.hold_stable and np.isnan(falling.hold_displacement)
+        resting = [(plate.vertices, plate.faces)]
+        full = checker.check(resting, np.eye(3), np.zeros(3))
+        short = checker.check(resting, np.eye(3), np.zeros(3), stop_on_rule_failure=True)
+        assert full == short and full.hold_stable

@@ -63,6 +63,8 @@ class PhysicsConfig:
     vhacd_resolution: int = 100_000
     vhacd_concavity: float = 0.001
     vhacd_max_vertices_per_hull: int = 64
+    contact_stiffness: float = 0.0  # N/m; > 0 makes the static bodies' contacts compliant (soft finger pads)
+    contact_damping: float = 0.0  # N s/m, with ``contact_stiffness``
 
     def __post_init__(self) -> None:
         for name in ("mass", "time_step", "gravity", "rule_threshold", "hold_seconds", "hold_threshold"):
@@ -190,12 +192,17 @@ class StabilityChecker:
         object_rotation: np.ndarray,
         object_transl: np.ndarray,
         gravity_direction: Sequence[float] = (0.0, 0.0, -1.0),
+        stop_on_rule_failure: bool = False,
     ) -> StabilityReading:
-        """Simulate the object from rest at pose (R (3,3), t (3,)) among static (V,3)/(F,3) meshes."""
+        """Simulate the object from rest at pose (R (3,3), t (3,)) among static (V,3)/(F,3) meshes.
+
+        ``stop_on_rule_failure``: a gate's shortcut; when the 5-step rule fails, stop there (the
+        protocol and hold readings are then NaN and ``hold_stable`` False).
+        """
         rotation, transl = _validated_pose(object_rotation, object_transl, "object pose")
         gravity = self.config.gravity * _unit(gravity_direction)
         meshes = [_validated_mesh(v, f, f"static mesh {i}") for i, (v, f) in enumerate(static_meshes)]
-        return self._simulate(meshes, rotation, transl, gravity)
+        return self._simulate(meshes, rotation, transl, gravity, stop_on_rule_failure)
 
     def check_frames(
         self,
@@ -225,7 +232,7 @@ class StabilityChecker:
         return StabilityReadings.stack(readings)
 
     def _simulate(
-        self, meshes: list[Mesh], rotation: np.ndarray, transl: np.ndarray, gravity: np.ndarray
+        self, meshes: list[Mesh], rotation: np.ndarray, transl: np.ndarray, gravity: np.ndarray, stop: bool = False
     ) -> StabilityReading:
         """A fresh world, the object at rest at (R, t): run ``hold_steps`` steps and read three of them."""
         c, cid = self.config, self.client
@@ -240,6 +247,11 @@ class StabilityChecker:
             p.stepSimulation(physicsClientId=cid)
             if step in marks:
                 states[step] = p.getBasePositionAndOrientation(self.object_id, physicsClientId=cid)
+            if stop and step == c.rule_steps:
+                rule = _travel(start, start_q, *states[step])
+                if not rule[0] < c.rule_threshold:
+                    nan = (float("nan"), float("nan"))
+                    return StabilityReading(*rule, *nan, *nan, False, False)
         rule, protocol, hold = (
             _travel(start, start_q, *states[s]) for s in (c.rule_steps, c.protocol_steps, c.hold_steps)
         )
@@ -263,6 +275,9 @@ class StabilityChecker:
             body = p.createMultiBody(0.0, shape, physicsClientId=cid)
             p.changeDynamics(body, -1, lateralFriction=STATIC_FRICTION, collisionMargin=c.collision_margin,
                              physicsClientId=cid)  # fmt: skip
+            if c.contact_stiffness > 0:
+                p.changeDynamics(body, -1, contactStiffness=c.contact_stiffness, contactDamping=c.contact_damping,
+                                 physicsClientId=cid)  # fmt: skip
 
     def _create_object(self) -> int:
         """The dynamic object body: V-HACD hulls, inertial frame at the centre of mass along principal axes."""
@@ -274,6 +289,9 @@ class StabilityChecker:
         p.changeDynamics(body, -1, localInertiaDiagonal=props.principal_inertia.tolist(), lateralFriction=c.friction,
                          restitution=0.0, linearDamping=0.0, angularDamping=0.0, collisionMargin=c.collision_margin,
                          activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=cid)  # fmt: skip
+        if c.contact_stiffness > 0:
+            p.changeDynamics(body, -1, contactStiffness=c.contact_stiffness, contactDamping=c.contact_damping,
+                             physicsClientId=cid)  # fmt: skip
         return body
 
 

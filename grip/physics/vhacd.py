@@ -4,8 +4,15 @@ pybullet's ``p.vhacd`` works on files and costs about 0.2 s for the duck (100k v
 decomposition is computed once and kept under ``cache_dir() / "grip" / "vhacd"`` as
 ``<sha256>.obj`` (one ``o`` group per convex hull). The key hashes the vertex and face bytes and the
 V-HACD settings; the file is written under a temporary name and renamed, so a reader never sees
-half a file. V-HACD voxelises the mesh: its hulls are slightly larger than the mesh (about 0.3 mm
-on a 4 cm box at 100k voxels).
+half a file.
+
+V-HACD voxelises the mesh, so its hulls are larger than the mesh by about a voxel: measured here
+at 100k voxels, hull vertices lie 2.3 mm outside the duck (10 cm), 2.3 mm outside the mug and 3.2 mm
+outside a 20 cm box. That matters for grasps, whose finger pads touch the true surface to within a
+fraction of a millimetre: against a hull 2-3 mm proud they overlap it and are pushed apart. So each
+hull is refitted (``refit=True``): its vertices outside the mesh move to their closest point on the
+mesh surface, the mesh vertices inside the hull join them, and the convex hull of those points
+replaces it (a box comes out exact).
 """
 
 from __future__ import annotations
@@ -27,7 +34,7 @@ import pybullet as p
 
 from grip.paths import cache_dir
 
-CACHE_FORMAT_VERSION = 1
+CACHE_FORMAT_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -37,6 +44,7 @@ class VhacdSettings:
     resolution: int = 100_000  # voxels; pybullet's own default (1M) takes ~3.4 s on the duck
     concavity: float = 0.001
     max_vertices_per_hull: int = 64
+    refit: bool = True  # tighten each hull onto the true surface (see the module docstring)
 
     def __post_init__(self) -> None:
         if not 10_000 <= self.resolution <= 16_000_000:
@@ -104,9 +112,65 @@ def _run_vhacd(vertices: np.ndarray, faces: np.ndarray, settings: VhacdSettings,
                         maxNumVerticesPerCH=settings.max_vertices_per_hull)  # fmt: skip
         if _count_hulls(Path(tmp)) == 0:
             raise ValueError(f"V-HACD produced no convex hull for the object mesh ({len(faces)} faces)")
+        if settings.refit:
+            hulls = [refit_hull(h, vertices, faces) for h in read_hulls(Path(tmp))]
+            Path(tmp).write_text(_hulls_text(hulls))
         os.replace(tmp, path)
     finally:
         Path(tmp).unlink(missing_ok=True)
+
+
+def read_hulls(path: Path) -> list[np.ndarray]:
+    """The vertices (n, 3) of each ``o`` group of a V-HACD OBJ (vertex numbering is global)."""
+    groups: list[list[int]] = []
+    verts: list[list[float]] = []
+    with open(path) as handle:
+        for line in handle:
+            if line.startswith("o "):
+                groups.append([])
+            elif line.startswith("v "):
+                verts.append([float(x) for x in line.split()[1:4]])
+            elif line.startswith("f ") and groups:
+                groups[-1].extend(int(tok.split("/")[0]) - 1 for tok in line.split()[1:])
+    points = np.asarray(verts, dtype=np.float64)
+    return [points[sorted(set(g))] for g in groups if g]
+
+
+def refit_hull(hull: np.ndarray, vertices: np.ndarray, faces: np.ndarray, tolerance: float = 5e-4) -> np.ndarray:
+    """(n, 3) hull vertices -> (m, 3) vertices of the hull tightened onto the mesh (V, 3) / (F, 3)."""
+    import trimesh
+    from scipy.spatial import ConvexHull, QhullError
+
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    closest, _, _ = trimesh.proximity.closest_point(mesh, hull)
+    inside = trimesh.proximity.signed_distance(mesh, hull) > 0  # trimesh: positive inside
+    points = np.where(inside[:, None], hull, closest)
+    try:
+        planes = ConvexHull(hull).equations  # (k, 4): n . x + d <= 0 inside
+        enclosed = (vertices @ planes[:, :3].T + planes[:, 3] <= tolerance).all(1)
+        points = np.vstack([points, vertices[enclosed]])
+        return points[ConvexHull(points).vertices]
+    except QhullError:  # a flat or degenerate hull: keep V-HACD's
+        return hull
+
+
+def _hulls_text(hulls: list[np.ndarray]) -> str:
+    """An OBJ with one ``o`` group (its convex hull's faces) per (n, 3) point set."""
+    from scipy.spatial import ConvexHull
+
+    lines, offset = [], 1
+    for k, points in enumerate(hulls):
+        hull = ConvexHull(points)
+        lines.append(f"o convex_{k}")
+        lines += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in points]
+        centre = points.mean(0)
+        for tri in hull.simplices:
+            a, b, c = points[tri]
+            if np.dot(np.cross(b - a, c - a), a - centre) < 0:  # outward winding
+                tri = tri[[0, 2, 1]]
+            lines.append("f " + " ".join(str(i + offset) for i in tri))
+        offset += len(points)
+    return "\n".join(lines) + "\n"
 
 
 def _obj_text(vertices: np.ndarray, faces: np.ndarray) -> str:

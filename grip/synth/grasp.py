@@ -1,0 +1,261 @@
+"""Grasp synthesis for one hand on one object: placement, finger optimisation, exact gates.
+
+1. Placement: surface points of the object (seeded), each with its normal; the palm
+   faces the point from ``palm_gap`` out along the normal, with a random roll that
+   keeps the fingers from pointing down; approaches from below the object are left
+   out (it rests on a table). The candidates with the least initial penetration of
+   the pre-shaped hand are kept.
+2. Optimisation (batched over candidates, Adam): the 15 finger flexions, the spread
+   at the four knuckles, the thumb's abduction on its first two joints, and a small
+   wrist shift and turn. Loss: squared penetration of every hand-surface vertex,
+   a soft minimum of each finger pad's distance to the surface (palm weight 0.3),
+   squared penetration of the table plane, and penalties on the wrist's shift and
+   turn. Angles are clamped into the body model's limits after every step.
+3. Gates (exact, on every optimised candidate): maximum depth of a hand vertex inside
+   the object (exact signed distance), exact penetration volume (manifold3d boolean),
+   thumb plus at least ``min_fingers`` other fingers within ``contact_threshold``,
+   then physics (``grip.physics``): the paper's 5-step rule as a pre-filter and the
+   1 s hold, for each gravity direction the caller asks for.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import roma
+import torch
+import trimesh
+
+from grip.geometry.distance import MeshDistance
+from grip.synth.hand import GraspHand
+from grip.synth.sdf import GridSDF
+
+THUMB_ABDUCTION = (0, 1)
+KNUCKLES = (3, 6, 9, 12)
+
+
+@dataclass(frozen=True)
+class GraspConfig:
+    """Settings of the optimiser and the gates (saved in the dataset card)."""
+
+    candidates: int = 32  # placements scored before optimisation
+    optimised: int = 8  # the best ones optimised together
+    iterations: int = 150
+    learning_rate: float = 0.03
+    palm_gap: float = 0.01  # palm skin to surface at placement, metres
+    spread_limit: float = 0.35  # rad, knuckle spread either way
+    max_wrist_shift: float = 0.02
+    penetration_weight: float = 1.0
+    contact_weight: float = 0.1
+    palm_weight: float = 0.3
+    squeeze: float = 0.0005  # pads aim this deep (m): a rigid hand holds by slight overlap, like a pinch
+    cage_weight: float = 0.01  # pulls the finger pads below the object's centre of mass (a cage holds)
+    cage_margin: float = 0.01  # metres below the centre of mass
+    table_weight: float = 1.0
+    shift_weight: float = 1e-3
+    max_depth: float = 0.005  # gate, metres
+    max_volume_cm3: float = 1.0  # gate
+    contact_threshold: float = 0.005
+    min_fingers: int = 2  # besides the thumb
+
+
+@dataclass
+class GraspCandidate:
+    """One optimised grasp in the object's frame, with its gate readings.
+
+    Attributes:
+        side: "left" or "right".
+        wrist: (4, 4) wrist frame in the object frame.
+        angles: (15, 3) anatomical finger angles.
+        depth: max depth of a hand vertex inside the object (m).
+        volume_cm3: exact penetration volume.
+        fingers_in_contact: (5,) bool, pad within the contact threshold (canonical order).
+        hold: gravity direction (object frame, as a tuple) -> passed the 1 s hold.
+    """
+
+    side: str
+    wrist: np.ndarray
+    angles: np.ndarray
+    depth: float = float("nan")
+    volume_cm3: float = float("nan")
+    fingers_in_contact: np.ndarray = field(default_factory=lambda: np.zeros(5, bool))
+    rule: dict = field(default_factory=dict)
+    hold: dict = field(default_factory=dict)
+
+    @property
+    def contact_ok(self) -> bool:
+        return bool(self.fingers_in_contact[0]) and int(self.fingers_in_contact[1:].sum()) >= 2
+
+    def as_json(self) -> dict:
+        out = asdict(self)
+        out["wrist"] = self.wrist.tolist()
+        out["angles"] = self.angles.tolist()
+        out["fingers_in_contact"] = self.fingers_in_contact.tolist()
+        out["rule"] = {str(k): v for k, v in self.rule.items()}
+        out["hold"] = {str(k): v for k, v in self.hold.items()}
+        return out
+
+
+def preshape_angles(hand: GraspHand, open_amount: float = 0.0) -> torch.Tensor:
+    """(15, 3) a relaxed pre-shape; ``open_amount`` > 0 extends the fingers (the approach)."""
+    flexion = torch.tensor([0.2, 0.15, 0.1] + [0.25, 0.2, 0.15] * 4) - open_amount
+    angles = torch.zeros(15, 3)
+    angles[:, 0] = flexion
+    angles[list(THUMB_ABDUCTION), 2] = 0.3 - open_amount
+    return hand.body.clamp_finger_angles(angles.expand(2, 15, 3).to(hand.body.dtype))[hand.h].float()
+
+
+def _free_mask() -> torch.Tensor:
+    mask = torch.zeros(15, 3)
+    mask[:, 0] = 1.0
+    mask[list(KNUCKLES), 2] = 1.0
+    mask[list(THUMB_ABDUCTION), 2] = 1.0
+    return mask
+
+
+def _frames_facing(
+    normals: np.ndarray, hand: GraspHand, rng: np.random.Generator, distal_towards: np.ndarray | None = None
+) -> np.ndarray:
+    """(N, 3) outward normals -> (N, 3, 3) wrist rotations with the palm facing each normal.
+
+    The roll about the normal is random, but keeps the fingers from pointing down and, if
+    ``distal_towards`` is given, within about 70 degrees of that direction.
+    """
+    out = np.empty((len(normals), 3, 3))
+    src = np.column_stack([hand.volar, hand.distal, np.cross(hand.volar, hand.distal)])
+    for i, n in enumerate(normals):
+        a = np.cross(n, [0.0, 0.0, 1.0]) if abs(n[2]) < 0.95 else np.cross(n, [1.0, 0.0, 0.0])
+        a /= np.linalg.norm(a)
+        b = np.cross(n, a)
+        for _ in range(16):  # a roll that does not point the fingers down
+            phi = rng.uniform(0, 2 * np.pi)
+            d = np.cos(phi) * a + np.sin(phi) * b
+            if d[2] > -0.2 and (distal_towards is None or d @ distal_towards > 0.35):
+                break
+        dst = np.column_stack([-n, d, np.cross(-n, d)])
+        out[i] = dst @ src.T
+    return out
+
+
+def place_candidates(
+    hand: GraspHand,
+    mesh: trimesh.Trimesh,
+    sdf: GridSDF,
+    config: GraspConfig,
+    rng: np.random.Generator,
+    facing: np.ndarray | None = None,
+    distal_towards: np.ndarray | None = None,
+) -> np.ndarray:
+    """(K, 4, 4) wrist frames in the object frame, the least penetrating of ``config.candidates``.
+
+    ``facing``: optional (3,) unit direction; only surface points whose outward normal is within
+    45 degrees of it are used (the sides of a large object that two hands hold);
+    ``distal_towards``: optional (3,) direction the fingers should roughly point along.
+    """
+    points, face = trimesh.sample.sample_surface(mesh, config.candidates * 8, seed=int(rng.integers(2**31)))
+    normals = mesh.face_normals[face]
+    keep = normals[:, 2] > -0.2  # not from below: the object rests on a table
+    if facing is not None:
+        keep &= normals @ facing > 0.7
+    if not keep.any():
+        raise ValueError("no surface point of the object faces the requested direction")
+    points, normals = points[keep][: config.candidates], normals[keep][: config.candidates]
+    rotations = _frames_facing(normals, hand, rng, distal_towards)
+    with torch.no_grad():
+        local = hand.surface(preshape_angles(hand)[None])[0].double().numpy()
+    thickness = float(((local[hand.groups.palm] - hand.palm_centre) @ hand.volar).max())
+    frames = np.tile(np.eye(4), (len(points), 1, 1))
+    frames[:, :3, :3] = rotations
+    centre = points + normals * (thickness + config.palm_gap)
+    frames[:, :3, 3] = centre - rotations @ hand.palm_centre
+    world = np.einsum("kij,vj->kvi", rotations, local) + frames[:, None, :3, 3]
+    with torch.no_grad():
+        sd = sdf(torch.as_tensor(world, dtype=torch.float32))
+    penetration = torch.relu(-sd).pow(2).sum(-1).numpy()
+    table = np.maximum(mesh.bounds[0, 2] - world[..., 2], 0).sum(-1)
+    order = np.argsort(penetration + table, kind="stable")[: config.optimised]
+    return frames[order]
+
+
+def _soft_min(x: torch.Tensor, temperature: float = 0.2) -> torch.Tensor:
+    """(K, N) -> (K,) ``-T log mean exp(-x / T)``: >= the minimum, and within T ln N of it."""
+    return -temperature * (torch.logsumexp(-x / temperature, -1) - np.log(x.shape[-1]))
+
+
+def optimise(
+    hand: GraspHand,
+    frames: np.ndarray,
+    sdf: GridSDF,
+    table_z: float,
+    config: GraspConfig,
+    start: torch.Tensor | None = None,
+    iterations: int | None = None,
+    centre_z: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Optimise K candidates from wrist frames (K, 4, 4): -> frames (K, 4, 4), angles (K, 15, 3)."""
+    K = len(frames)
+    base_rot = torch.as_tensor(frames[:, :3, :3], dtype=torch.float32)
+    base_pos = torch.as_tensor(frames[:, :3, 3], dtype=torch.float32)
+    mask = _free_mask()
+    angles = (preshape_angles(hand) if start is None else start.float()).expand(K, 15, 3).clone().requires_grad_(True)
+    shift = torch.zeros(K, 3, requires_grad=True)
+    turn = torch.zeros(K, 3, requires_grad=True)
+    optimiser = torch.optim.Adam([angles, shift, turn], lr=config.learning_rate)
+    limits = hand.body.finger_limits[hand.h].float()
+    pads = [torch.as_tensor(p) for p in hand.groups.pads]
+    pad_ids = torch.cat(pads)
+    squeeze = config.squeeze * 1000.0
+    palm = torch.as_tensor(hand.groups.palm)
+    for _ in range(config.iterations if iterations is None else iterations):
+        optimiser.zero_grad()
+        local = hand.surface(angles)  # (K, V, 3)
+        rot = roma.rotvec_to_rotmat(turn) @ base_rot
+        world = local @ rot.transpose(1, 2) + (base_pos + shift)[:, None]
+        sd = sdf(world) * 1000.0  # mm
+        allowed = torch.zeros(sd.shape[1])
+        allowed[pad_ids] = squeeze
+        loss = config.penetration_weight * torch.relu(-sd - allowed).pow(2).sum(-1)
+        reach = torch.stack([_soft_min(sd[:, p] + squeeze) for p in pads], -1)
+        palm_reach = _soft_min(sd[:, palm].clamp_min(0))
+        loss = loss + config.contact_weight * (reach.pow(2).sum(-1) + config.palm_weight * palm_reach.pow(2))
+        if centre_z is not None and config.cage_weight > 0:
+            pad_z = torch.stack([world[:, p, 2].mean(-1) for p in pads], -1) * 1000.0
+            high = torch.relu(pad_z - (centre_z - config.cage_margin) * 1000.0)
+            loss = loss + config.cage_weight * high.pow(2).sum(-1)
+        below = torch.relu(table_z * 1000.0 - world[..., 2] * 1000.0)
+        loss = loss + config.table_weight * below.pow(2).mean(-1)
+        loss = loss + config.shift_weight * ((shift * 1000.0).pow(2).sum(-1) + (turn * 57.3).pow(2).sum(-1))
+        loss.sum().backward()
+        angles.grad *= mask
+        optimiser.step()
+        with torch.no_grad():
+            angles.copy_(torch.maximum(torch.minimum(angles, limits[..., 1]), limits[..., 0]))
+            spread = angles[:, list(KNUCKLES), 2].clamp(-config.spread_limit, config.spread_limit)
+            angles[:, list(KNUCKLES), 2] = spread
+            norm = shift.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+            shift.mul_(torch.clamp(config.max_wrist_shift / norm, max=1.0))
+    with torch.no_grad():
+        rot = (roma.rotvec_to_rotmat(turn) @ base_rot).double().numpy()
+        out = np.tile(np.eye(4), (K, 1, 1))
+        out[:, :3, :3] = rot
+        out[:, :3, 3] = (base_pos + shift).double().numpy()
+    return out, angles.detach().double().numpy()
+
+
+def world_surface(hand: GraspHand, frame: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """(4, 4) wrist frame, (15, 3) angles -> (V + 1, 3) closed hand surface in that frame's space."""
+    with torch.no_grad():
+        local = hand.surface(torch.as_tensor(angles, dtype=torch.float32)[None])[0].double().numpy()
+    return local @ frame[:3, :3].T + frame[:3, 3]
+
+
+def contact_gates(
+    hand: GraspHand, candidate: GraspCandidate, distance: MeshDistance, config: GraspConfig
+) -> np.ndarray:
+    """Fill depth and finger contacts (exact distances); returns the surface (V + 1, 3)."""
+    verts = world_surface(hand, candidate.wrist, candidate.angles)
+    sd = distance.signed_distance(torch.as_tensor(verts, dtype=torch.float32)).double().numpy()
+    candidate.depth = float(max(0.0, -sd.min()))
+    candidate.fingers_in_contact = np.array([np.abs(sd[p]).min() <= config.contact_threshold for p in hand.groups.pads])
+    return verts

@@ -1,0 +1,443 @@
+"""Compose one interaction sequence from accepted grasps: timeline, keys, IK, interpolation.
+
+Timeline (30 fps): rest -> approach (the hand pre-shapes wider than the grasp and
+moves in along the palm normal) -> grasp (fingers close onto the surface) ->
+manipulation (lift, optionally tilt about the forearm as if to inspect or pour,
+tilt back, put down somewhere else) -> release (fingers open) -> retreat -> rest.
+
+The arms are solved by IK at key poses only (``grip.synth.ik``), each key warm-started
+from the one before, and interpolated in joint space with a minimum-jerk profile
+(quaternion slerp per joint); fingers are interpolated in anatomical angles. While
+the object is held it follows the grasping wrist rigidly, ``T_obj(t) = W(t) G^-1``
+with ``G`` the grasp's wrist frame in the object frame: it never moves without the
+grasping hand. With two hands, the second arm is solved per frame so its wrist keeps
+its own grasp on the moving object.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import roma
+import torch
+
+from grip.body.base import HANDS, BodyModel
+from grip.data.sequence import PHASES, Sequence
+from grip.geometry.rotations import matrix_to_axis_angle
+from grip.synth.grasp import GraspCandidate
+from grip.synth.hand import GraspHand
+from grip.synth.ik import ArmIK
+
+
+class CompositionError(RuntimeError):
+    """This placement cannot be realised (e.g. out of reach); the caller resamples."""
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """Ranges every sequence samples from (seconds, metres, radians)."""
+
+    fps: float = 30.0
+    table_height: tuple[float, float] = (0.70, 0.90)
+    table_distance: tuple[float, float] = (0.28, 0.40)  # object in front of the pelvis
+    side_offset: tuple[float, float] = (0.05, 0.25)  # towards the grasping hand's side
+    rest: tuple[float, float] = (0.4, 1.0)
+    approach: tuple[float, float] = (0.8, 1.3)
+    grasp: tuple[float, float] = (0.3, 0.5)
+    lift: tuple[float, float] = (0.6, 1.0)
+    hold: tuple[float, float] = (0.3, 2.0)
+    tilt: tuple[float, float] = (0.6, 1.1)
+    put_down: tuple[float, float] = (0.6, 1.0)
+    release: tuple[float, float] = (0.3, 0.5)
+    retreat: tuple[float, float] = (0.8, 1.2)
+    rest_end: tuple[float, float] = (0.3, 1.0)
+    lift_height: tuple[float, float] = (0.10, 0.22)
+    carry_shift: tuple[float, float] = (0.0, 0.12)
+    tilt_angle: tuple[float, float] = (0.35, 0.7)
+    tilt_probability: float = 0.6
+    open_amount: float = 0.35  # rad less flexion than the grasp, while approaching / releasing
+    pre_distance: float = 0.09  # wrist distance from the grasp at the pre-grasp key
+    max_ik_position: float = 0.005
+    max_ik_rotation: float = 0.15
+
+
+@dataclass
+class Composed:
+    """A composed sequence and what the gates need."""
+
+    sequence: Sequence
+    table_height: float
+    carried: np.ndarray  # (T,) bool: object lifted off the table
+    keys: dict[str, int] = field(default_factory=dict)
+    tilt: float = 0.0
+
+
+def min_jerk(tau: np.ndarray) -> np.ndarray:
+    """s(tau) = 10 t^3 - 15 t^4 + 6 t^5 on [0, 1]."""
+    t = np.clip(tau, 0.0, 1.0)
+    return t**3 * (10 - 15 * t + 6 * t**2)
+
+
+def _u(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
+    return float(rng.uniform(*bounds))
+
+
+def _translate(frame: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    out = frame.copy()
+    out[:3, 3] += offset
+    return out
+
+
+def _rot_z(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    return roma.rotvec_to_rotmat(torch.as_tensor(axis / np.linalg.norm(axis) * angle)).numpy()
+
+
+def stand_height(body: BodyModel, shape: torch.Tensor) -> float:
+    """Root height that puts the lowest vertex of the identity pose on the floor (z = 0)."""
+    with torch.no_grad():
+        out = body.forward(shape, body.identity_rotations(1), torch.zeros(1, 3, dtype=body.dtype))
+    return float(-out.vertices[0, :, 2].min())
+
+
+class Timeline:
+    """Key names and their frames; phases between them."""
+
+    ORDER = (
+        "start",
+        "rest",
+        "pre",
+        "contact",
+        "closed",
+        "lifted",
+        "tilted",
+        "untilted",
+        "down",
+        "released",
+        "back",
+        "end",
+    )
+
+    def __init__(self, config: MotionConfig, rng: np.random.Generator, tilt: bool) -> None:
+        seconds = {"rest": _u(rng, config.rest), "pre": 0.6 * _u(rng, config.approach)}
+        seconds["contact"] = seconds["pre"] / 0.6 * 0.4
+        seconds |= {"closed": _u(rng, config.grasp), "lifted": _u(rng, config.lift)}
+        hold = _u(rng, config.hold)
+        seconds |= {
+            "tilted": _u(rng, config.tilt) if tilt else hold / 2,
+            "untilted": _u(rng, config.tilt) if tilt else hold / 2,
+        }
+        seconds |= {"down": _u(rng, config.put_down), "released": _u(rng, config.release)}
+        seconds |= {
+            "back": 0.5 * _u(rng, config.retreat),
+            "end": 0.5 * _u(rng, config.retreat) + _u(rng, config.rest_end),
+        }
+        self.frames = {"start": 0}
+        t = 0.0
+        for name in self.ORDER[1:]:
+            t += seconds[name]
+            self.frames[name] = max(round(t * config.fps), self.frames[list(self.frames)[-1]] + 2)
+        self.n_frames = self.frames["end"] + 1
+
+    def phases(self) -> np.ndarray:
+        """(T,) phase index into ``PHASES``."""
+        f = self.frames
+        bounds = [
+            (f["rest"], "rest"),
+            (f["contact"], "approach"),
+            (f["closed"], "grasp"),
+            (f["down"], "manipulation"),
+            (f["released"], "release"),
+            (f["end"] + 1, "retreat"),
+        ]
+        out = np.zeros(self.n_frames, dtype=np.int8)
+        start = 0
+        for end, name in bounds:
+            out[start:end] = PHASES.index(name)
+            start = end
+        return out
+
+
+def _interpolate_keys(key_frames: list[int], key_rot: torch.Tensor, n_frames: int) -> torch.Tensor:
+    """Joint rotations (K, J, 3, 3) at ``key_frames`` -> (T, J, 3, 3), min-jerk slerp between keys."""
+    quats = roma.rotmat_to_unitquat(key_rot)
+    out = torch.empty(n_frames, *key_rot.shape[1:], dtype=key_rot.dtype)
+    for k in range(len(key_frames) - 1):
+        a, b = key_frames[k], key_frames[k + 1]
+        s = torch.as_tensor(min_jerk((np.arange(a, b + 1) - a) / max(b - a, 1)), dtype=key_rot.dtype)
+        q = roma.utils.unitquat_slerp(quats[k], quats[k + 1], s, shortest_arc=True)  # (S, J, 4)
+        out[a : b + 1] = roma.unitquat_to_rotmat(q)
+    return out
+
+
+def _interpolate_angles(key_frames: list[int], key_angles: np.ndarray, n_frames: int) -> np.ndarray:
+    """(K, 2, 15, 3) finger angles at keys -> (T, 2, 15, 3), min-jerk between keys."""
+    out = np.empty((n_frames, *key_angles.shape[1:]))
+    for k in range(len(key_frames) - 1):
+        a, b = key_frames[k], key_frames[k + 1]
+        s = min_jerk((np.arange(a, b + 1) - a) / max(b - a, 1))[:, None, None, None]
+        out[a : b + 1] = (1 - s) * key_angles[k] + s * key_angles[k + 1]
+    return out
+
+
+@dataclass
+class Scene:
+    """What one sequence is made from: a subject, an object and the grasps for the hands that hold it."""
+
+    sequence_id: str
+    body: BodyModel
+    shape: torch.Tensor  # (S,)
+    ik: ArmIK
+    hands: dict[str, GraspHand]
+    grasps: dict[str, GraspCandidate]  # side -> grasp in the object frame
+    object_id: str
+    object_mesh: str
+    object_sha256: str
+    object_vertices: np.ndarray  # (V, 3) object frame
+    across: np.ndarray | None = None  # two hands: (3,) object-frame axis from the right palm to the left
+    input_hands: str = "flat"  # what ``pose`` carries as fingers: "flat", "mean" or "gt"
+
+
+def rest_pose(ik: ArmIK, body: BodyModel, transl: torch.Tensor) -> torch.Tensor:
+    """(1, J, 3, 3) arms hanging beside the body (IK on wrist positions only)."""
+    base = body.identity_rotations(1).double()
+    frames = ik.wrist_frames(base, transl[None])
+    rig = ik.rig.forward(base[:, ik._kept], transl[None])
+    targets = frames.clone()
+    for h, side in enumerate(HANDS):
+        shoulder = rig[0, ik.kept.index(body.arm_joints(side).shoulder), :3, 3]
+        length = float((frames[0, h, :3, 3] - shoulder).norm())
+        outward = 1.0 if side == "left" else -1.0  # the body's left is +x
+        targets[0, h, :3, 3] = shoulder + torch.tensor([0.04 * outward, -0.05, -0.97 * length], dtype=torch.float64)
+    result = ik.solve(targets, torch.ones(1, 2, dtype=torch.bool), base, transl[None], rotation_weight=0.0)
+    return result.rotations
+
+
+def _placement(scene: Scene, rng: np.random.Generator, config: MotionConfig, table: float) -> np.ndarray:
+    """(4, 4) object pose on the table, turned so the grasping palm(s) face away from the body."""
+    sides = list(scene.grasps)
+    if len(sides) == 2:  # two hands: the object's ``across`` axis along the body's left (+x)
+        yaw = -np.arctan2(scene.across[1], scene.across[0])
+        x = 0.0
+    else:
+        x = (1.0 if sides[0] == "left" else -1.0) * _u(rng, config.side_offset)
+        yaw = _natural_yaw(scene, sides[0], np.array([x, -np.mean(config.table_distance), table]), rng)
+    rotation = _rot_z(yaw)
+    lowest = float((scene.object_vertices @ rotation.T)[:, 2].min())
+    pose = np.eye(4)
+    pose[:3, :3] = rotation
+    pose[:3, 3] = [x, -_u(rng, config.table_distance), table - lowest]
+    return pose
+
+
+def _natural_yaw(scene: Scene, side: str, where: np.ndarray, rng: np.random.Generator) -> float:
+    """The object's turn about z that best points the grasping palm and fingers away from the shoulder."""
+    g = scene.grasps[side]
+    hand = scene.hands[side]
+    shoulder = np.array([0.17 if side == "left" else -0.17, 0.0, where[2] + 0.45])  # about, for scoring only
+    best, best_score = 0.0, -np.inf
+    for yaw in np.linspace(-np.pi, np.pi, 24, endpoint=False):
+        rot = _rot_z(yaw)
+        wrist = where + rot @ g.wrist[:3, 3]
+        reach = (wrist - shoulder) / np.linalg.norm(wrist - shoulder)
+        score = reach @ (rot @ g.wrist[:3, :3] @ hand.distal) + 0.5 * reach @ (rot @ g.wrist[:3, :3] @ hand.volar)
+        if score > best_score:
+            best, best_score = yaw, score
+    return best + rng.uniform(-0.25, 0.25)
+
+
+def _key_targets(
+    scene: Scene, place: np.ndarray, rng: np.random.Generator, config: MotionConfig, tilt: float
+) -> dict[str, dict[str, np.ndarray]]:
+    """Wrist targets (world 4x4) per key and grasping side; also the object poses under ``"object"``."""
+    sides = list(scene.grasps)
+    primary = sides[0]
+    lift = np.array([*rng.uniform(-1, 1, 2) * config.carry_shift[1] * 0.5, _u(rng, config.lift_height)])
+    shift = rng.uniform(-1, 1, 2)
+    shift = shift / max(np.linalg.norm(shift), 1e-9) * _u(rng, config.carry_shift)
+    lifted = _translate(place, lift)
+    grasp_world = lifted @ scene.grasps[primary].wrist
+    if len(sides) == 1:  # turn about the forearm (the hand's distal axis) through the wrist
+        turn = np.eye(4)
+        turn[:3, :3] = _axis_rotation(scene.hands[primary].distal, tilt)
+        tilted = grasp_world @ turn @ np.linalg.inv(scene.grasps[primary].wrist)
+    else:  # tip the object towards the body about the across-body axis through its centre
+        tilted = lifted.copy()
+        tilted[:3, :3] = _axis_rotation(np.array([1.0, 0.0, 0.0]), tilt) @ lifted[:3, :3]
+    down = _translate(place, np.array([shift[0], shift[1], 0.0]))
+    objects = {"contact": place, "lifted": lifted, "tilted": tilted, "down": down}
+    keys: dict[str, dict[str, np.ndarray]] = {"object": objects}
+    for name, pose in objects.items():
+        keys[name] = {side: pose @ scene.grasps[side].wrist for side in sides}
+    for name, ref in (("pre", "contact"), ("back", "down")):
+        keys[name] = {}
+        for side in sides:
+            target = keys[ref][side]
+            volar = target[:3, :3] @ scene.hands[side].volar
+            keys[name][side] = _translate(target, -volar * config.pre_distance + np.array([0.0, 0.0, 0.03]))
+    return keys
+
+
+def _check_natural(scene: Scene, keys: dict, rest: torch.Tensor, transl: torch.Tensor) -> None:
+    """Fingers must point away from the shoulder at the grasp (no arm reaching across or around)."""
+    frames = scene.ik.rig.forward(rest[:, scene.ik._kept], transl[None])[0]
+    for side, target in keys["contact"].items():
+        shoulder = frames[scene.ik.kept.index(scene.body.arm_joints(side).shoulder), :3, 3].numpy()
+        reach = target[:3, 3] - shoulder
+        distal = target[:3, :3] @ scene.hands[side].distal
+        if distal @ reach / np.linalg.norm(reach) < 0.0:
+            raise CompositionError(f"the {side} grasp would need the fingers to point back towards the shoulder")
+
+
+def _solve_keys(
+    scene: Scene, keys: dict, rest: torch.Tensor, transl: torch.Tensor, config: MotionConfig
+) -> dict[str, torch.Tensor]:
+    """Joint rotations per key, all keys solved together from the rest pose; raises ``CompositionError``.
+
+    The keys lie within a few decimetres of each other, so from the same start they land on the
+    same arm configuration family (no elbow flips between keys).
+    """
+    names = ("pre", "contact", "lifted", "tilted", "down", "back")
+    base = rest.expand(len(names), -1, -1, -1)
+    targets = scene.ik.wrist_frames(base, transl.expand(len(names), 3)).clone()
+    active = torch.zeros(len(names), 2, dtype=torch.bool)
+    for k, name in enumerate(names):
+        for side, frame in keys[name].items():
+            targets[k, HANDS.index(side)] = torch.as_tensor(frame)
+            active[k, HANDS.index(side)] = True
+    result = scene.ik.solve(targets, active, base, transl.expand(len(names), 3))
+    for k, name in enumerate(names):
+        pos, rot = np.nanmax(result.position_error[k]), np.nanmax(result.rotation_error[k])
+        if pos > config.max_ik_position or rot > config.max_ik_rotation:
+            raise CompositionError(
+                f"key '{name}' out of reach: wrist off by {pos * 1000:.1f} mm, {np.degrees(rot):.1f} deg"
+            )
+    solved = {"start": rest[0], "rest": rest[0]} | {name: result.rotations[k] for k, name in enumerate(names)}
+    solved |= {"closed": solved["contact"], "untilted": solved["lifted"], "released": solved["down"], "end": rest[0]}
+    return solved
+
+
+def _finger_keys(scene: Scene, rng: np.random.Generator, config: MotionConfig) -> np.ndarray:
+    """(len(Timeline.ORDER), 2, 15, 3) finger angles at every key."""
+    from grip.synth.grasp import preshape_angles
+
+    body = scene.body
+    out = np.zeros((len(Timeline.ORDER), 2, 15, 3))
+    for h, side in enumerate(HANDS):
+        hand = scene.hands[side]
+        rest = preshape_angles(hand).double().numpy() + rng.normal(0.0, 0.04, (15, 3)) * [1.0, 0.0, 0.5]
+        per_key = {name: rest for name in Timeline.ORDER}
+        if side in scene.grasps:
+            grasp = scene.grasps[side].angles
+            opened = grasp.copy()
+            opened[:, 0] -= config.open_amount
+            opened[:2, 2] -= config.open_amount  # the thumb swings out
+            both = np.stack([opened, opened])
+            opened = body.clamp_finger_angles(torch.as_tensor(both, dtype=body.dtype))[h].double().numpy()
+            for name in ("pre", "contact", "released"):
+                per_key[name] = opened
+            for name in ("closed", "lifted", "tilted", "untilted", "down"):
+                per_key[name] = grasp
+            per_key["back"] = 0.5 * (opened + rest)
+        out[:, h] = np.stack([per_key[name] for name in Timeline.ORDER])
+    return out
+
+
+def _follow_second_hand(
+    scene: Scene, rotations: torch.Tensor, transl: torch.Tensor, objects: np.ndarray, frames: range
+) -> torch.Tensor:
+    """Solve the second grasping arm per held frame so its wrist keeps its grasp on the moving object."""
+    second = list(scene.grasps)[1]
+    h = HANDS.index(second)
+    idx = list(frames)
+    base = rotations[idx]
+    targets = scene.ik.wrist_frames(base, transl[idx]).clone()
+    targets[:, h] = torch.as_tensor(objects[idx] @ scene.grasps[second].wrist)
+    active = torch.zeros(len(idx), 2, dtype=torch.bool)
+    active[:, h] = True
+    result = scene.ik.solve(targets, active, base, transl[idx])
+    out = rotations.clone()
+    arm = list(scene.body.arm_joints(second).chain)
+    out[idx[0] : idx[-1] + 1, arm] = result.rotations[:, arm]
+    return out
+
+
+def compose(scene: Scene, rng: np.random.Generator, config: MotionConfig = MotionConfig()) -> Composed:
+    """One sequence of ``scene``; raises ``CompositionError`` when a key is out of reach."""
+    body = scene.body
+    table = _u(rng, config.table_height)
+    transl = torch.tensor([0.0, 0.0, stand_height(body, scene.shape)], dtype=torch.float64)
+    rest = rest_pose(scene.ik, body, transl)
+    tilt = _u(rng, config.tilt_angle) * rng.choice([-1.0, 1.0]) if rng.uniform() < config.tilt_probability else 0.0
+    place = _placement(scene, rng, config, table)
+    keys = _key_targets(scene, place, rng, config, tilt)
+    _check_natural(scene, keys, rest, transl)
+    solved = _solve_keys(scene, keys, rest, transl, config)
+    timeline = Timeline(config, rng, tilt != 0.0)
+    T = timeline.n_frames
+    key_frames = [timeline.frames[name] for name in Timeline.ORDER]
+    rotations = _interpolate_keys(key_frames, torch.stack([solved[n] for n in Timeline.ORDER]), T)
+    transl_t = transl.expand(T, 3).clone()
+    primary = next(iter(scene.grasps))
+    grasp_inv = np.linalg.inv(scene.grasps[primary].wrist)
+    held = range(timeline.frames["closed"], timeline.frames["down"] + 1)
+    wrists = scene.ik.wrist_frames(rotations, transl_t).numpy()
+    objects = np.empty((T, 4, 4))
+    objects[list(held)] = wrists[list(held), HANDS.index(primary)] @ grasp_inv
+    objects[: held.start] = objects[held.start]
+    objects[held.stop :] = objects[held.stop - 1]
+    if len(scene.grasps) == 2:
+        rotations = _follow_second_hand(scene, rotations, transl_t, objects, held)
+    angles = _interpolate_angles(key_frames, _finger_keys(scene, rng, config), T)
+    fingers = body.fingers_from_angles(torch.as_tensor(angles, dtype=torch.float64))
+    rotations = body.set_fingers(rotations, fingers)
+    lowest = np.einsum("tij,vj->tvi", objects[:, :3, :3], scene.object_vertices)[..., 2].min(1) + objects[:, 2, 3]
+    carried = lowest > table + 0.005
+    sequence = _as_sequence(scene, rotations, fingers, transl_t, objects, timeline, config.fps)
+    sequence.provenance |= {
+        "table_height": f"{table:.4f}",
+        "tilt_rad": f"{tilt:.4f}",
+        "grasping": ",".join(scene.grasps),
+    }
+    return Composed(sequence, table, carried, dict(timeline.frames), tilt)
+
+
+def _as_sequence(
+    scene: Scene,
+    rotations: torch.Tensor,
+    fingers: torch.Tensor,
+    transl: torch.Tensor,
+    objects: np.ndarray,
+    timeline: Timeline,
+    fps: float,
+) -> Sequence:
+    body = scene.body
+    T = rotations.shape[0]
+    if scene.input_hands == "gt":
+        given = rotations
+    else:
+        template = body.flat_hand() if scene.input_hands == "flat" else body.mean_hand()
+        given = body.set_fingers(rotations, template.double().expand(T, 2, 15, 3, 3))
+    rotvec = matrix_to_axis_angle(given).numpy()
+    return Sequence(
+        sequence_id=scene.sequence_id,
+        body_model=body.name,
+        shape=scene.shape.double().numpy(),
+        root_orient=rotvec[:, 0],
+        root_transl=transl.numpy(),
+        pose=rotvec[:, 1:],
+        fps=fps,
+        object_id=scene.object_id,
+        object_mesh=scene.object_mesh,
+        object_mesh_sha256=scene.object_sha256,
+        object_rotation=objects[:, :3, :3].copy(),
+        object_transl=objects[:, :3, 3].copy(),
+        hands_gt=matrix_to_axis_angle(fingers).numpy(),
+        phase=timeline.phases(),
+        provenance={"source_file": "grip.synth", "input_hands": scene.input_hands},
+    )

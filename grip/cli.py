@@ -233,6 +233,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("validate", help="validate canonical sequence files (schema v1)")
     p.add_argument("files", nargs="+", help="sequence .h5 files")
     p.set_defaults(func=cmd_validate)
+    from grip.synth.cli import add_parser as add_synth
+
+    add_synth(sub)
     return parser
 
 

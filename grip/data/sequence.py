@@ -177,7 +177,11 @@ def _check_kind(path, name: str, value: np.ndarray, kind: str) -> None:
 
 
 def write_sequence(seq: Sequence, path: str | Path) -> Path:
-    """Validate and write ``seq`` to ``path`` atomically (temporary name, then rename)."""
+    """Validate and write ``seq`` to ``path`` atomically (temporary name, then rename).
+
+    The ``created_utc`` attribute is the time of writing unless ``seq.provenance["created_utc"]``
+    gives it (generators that must write byte-identical files for a seed set it).
+    """
     path = Path(path)
     validate_sequence(seq, path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -191,12 +195,12 @@ def write_sequence(seq: Sequence, path: str | Path) -> Path:
                     "sequence_id": seq.sequence_id,
                     "fps": float(seq.fps),
                     "n_frames": seq.n_frames,
-                    "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+                    "created_utc": seq.provenance.get("created_utc", datetime.now(UTC).isoformat(timespec="seconds")),
                 }
             )
             f.attrs["grip_version"] = seq.provenance.get("grip_version", grip.__version__)
             for key, value in seq.provenance.items():
-                if key != "grip_version":
+                if key not in ("grip_version", "created_utc"):
                     f.attrs[f"provenance_{key}"] = str(value)
             body = f.create_group("body")
             body.attrs.update({"model": seq.body_model, "gender": seq.gender, "n_joints": seq.n_joints})

@@ -303,6 +303,7 @@ class ObjectWorker:
         seq.contact = contact
         moved = np.r_[False, np.linalg.norm(np.diff(seq.object_transl, axis=0), axis=1) > 1e-7]
         seq.provenance |= {
+            "created_utc": "not recorded (reproducible output: same config and seed, same bytes)",
             "config_hash": self.config.digest(),
             "split": job.split,
             "subject": str(job.subject),

@@ -1,0 +1,159 @@
+"""The synthetic engine on a tiny real run: gates, determinism, phases, contact, bad configs."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from grip.data.sequence import PHASES, read_sequence
+from grip.geometry.distance import exact_signed_distance
+from grip.geometry.rotations import axis_angle_to_matrix
+from grip.mesh.clean import load_clean_mesh
+from grip.metrics.penetration import intersection_volume, solid
+from grip.synth.cli import load_config
+from grip.synth.engine import SynthConfig, SynthConfigError, generate
+
+TINY = SynthConfig(
+    name="tiny",
+    seed=7,
+    sequences=3,
+    subjects=2,
+    objects=("random_001", "random_004", "box_large"),
+    test_objects=(),
+    validation_objects=(),
+    left_share=0.4,
+    bimanual_small_share=0.0,
+    workers=1,
+)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("synth")
+    card = generate(TINY, out, progress=False)
+    return out, card
+
+
+def _sequences(out):
+    return sorted((out / "sequences").rglob("*.h5"))
+
+
+def _world_hands(body, seq):
+    """Both hands' closed surfaces (T, V + 1, 3) from the file's ground-truth fingers."""
+    rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=torch.float64))
+    rot = body.set_fingers(rot, axis_angle_to_matrix(torch.as_tensor(seq.hands_gt, dtype=torch.float64)))
+    poser = body.hand_poser(torch.as_tensor(seq.shape, dtype=torch.float64))
+    with torch.no_grad():
+        return [s.numpy() for s in poser.surfaces(rot, torch.as_tensor(seq.root_transl))]
+
+
+def test_every_sequence_is_written_and_the_card_counts_them(tiny):
+    out, card = tiny
+    files = _sequences(out)
+    assert card["sequences"] == len(files) == 3, card["failed_sequences"]
+    assert card["frames"] == sum(read_sequence(f).n_frames for f in files)
+    assert card["hands"] == {"left+right": 1, "left": 1, "right": 1}  # one-handed each side, and two hands
+    assert (out / "card.md").read_text().startswith("# Synthetic dataset card: tiny")
+    for f in files:
+        seq = read_sequence(f)
+        assert 4.0 <= seq.n_frames / seq.fps <= 12.0 and seq.fps == 30.0
+        assert seq.hands_gt is not None and seq.contact is not None
+
+
+def test_grasps_in_the_library_passed_the_gates(tiny):
+    out, card = tiny
+    grasps = [g for f in (out / "grasp_library").glob("*.json") for g in json.loads(f.read_text())["grasps"]]
+    assert grasps
+    for entry in grasps:
+        for hand in entry["hands"].values():
+            assert hand["volume_cm3"] <= 1.0 and hand["depth"] <= 0.005
+            contact = hand["fingers_in_contact"]
+            assert contact[0] and sum(contact[1:]) >= 2
+            assert all(hand["hold"].values()) and all(hand["rule"].values())
+    assert card["gates"]["passed_hold"] == len(grasps)
+    assert 0 < card["gates"]["acceptance_rate"] <= 1
+
+
+def test_held_frames_really_touch_and_barely_penetrate(tiny, anny):
+    """Independent check on the written files: exact distances and the boolean volume mid-carry."""
+    out, _ = tiny
+    for path in _sequences(out):
+        seq = read_sequence(path)
+        mesh = load_clean_mesh(path.parent / seq.object_mesh)
+        t = int(np.flatnonzero(seq.phase == PHASES.index("manipulation"))[len(seq.phase) // 20])
+        obj = solid(np.asarray(mesh.vertices), np.asarray(mesh.faces), "object")
+        grasping = seq.provenance["grasping"].split(",")
+        for h, verts in enumerate(_world_hands(anny, seq)):
+            if ("left", "right")[h] not in grasping:
+                continue
+            local = (verts[t] - seq.object_transl[t]) @ seq.object_rotation[t]
+            sd = exact_signed_distance(
+                torch.as_tensor(local), torch.as_tensor(mesh.vertices), torch.as_tensor(mesh.faces)
+            ).numpy()
+            assert sd.min() > -0.0055  # the 5 mm depth gate, read on the sequence itself
+            assert (sd < 0.005).sum() > 20  # many hand vertices at the surface
+            faces = np.vstack(anny.hands[h].surface_faces)
+            assert intersection_volume(solid(local, faces, "hand"), obj) <= 1.05
+
+
+def test_phases_open_wider_before_contact_and_again_at_release(tiny, anny):
+    out, _ = tiny
+    for path in _sequences(out):
+        seq = read_sequence(path)
+        h = ("left", "right").index(seq.provenance["grasping"].split(",")[0])
+        flexion = np.abs(seq.hands_gt[:, h]).sum(axis=(1, 2))  # total finger rotation
+        approach = np.flatnonzero(seq.phase == PHASES.index("approach"))
+        grasp = np.flatnonzero(seq.phase == PHASES.index("grasp"))
+        held = np.flatnonzero(seq.phase == PHASES.index("manipulation"))
+        release = np.flatnonzero(seq.phase == PHASES.index("release"))
+        assert flexion[approach[-1]] < flexion[held].min() - 0.1  # open wider than the grasp before contact
+        assert flexion[grasp[0]] < flexion[grasp[-1]]  # fingers close during the grasp phase
+        assert flexion[release[-1]] < flexion[held].min() - 0.1  # and open again when releasing
+        assert seq.contact[held, h].mean() > 0.95
+
+
+def test_the_object_never_moves_without_a_hand_in_contact(tiny):
+    out, card = tiny
+    assert card["moved_without_contact_frames"] == 0
+    for path in _sequences(out):
+        seq = read_sequence(path)
+        moved = np.linalg.norm(np.diff(seq.object_transl, axis=0), axis=1) > 1e-7
+        turned = np.abs(np.diff(seq.object_rotation, axis=0)).max(axis=(1, 2)) > 1e-7
+        moving = np.flatnonzero(moved | turned) + 1
+        assert moving.size > 0 and seq.contact[moving].any(axis=1).all()
+        assert seq.contact[moving - 1].any(axis=1).all()  # in contact before the move too
+
+
+def test_carried_frames_hold_in_physics(tiny):
+    _, card = tiny
+    physics = card["carried_physics"]
+    assert physics["checked_frames"] >= 3 * 4
+    assert physics["hold_share"] >= 0.9
+
+
+def test_same_seed_same_bytes_whatever_the_workers(tiny, tmp_path):
+    out, _ = tiny
+    generate(dataclasses.replace(TINY, workers=2), tmp_path, progress=False)
+    first, second = _sequences(out), _sequences(tmp_path)
+    assert [p.name for p in first] == [p.name for p in second]
+    for a, b in zip(first, second, strict=True):
+        assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_bad_configs_are_refused_clearly(tmp_path):
+    with pytest.raises(SynthConfigError, match=r"unknown object.*no_such_thing"):
+        generate(dataclasses.replace(TINY, objects=("no_such_thing",)), tmp_path, progress=False)
+    path = tmp_path / "bad.yaml"
+    path.write_text("motion:\n  table_height: [1.6, 1.8]\n")
+    with pytest.raises(SynthConfigError, match="table_height"):
+        load_config(path)
+    path.write_text("sequencs: 3\n")
+    with pytest.raises(SynthConfigError, match="unknown synth config keys"):
+        load_config(path)
+    path.write_text("phenotype:\n  height: [0.2, 1.4]\n")
+    with pytest.raises(SynthConfigError, match=r"phenotype\.height"):
+        load_config(path)

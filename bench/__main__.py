@@ -9,7 +9,13 @@ import sys
 
 import grip  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch loads OpenMP)
 
-BENCHMARKS = {"fk": "bench.fk", "render": "bench.render", "sensors": "bench.sensors", "shards": "bench.shards"}
+BENCHMARKS = {
+    "fk": "bench.fk",
+    "render": "bench.render",
+    "sensors": "bench.sensors",
+    "shards": "bench.shards",
+    "synth": "bench.synth",
+}
 
 
 def main(argv: list[str] | None = None) -> int:

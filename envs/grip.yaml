@@ -24,6 +24,7 @@ dependencies:
       - ImageIO==2.38.1
       - imageio-ffmpeg==0.8.1
       - pillow==13.0.0
+      - safetensors==0.8.0
       - tqdm==4.70.1
       - matplotlib==3.11.2
       - PyYAML==6.0.4

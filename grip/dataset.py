@@ -1,0 +1,166 @@
+"""The workflow's view of a dataset: its sequence table, and canonical files prepared for the pipeline.
+
+``sequence_table(config)`` lists a dataset's sequences when Snakemake parses the workflow, without
+reading any motion: for ``source.adapter: synth`` from the synth config's plan, for ``canonical``
+(a folder of canonical ``.h5`` files) from each file's attributes, and for the dataset adapters
+(GRAB, InterCap, generic, ...) from the adapter's file-name listing. Every id is checked
+(``check_sequence_id``), so an id from a config can never lead outside the results folder.
+
+``prepare_input`` is the pipeline's ingestion of a canonical file: the input hands set to what the
+config asks (flat by default: the hands the dataset is upgraded from), the object mesh pointed at
+the workflow's cleaned mesh, validated, written atomically.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import h5py
+
+from grip.data.adapters.base import check_sequence_id
+from grip.data.sequence import SequenceFormatError, read_sequence, write_sequence
+
+WEIGHTS_DIR = Path(__file__).resolve().parent / "models" / "weights"
+NETWORKS = ("cnet", "rnet", "anet")
+ADAPTERS = ("synth", "canonical", "generic", "grab", "intercap", "mogaze", "behave")
+
+
+class DatasetConfigError(ValueError):
+    """The dataset section of a workflow config cannot be resolved (the message says what is missing)."""
+
+
+@dataclass(frozen=True)
+class TableEntry:
+    """One sequence: ``source`` is the file ingestion reads; ``object_id`` keys its cleaned mesh."""
+
+    sequence_id: str
+    object_id: str
+    source: str
+    split: str | None = None
+
+
+def sequence_table(config: dict[str, Any], results: str = "results") -> dict[str, TableEntry]:
+    """sequence id -> entry, in a stable order; ``source.only`` restricts it."""
+    source = config.get("source", {})
+    adapter = source.get("adapter", "synth")
+    if adapter == "synth":
+        entries = _synth_entries(source, f"{results}/{config['dataset']}/synth")
+    elif adapter == "canonical":
+        entries = _canonical_entries(_root(source))
+    else:
+        entries = _adapter_entries(adapter, source, config)
+    only = source.get("only") or []
+    if only:
+        missing = sorted(set(only) - {e.sequence_id for e in entries})
+        if missing:
+            raise DatasetConfigError(f"source.only names sequences the dataset does not have: {missing}")
+        entries = [e for e in entries if e.sequence_id in set(only)]
+    for entry in entries:
+        check_sequence_id(entry.sequence_id)
+        check_sequence_id(entry.object_id)
+    return {e.sequence_id: e for e in entries}
+
+
+def _root(source: dict[str, Any]) -> Path:
+    root = source.get("root")
+    if not root:
+        raise DatasetConfigError("source.root is not set: give the folder that holds the dataset")
+    root = Path(root)
+    if not root.is_dir():
+        raise DatasetConfigError(f"source.root {root} does not exist: download the dataset there or fix the path")
+    return root
+
+
+def _synth_entries(source: dict[str, Any], synth_dir: str) -> list[TableEntry]:
+    from grip.synth.cli import load_config
+    from grip.synth.engine import plan
+
+    if not source.get("config"):
+        raise DatasetConfigError("source.config is not set: give the synth YAML (e.g. config/synth/demo.yaml)")
+    jobs = plan(load_config(Path(source["config"])))
+    return [TableEntry(j.sequence_id, j.object_id, f"{synth_dir}/sequences/{j.split}/{j.sequence_id}.h5", j.split)
+            for j in jobs]  # fmt: skip
+
+
+def _canonical_entries(root: Path) -> list[TableEntry]:
+    entries = []
+    for path in sorted(root.rglob("*.h5")):
+        try:
+            with h5py.File(path, "r") as f:
+                object_id = str(f["object"].attrs["id"])
+        except (OSError, KeyError) as exc:
+            raise DatasetConfigError(f"{path}: not a canonical sequence file (object/id unreadable: {exc})") from exc
+        entries.append(TableEntry(path.relative_to(root).with_suffix("").as_posix(), object_id, str(path)))
+    return entries
+
+
+def _adapter_entries(adapter: str, source: dict[str, Any], config: dict[str, Any]) -> list[TableEntry]:
+    from grip.data.adapters import get_adapter
+
+    if adapter not in ADAPTERS:
+        raise DatasetConfigError(f"source.adapter {adapter!r}: one of {ADAPTERS}")
+    root = _root(source)
+    listed = get_adapter(adapter, **_adapter_options(adapter, config)).list_sequences(root)
+    return [TableEntry(e.id, e.object_id or e.id.replace("/", "_"), str(e.path), e.split) for e in listed]
+
+
+def _adapter_options(adapter: str, config: dict[str, Any]) -> dict[str, Any]:
+    body = config.get("body_model", {})
+    return {"smplx_dir": body.get("smplx_dir")} if adapter in ("grab", "intercap") else {}
+
+
+def prepare_input(src: str | Path, out: str | Path, mesh: str | Path, input_hands: str = "flat",
+                  smplx_dir: str | None = None) -> Path:  # fmt: skip
+    """Write ``src`` (canonical) to ``out`` with ``input_hands`` fingers and ``mesh`` as its object mesh."""
+    from grip.body import load_body_model
+    from grip.body.hands import file_digest
+    from grip.synth.noise import with_input_hands
+
+    seq = read_sequence(src)
+    if input_hands != "keep":
+        body = load_body_model(seq.body_model, model_dir=smplx_dir, gender=seq.gender)
+        seq = with_input_hands(seq, body, input_hands)
+    mesh = Path(mesh)
+    if not mesh.is_file():
+        raise SequenceFormatError(mesh, "object/mesh", "the cleaned object mesh does not exist")
+    seq.object_mesh = os.path.relpath(mesh.resolve(), Path(out).resolve().parent)
+    seq.object_mesh_sha256 = file_digest(mesh)
+    seq.provenance = seq.provenance | {"source_file": str(src), "source_sha256": file_digest(Path(src))}
+    return write_sequence(seq, out)
+
+
+def raw_object_mesh(sequence_file: str | Path) -> Path:
+    """The object mesh a canonical file names (relative paths are relative to the file's folder)."""
+    seq = read_sequence(sequence_file)
+    path = Path(seq.object_mesh)
+    return path if path.is_absolute() else Path(sequence_file).parent / path
+
+
+def weight_paths(weights: dict[str, str | None]) -> dict[str, str]:
+    """Network name -> weights file: the config's, else the shipped default (``grip/models/weights/``)."""
+    return {name: str(weights.get(name) or WEIGHTS_DIR / f"{name}.safetensors") for name in NETWORKS}
+
+
+def collect_failures(dataset: str, sequence_ids: list[str], stages: list[str], root: str | Path = ".") -> dict:
+    """sequence id -> the first failed stage and the last error line of its log, for sequences lacking outputs.
+
+    ``stages`` are (rule name, output pattern with ``{dataset}`` and ``{sequence}``) strings
+    ``"rule:pattern"`` in DAG order; the first stage whose output is missing is the one that failed
+    (or never ran because an earlier one failed).
+    """
+    root = Path(root)
+    failures = {}
+    for sequence in sequence_ids:
+        for stage in stages:
+            rule, pattern = stage.split(":", 1)
+            if (root / pattern.format(dataset=dataset, sequence=sequence)).exists():
+                continue
+            log = root / "logs" / rule / dataset / f"{sequence}.log"
+            lines = [ln for ln in log.read_text(errors="replace").splitlines() if ln.strip()] if log.is_file() else []
+            errors = [ln for ln in lines if "error" in ln.lower()] or lines
+            failures[sequence] = {"stage": rule, "log": str(log), "error": errors[-1] if errors else "no log"}
+            break
+    return failures

@@ -29,6 +29,8 @@ dependencies:
       - matplotlib==3.11.2
       - PyYAML==6.0.4
       - snakemake==9.27.1
+      - snakemake-executor-plugin-slurm==2.8.0
+      - snakemake-executor-plugin-slurm-jobstep==0.6.1
       - jsonschema==4.26.0
       - pytest==9.2.0
       - hypothesis==6.173.2

@@ -1,0 +1,1 @@
+"""Test harnesses for cluster schedulers started on localhost (a real single-node SLURM)."""

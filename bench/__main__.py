@@ -11,6 +11,7 @@ import grip  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch loads OpenM
 
 BENCHMARKS = {
     "fk": "bench.fk",
+    "inference": "bench.inference",
     "render": "bench.render",
     "sensors": "bench.sensors",
     "shards": "bench.shards",

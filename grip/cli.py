@@ -73,14 +73,22 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_clean_mesh(args: argparse.Namespace) -> int:
+    from grip.data.sequence import SequenceFormatError
     from grip.mesh.clean import CleanConfig, MeshError, clean_mesh
 
     config = CleanConfig(scale=args.scale, units=args.units, face_budget=args.face_budget,
                          max_hole_edges=args.max_hole_edges, merge_parts=not args.no_merge)  # fmt: skip
     report_path = args.report or str(Path(args.out).with_suffix(".json"))
     try:
+        if args.from_sequence:
+            from grip.dataset import raw_object_mesh
+
+            args.src = raw_object_mesh(args.from_sequence)
+        if args.src is None:
+            print("error: give a mesh file or --from-sequence", file=sys.stderr)
+            return 2
         report = clean_mesh(args.src, args.out, report_path, config)
-    except MeshError as exc:
+    except (MeshError, SequenceFormatError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     summary = {k: report[k] for k in ("watertight", "volume_m3", "warnings") if k in report}
@@ -165,6 +173,20 @@ def cmd_ingest(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from grip.body.smplx_backend import SmplxModelError
+    from grip.data.sequence import SequenceFormatError
+    from grip.export import ExportError, export_sequence
+
+    try:
+        out = export_sequence(args.sequence, args.format, args.out, source=args.source, smplx_dir=args.smplx_dir)
+    except (ExportError, SequenceFormatError, SmplxModelError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({"out": str(out), "format": args.format}, indent=2))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from grip import __version__
 
@@ -194,7 +216,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_ingest)
 
     p = sub.add_parser("clean-mesh", help="clean an object mesh (pymeshlab): repair, merge parts, orient, scale")
-    p.add_argument("src", help="input mesh (OBJ, STL, PLY, OFF)")
+    p.add_argument("src", nargs="?", default=None, help="input mesh (OBJ, STL, PLY, OFF)")
+    p.add_argument("--from-sequence", default=None, help="clean the object mesh this canonical sequence file names")
     p.add_argument("--out", required=True, help="output PLY")
     p.add_argument("--report", default=None, help="JSON report (default: next to --out)")
     p.add_argument("--scale", type=float, default=1.0, help="scale after unit conversion (e.g. the URDF scale)")
@@ -230,12 +253,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (SMPL-X sequences only)")
     p.set_defaults(func=cmd_render)
 
+    p = sub.add_parser("export", help="write an upgraded sequence in its source format, next to the raw data")
+    p.add_argument("sequence", help="upgraded canonical sequence file (.h5)")
+    p.add_argument("--format", default="hdf5", choices=["grab", "intercap", "generic", "hdf5"])
+    p.add_argument("--out", required=True, help="output file (intercap: the segment folder for res_1/res_2.pkl)")
+    p.add_argument("--source", default=None, help="the raw dataset file (default: from the sequence's provenance)")
+    p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (grab, intercap: the hand PCA basis)")
+    p.set_defaults(func=cmd_export)
+
     p = sub.add_parser("validate", help="validate canonical sequence files (schema v1)")
     p.add_argument("files", nargs="+", help="sequence .h5 files")
     p.set_defaults(func=cmd_validate)
+    from grip.dataset_cli import add_parsers as add_dataset
     from grip.synth.cli import add_parser as add_synth
 
     add_synth(sub)
+    from grip.inference.cli import add_parsers as add_inference  # grip predict, grip train
+
+    add_inference(sub)
+    from grip.evaluate.cli import add_parsers as add_evaluate
+
+    add_evaluate(sub)
+    add_dataset(sub)
+    from grip.inference.stages import add_parser as add_stages
+
+    add_stages(sub)
     return parser
 
 

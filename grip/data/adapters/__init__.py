@@ -1,7 +1,7 @@
 """Dataset adapters: dataset files -> canonical sequences (docs/sequence_format.md).
 
 ``get_adapter(name, **options)`` builds one by name (``generic``, ``grab``,
-``intercap``); see ``grip.data.adapters.base`` for the interface.
+``intercap``, ``mogaze``, ``behave``); see ``grip.data.adapters.base`` for the interface.
 """
 
 from __future__ import annotations
@@ -9,14 +9,18 @@ from __future__ import annotations
 from typing import Any
 
 from grip.data.adapters.base import Adapter, AdapterError, SequenceEntry, check_sequence_id, sequence_path
+from grip.data.adapters.behave import BehaveAdapter, SmplhModelError
 from grip.data.adapters.generic import GenericAdapter
 from grip.data.adapters.grab import GrabAdapter
 from grip.data.adapters.intercap import InterCapAdapter
+from grip.data.adapters.mogaze import MogazeAdapter
 
 ADAPTERS: dict[str, type[Adapter]] = {
     GenericAdapter.name: GenericAdapter,
     GrabAdapter.name: GrabAdapter,
     InterCapAdapter.name: InterCapAdapter,
+    MogazeAdapter.name: MogazeAdapter,
+    BehaveAdapter.name: BehaveAdapter,
 }
 
 
@@ -31,10 +35,13 @@ __all__ = [
     "ADAPTERS",
     "Adapter",
     "AdapterError",
+    "BehaveAdapter",
     "GenericAdapter",
     "GrabAdapter",
     "InterCapAdapter",
+    "MogazeAdapter",
     "SequenceEntry",
+    "SmplhModelError",
     "check_sequence_id",
     "get_adapter",
     "sequence_path",

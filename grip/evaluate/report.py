@@ -1,0 +1,403 @@
+"""The dataset report: gathers ``metrics/*.json`` and ``physics/*.json`` under a results folder and writes
+``summary.md``, ``summary.html`` and the plots ``metrics.png``, ``per_object.png``, ``physics.png``,
+``heatmaps.png`` (fixed names, so a workflow can declare them), plus copies of any training-curve PNGs.
+
+Failures come from ``--failures`` files (JSON ``{sequence: error}``, or a JSON with a ``failed`` /
+``failed_sequences`` mapping as the other stages print; any other file is read as a log, whose lines
+starting with ``FAIL`` or holding ``error`` or ``Traceback`` are failures named by the log's stem) and
+from sequences with a metrics result but no physics result, or the reverse.
+
+Contact heatmaps: the per-vertex contact frequencies of the metrics ``.npz`` files (same stem as their
+JSON), pooled over sequences weighted by each hand's contact frames, drawn on the body model's flat hand
+(default shape) seen from the palm side; ground truth beside prediction where the sequences have it.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from grip.body.base import HANDS
+from grip.evaluate.tables import aggregate
+from grip.metrics import heatmap_similarity
+
+PLOTS = ("metrics.png", "per_object.png", "physics.png", "heatmaps.png")
+CAPTIONS = {
+    "metrics.png": "Distribution over sequences of the mean vertex error (MPVPE, sequences with ground truth) "
+    "and of the mean exact penetration volume over contact frames, per hand.",
+    "per_object.png": "Per object: mean exact penetration volume, MPVPE where there is ground truth, and the share "
+    "of checked contact frames that are stable under the 5-step rule.",
+    "physics.png": "Physics pass rates: share of checked contact frames stable under the 5-step rule (< 1 mm) "
+    "and held for 1 s (< 2 cm), over all sequences and per object.",
+    "heatmaps.png": "Contact frequency of each hand vertex over the contact frames, pooled over sequences, on the "
+    "flat hand seen from the palm: prediction, and ground truth where it exists.",
+}
+LOG_MARKERS = ("error", "traceback")
+DISPLAY_SIDES = ("right", "left")  # the paper's R / L order
+
+
+@dataclass
+class Results:
+    """What a results folder holds: per sequence id, the metrics and physics summaries and heatmap arrays."""
+
+    metrics: dict[str, dict[str, Any]] = field(default_factory=dict)
+    physics: dict[str, dict[str, Any]] = field(default_factory=dict)
+    heatmaps: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+
+
+def gather(results_dir: Path) -> Results:
+    """Every JSON (and metrics ``.npz``) in the ``metrics`` and ``physics`` folders under ``results_dir``, keyed by
+    its path in that folder without the suffix (the workflow names them by sequence id)."""
+    out = Results()
+    for kind in ("metrics", "physics"):
+        folders = sorted(d for d in Path(results_dir).rglob(kind) if d.is_dir())
+        for path in sorted(p for folder in folders for p in folder.rglob("*.json")):
+            key = next(path.relative_to(f) for f in folders if f in path.parents).with_suffix("").as_posix()
+            data = json.loads(path.read_text())
+            getattr(out, kind)[key] = data
+            npz = path.with_suffix(".npz")
+            if kind == "metrics" and npz.is_file():
+                with np.load(npz) as arrays:
+                    out.heatmaps[key] = {k: arrays[k] for k in ("heatmap", "heatmap_gt", "heatmap_frames")
+                                         if k in arrays.files}  # fmt: skip
+    return out
+
+
+def read_failures(paths: list[Path]) -> dict[str, str]:
+    """{sequence or log name: error} from failure files (see the module docstring)."""
+    failures: dict[str, str] = {}
+    for path in paths:
+        text = Path(path).read_text(errors="replace")
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError:
+            data = None
+        if isinstance(data, dict):
+            listed = data.get("failed", data.get("failed_sequences", data))
+            if isinstance(listed, dict):
+                failures |= {str(k): str(v) for k, v in listed.items()}
+                continue
+        lines = [line.strip() for line in text.splitlines()]
+        errors = [line for line in lines if line.startswith("FAIL") or any(m in line.lower() for m in LOG_MARKERS)]
+        for k, line in enumerate(errors):
+            failures[f"{Path(path).stem}" + (f" ({k + 1})" if k else "")] = line
+    return failures
+
+
+def missing_outputs(results: Results) -> dict[str, str]:
+    """Sequences with one of their two results (metrics, physics) missing."""
+    out = {}
+    for key in sorted(set(results.metrics) | set(results.physics)):
+        for kind in ("metrics", "physics"):
+            if key not in getattr(results, kind):
+                out[key] = f"{kind} output missing"
+    return out
+
+
+def _records(results: Results) -> dict[str, dict[str, Any]]:
+    """Per sequence, the metrics summary with its physics summary under ``physics`` (for ``aggregate``)."""
+    keys = sorted(set(results.metrics) | set(results.physics))
+    return {k: results.metrics.get(k, {"frames": 0}) | {"physics": results.physics.get(k)} for k in keys}
+
+
+def _object_of(key: str, results: Results) -> str:
+    source = results.metrics.get(key) or results.physics.get(key) or {}
+    return str(source.get("object_id", "?"))
+
+
+def per_object(results: Results) -> dict[str, dict[str, Any]]:
+    """Object id -> pooled results of its sequences."""
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for key, record in _records(results).items():
+        groups.setdefault(_object_of(key, results), []).append(record)
+    return {obj: aggregate(records) for obj, records in sorted(groups.items())}
+
+
+def pooled_heatmaps(results: Results) -> dict[str, np.ndarray]:
+    """``prediction`` (2, V) over all sequences; ``prediction_with_gt`` and ``ground_truth`` (2, V) over those
+    with ground truth; each weighted by the hands' contact frames. Empty without heatmaps."""
+    out: dict[str, np.ndarray] = {}
+    maps = list(results.heatmaps.values())
+    sets = (("prediction", "heatmap", maps), ("prediction_with_gt", "heatmap", [m for m in maps if "heatmap_gt" in m]),
+            ("ground_truth", "heatmap_gt", [m for m in maps if "heatmap_gt" in m]))  # fmt: skip
+    for name, key, chosen in sets:
+        if chosen and len({m[key].shape for m in chosen}) == 1:
+            weights = np.stack([m["heatmap_frames"] for m in chosen]).astype(np.float64)  # (S, 2)
+            stacked = np.stack([m[key] for m in chosen])  # (S, 2, V)
+            total = weights.sum(axis=0)
+            out[name] = np.einsum("sh,shv->hv", weights, stacked) / np.maximum(total, 1)[:, None]
+    return out
+
+
+# -- plots ------------------------------------------------------------------------------------------
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _empty(ax, text: str) -> None:
+    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes)
+    ax.set_axis_off()
+
+
+def _hand_values(results: Results, key: str) -> dict[str, list[float]]:
+    """Per hand side, the non-missing per-sequence values of a per-hand metric."""
+    return {side: [m["hands"][side][key] for m in results.metrics.values()
+                   if m.get("hands", {}).get(side, {}).get(key) is not None] for side in DISPLAY_SIDES}  # fmt: skip
+
+
+def plot_metrics(path: Path, results: Results) -> None:
+    """Histograms per sequence of MPVPE and exact penetration (per hand)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    panels = (("mpvpe_mm", "MPVPE (mm)"), ("penetration_exact_cm3_mean", "penetration, exact, contact frames (cm^3)"))
+    for ax, (key, label) in zip(axes, panels, strict=True):
+        values = _hand_values(results, key)
+        if not any(values.values()):
+            _empty(ax, f"no {label.split(' (')[0]} values")
+            continue
+        for side in DISPLAY_SIDES:
+            if values[side]:
+                ax.hist(values[side], bins=min(20, max(3, len(values[side]))), alpha=0.6, label=side)
+        ax.set_xlabel(label)
+        ax.set_ylabel("sequences")
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _grouped_bars(ax, labels: list[str], series: dict[str, list[float | None]], ylabel: str) -> None:
+    width = 0.8 / max(1, len(series))
+    x = np.arange(len(labels))
+    for k, (name, values) in enumerate(series.items()):
+        ax.bar(x + (k - (len(series) - 1) / 2) * width, [0.0 if v is None else v for v in values], width, label=name)
+    ax.set_xticks(x, labels, rotation=30, ha="right", fontsize=8)
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=8)
+
+
+def plot_per_object(path: Path, objects: dict[str, dict[str, Any]]) -> None:
+    """Bars per object: exact penetration, MPVPE and the physics rule share."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    names = list(objects)
+    if not names:
+        for ax in axes:
+            _empty(ax, "no results")
+    else:
+        for ax, key, label in ((axes[0], "penetration_exact_cm3_mean", "penetration, exact (cm^3)"),
+                               (axes[1], "mpvpe_mm", "MPVPE (mm)")):  # fmt: skip
+            series = {side: [objects[n]["hands"][side].get(key) for n in names] for side in DISPLAY_SIDES}
+            _grouped_bars(ax, names, series, label)
+        rule = [(objects[n].get("physics") or {}).get("rule_stable_share") for n in names]
+        _grouped_bars(axes[2], names, {"stable (rule)": rule}, "share of checked frames")
+        axes[2].set_ylim(0, 1)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_physics(path: Path, overall: dict[str, Any], objects: dict[str, dict[str, Any]]) -> None:
+    """Rule and hold shares, over all sequences and per object."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(max(6, 1 + 0.8 * (len(objects) + 1)), 4.2))
+    groups = {"all": overall} | objects
+    shares = {name: [(g.get("physics") or {}).get(key) for g in groups.values()]
+              for name, key in (("stable (rule)", "rule_stable_share"), ("held 1 s", "hold_stable_share"))}  # fmt: skip
+    if not overall.get("physics"):
+        _empty(ax, "no physics results")
+    else:
+        _grouped_bars(ax, list(groups), shares, "share of checked contact frames")
+        ax.set_ylim(0, 1)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def palm_view(body) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per hand, the flat hand's (V, 2) vertex positions as seen from the palm side (screen right = distal x volar,
+    screen up = distal) and (V,) their height towards the viewer (volar axis); default body shape."""
+    import torch
+
+    from grip.sensors.hemisphere import palm_axes_in_wrist_frame
+
+    poser = body.hand_poser()
+    rot = body.identity_rotations(1)
+    zero = torch.zeros(1, 3, dtype=rot.dtype)
+    with torch.no_grad():
+        surfaces = poser.surfaces(rot, zero)
+        wrist = poser.pose(rot, zero).wrist_frames[0, :, :3, :3].double().numpy()
+    axes = palm_axes_in_wrist_frame(body).double().numpy()  # (2, 3, 3) columns (distal, radial, volar)
+    out = []
+    for h in range(2):
+        distal, _, volar = (wrist[h] @ axes[h]).T
+        screen = np.column_stack([np.cross(distal, volar), distal, volar])  # a viewer on the volar side
+        v = surfaces[h][0, :-1].double().numpy() @ screen
+        out.append((v[:, :2], v[:, 2]))
+    return out
+
+
+def plot_heatmaps(path: Path, maps: dict[str, np.ndarray], body) -> None:
+    """Scatter plots of the flat hands coloured by contact frequency: prediction, and ground truth if present."""
+    plt = _pyplot()
+    rows = [(name, maps[key]) for name, key in (("prediction", "prediction"), ("ground truth", "ground_truth"))
+            if key in maps]  # fmt: skip
+    fig, axes = plt.subplots(max(1, len(rows)), 2, figsize=(10, 4.2 * max(1, len(rows))), squeeze=False)
+    if not rows or body is None:
+        for ax in axes.ravel():
+            _empty(ax, "no contact heatmaps")
+    else:
+        views = palm_view(body)
+        top = max(float(m.max()) for _, m in rows) or 1.0
+        for r, (name, heat) in enumerate(rows):
+            for h, side in enumerate(HANDS):
+                ax = axes[r, h]
+                (xy, height), values = views[h], heat[h]
+                if len(values) != len(xy):
+                    _empty(ax, f"{len(values)} values for {len(xy)} hand vertices")
+                    continue
+                order = np.argsort(height)  # palm-side vertices drawn last (on top)
+                sc = ax.scatter(xy[order, 0], xy[order, 1], c=values[order], s=6, cmap="YlOrRd", vmin=0, vmax=top)
+                ax.set_title(f"{name}, {side} hand (palm view)", fontsize=10)
+                ax.set_aspect("equal")
+                ax.set_axis_off()
+        fig.colorbar(sc, ax=axes.ravel().tolist(), shrink=0.7, label="contact frequency")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+# -- text -------------------------------------------------------------------------------------------
+
+
+def _fmt(value: Any, spec: str = "{:.2f}") -> str:
+    return "-" if value is None else spec.format(value)
+
+
+def _pair(hands: dict[str, Any] | None, key: str) -> str:
+    hands = hands or {}
+    return " / ".join(_fmt((hands.get(side) or {}).get(key)) for side in DISPLAY_SIDES)
+
+
+def summary_tables(dataset: str, results: Results, failures: dict[str, str],
+                   similarity: dict[str, Any]) -> list[tuple[str, list[str], list[list[str]]]]:  # fmt: skip
+    """(title, header, rows) of the report's tables: overview, per sequence, failures, heatmap similarity."""
+    records = _records(results)
+    overall = aggregate(list(records.values()))
+    physics = overall.get("physics") or {}
+    overview = [["sequences", str(len(records))], ["with metrics", str(len(results.metrics))],
+                ["with physics", str(len(results.physics))], ["frames", str(overall["frames"])],
+                ["physics frames checked", str(physics.get("frames_checked", 0))],
+                ["stable (rule)", _fmt(physics.get("rule_stable_share"), "{:.0%}")],
+                ["held 1 s", _fmt(physics.get("hold_stable_share"), "{:.0%}")],
+                ["failures", str(len(failures))]]  # fmt: skip
+    per_sequence = []
+    for key, record in records.items():
+        p, hands = record.get("physics") or {}, record.get("hands")
+        cells = [_pair(hands, k) for k in ("mpvpe_mm", "penetration_exact_cm3_mean", "contact_ratio")]
+        shares = [_fmt(p.get(k), "{:.0%}") for k in ("rule_stable_share", "hold_stable_share")]
+        per_sequence.append([key, _object_of(key, results), str(record.get("frames", 0)), *cells, *shares])
+    header = ["sequence", "object", "frames", "MPVPE R / L (mm)", "penetration R / L (cm^3)", "contact ratio R / L",
+              "stable (rule)", "held 1 s"]  # fmt: skip
+    tables = [
+        (f"{dataset}: overview", ["", "value"], overview),
+        ("Sequences", header, per_sequence),
+        ("Failures", ["sequence", "error"], [[k, v] for k, v in failures.items()] or [["none", ""]]),
+    ]
+    if similarity:
+        rows = [[name, *[_fmt(v, "{:.3f}") for v in values]] for name, values in similarity.items()]
+        tables.append(("Heatmap similarity, ground truth vs prediction (R / L)", ["measure", "right", "left"], rows))
+    return tables
+
+
+def similarity_scores(results: Results, maps: dict[str, np.ndarray]) -> dict[str, list[float | None]]:
+    """Heatmap similarity (right, left): of the pooled maps, and the mean of the per-sequence scores."""
+    out: dict[str, list[float | None]] = {}
+    if "ground_truth" in maps:
+        pooled = heatmap_similarity(maps["ground_truth"], maps["prediction_with_gt"])
+        out["Pearson, pooled maps"] = [_finite(pooled.pearson[1]), _finite(pooled.pearson[0])]
+        out["IoU, pooled maps"] = [_finite(pooled.iou[1]), _finite(pooled.iou[0])]
+    for measure in ("pearson", "iou"):
+        scores = np.array([m["heatmap_similarity"][measure] for m in results.metrics.values()
+                           if m.get("heatmap_similarity")], dtype=np.float64).reshape(-1, 2)  # fmt: skip
+        if len(scores):
+            mean = [float(c[np.isfinite(c)].mean()) if np.isfinite(c).any() else np.nan for c in scores.T]
+            name = "Pearson" if measure == "pearson" else "IoU"
+            out[f"{name}, mean per sequence"] = [_finite(mean[1]), _finite(mean[0])]
+    return out
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def _markdown(tables: list[tuple[str, list[str], list[list[str]]]], figures: list[tuple[str, str]]) -> str:
+    lines = []
+    for title, header, rows in tables:
+        lines += [f"## {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        lines += ["| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |" for row in rows] + [""]
+    for name, caption in figures:
+        lines += [f"![{caption}]({name})", "", f"*{caption}*", ""]
+    return "\n".join(lines)
+
+
+def _html(dataset: str, tables: list[tuple[str, list[str], list[list[str]]]], figures: list[tuple[str, str]]) -> str:
+    e = html.escape
+    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{e(dataset)} report</title>",
+             "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;margin-bottom:1.5em}"
+             "td,th{border:1px solid #bbb;padding:3px 8px}figure{margin:1.5em 0}img{max-width:100%}</style>",
+             f"</head><body><h1>{e(dataset)}: evaluation report</h1>"]  # fmt: skip
+    for title, header, rows in tables:
+        parts.append(f"<h2>{e(title)}</h2><table><tr>" + "".join(f"<th>{e(h)}</th>" for h in header) + "</tr>")
+        parts += ["<tr>" + "".join(f"<td>{e(c)}</td>" for c in row) + "</tr>" for row in rows]
+        parts.append("</table>")
+    for name, caption in figures:
+        parts.append(f"<figure><img src='{e(name)}' alt='{e(caption)}'><figcaption>{e(caption)}</figcaption></figure>")
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def _body_for(results: Results, smplx_dir: str | None):
+    """The body model of the results' heatmaps (the first metrics result's), or None without heatmaps."""
+    from grip.body import load_body_model
+
+    models = [results.metrics[k].get("body_model", "anny") for k in results.heatmaps if k in results.metrics]
+    return load_body_model(models[0], model_dir=smplx_dir) if models else None
+
+
+def write_report(results_dir: Path, dataset: str, out: Path, failure_files: list[Path] = (),
+                 curves: list[Path] = (), smplx_dir: str | None = None) -> list[Path]:  # fmt: skip
+    """Write the report into ``out``; returns the written files (``summary.md``, ``summary.html``, the plots,
+    the copied curves)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = gather(results_dir)
+    failures = read_failures(list(failure_files)) | missing_outputs(results)
+    objects = per_object(results)
+    overall = aggregate(list(_records(results).values()))
+    maps = pooled_heatmaps(results)
+    plot_metrics(out / "metrics.png", results)
+    plot_per_object(out / "per_object.png", objects)
+    plot_physics(out / "physics.png", overall, objects)
+    plot_heatmaps(out / "heatmaps.png", maps, _body_for(results, smplx_dir))
+    figures = [(name, CAPTIONS[name]) for name in PLOTS]
+    for curve in curves:
+        target = out / f"curve_{Path(curve).name}"
+        shutil.copyfile(curve, target)
+        figures.append((target.name, f"Training curve {Path(curve).stem}, as written by the trainer."))
+    tables = summary_tables(dataset, results, failures, similarity_scores(results, maps))
+    (out / "summary.md").write_text(f"# {dataset}: evaluation report\n\n" + _markdown(tables, figures))
+    (out / "summary.html").write_text(_html(dataset, tables, figures))
+    return [out / "summary.md", out / "summary.html", *[out / name for name, _ in figures]]

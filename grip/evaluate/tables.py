@@ -1,0 +1,385 @@
+"""The paper's tables on a test split with ground truth: one row per method, and the perturbation benchmark.
+
+Main table (``evaluate_methods``): every method (a ``Predictor``, see ``grip.evaluate.baselines``) predicts
+the fingers of every test sequence; each prediction is scored by ``HandEvaluator`` against the sequence's
+ground truth and checked for physics at the sequence's subsampled contact frames (labels, else where the
+ground-truth hands touch; the same frames for every method). Sequence results are pooled with weights:
+vertex and joint errors per frame, CC per ground-truth contact, penetration means per contact frame,
+contact ratio per grasp frame, physics shares per checked frame; maxima are maxima; runtime is the total
+prediction time over the total number of frames.
+
+Perturbation benchmark (``perturbation_benchmark``, TOCH-style): the ground-truth hands are perturbed
+(Gaussian axis-angle noise on every finger joint, ``add_hand_pose_noise``; or the wrist displaced through
+the shoulder with the ground-truth fingers, ``add_hand_translation_noise``), then refined by a predictor
+that reads the perturbed sequence (``grip evaluate``: RNet alone on the perturbed fingers, ``rnet_refiner``);
+"before" scores the perturbed hands and "after" the refined ones, both against the unperturbed ground truth.
+
+Outputs (``write_tables``): ``tables.md``, ``tables.json``, ``tables.png`` (MPVPE and penetration per
+method) and ``perturbation.png`` (MPJPE before and after refinement).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from grip.body.base import HANDS, BodyModel
+from grip.data.sequence import Sequence
+from grip.evaluate.baselines import Predictor
+from grip.evaluate.sequence import (
+    HandEvaluator,
+    SequencePhysics,
+    json_ready,
+    physics_summary,
+    select_frames,
+    sequence_fingers,
+)
+from grip.geometry.distance import MeshDistance
+from grip.metrics import DEFAULT_CONFIG, MetricConfig
+from grip.physics import PhysicsConfig
+
+# per-hand mean -> the count it is weighted by when sequences are pooled
+HAND_WEIGHTS = {
+    "mpvpe_mm": "frames",
+    "mpjpe_mm": "frames",
+    "cc_mm": "cc_contacts",
+    "velocity_error_mm_s": "frames",
+    "acceleration_error_mm_s2": "frames",
+    "jitter_mm_s3": "frames",
+    "jitter_gt_mm_s3": "frames",
+    "penetration_exact_cm3_mean": "contact_frames",
+    "penetration_voxel_cm3_mean": "contact_frames",
+    "contact_ratio": "grasp_frames",
+    "grasp_timing_error_frames": "grasps_gt",
+    "release_timing_error_frames": "releases_gt",
+}
+PHYSICS_WEIGHTED = ("rule_stable_share", "hold_stable_share", "rule_displacement_mm_mean",
+                    "protocol_displacement_mm_mean", "hold_displacement_mm_mean")  # fmt: skip
+# (label, per-hand key or physics key, format); per-hand columns are shown "R / L" as in the paper
+MAIN_COLUMNS = (
+    ("MPVPE R / L (mm)", "mpvpe_mm", "{:.2f}"),
+    ("MPJPE R / L (mm)", "mpjpe_mm", "{:.2f}"),
+    ("CC R / L (mm)", "cc_mm", "{:.2f}"),
+    ("pen. exact R / L (cm^3)", "penetration_exact_cm3_mean", "{:.2f}"),
+    ("pen. voxel R / L (cm^3)", "penetration_voxel_cm3_mean", "{:.2f}"),
+    ("contact ratio R / L", "contact_ratio", "{:.2f}"),
+)
+PHYSICS_COLUMNS = (("stable (rule)", "rule_stable_share"), ("held 1 s", "hold_stable_share"))
+PERTURBATION_COLUMNS = (
+    ("MPJPE R / L (mm)", "mpjpe_mm", "{:.2f}"),
+    ("MPVPE R / L (mm)", "mpvpe_mm", "{:.2f}"),
+    ("pen. exact R / L (cm^3)", "penetration_exact_cm3_mean", "{:.2f}"),
+    ("contact ratio R / L", "contact_ratio", "{:.2f}"),
+)
+
+
+@dataclass(frozen=True)
+class EvaluationConfig:
+    """Settings of the tables: physics frames (every ``every``-th contact frame, at most ``max_frames``), the
+    physics and metric settings, the perturbations (rad / m) and their seed."""
+
+    every: int = 3
+    max_frames: int = 40
+    gravity_world: bool = True
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    metrics: MetricConfig = DEFAULT_CONFIG
+    pose_noise: tuple[float, ...] = (0.3, 0.5)
+    translation_noise: tuple[float, ...] = (0.01, 0.02)
+    seed: int = 0
+
+
+@dataclass
+class EvalItem:
+    """One test sequence with its cleaned mesh and the mesh's distance structure."""
+
+    seq: Sequence
+    mesh_path: Path
+    distance: MeshDistance
+
+
+def mesh_in(mesh_dir: Path, seq: Sequence) -> Path:
+    """The cleaned mesh of ``seq`` in ``mesh_dir``: the file name of its ``object_mesh``, else ``<object_id>.ply``."""
+    for path in (mesh_dir / Path(seq.object_mesh).name, mesh_dir / f"{seq.object_id}.ply"):
+        if path.is_file():
+            return path
+    raise ValueError(f"sequence {seq.sequence_id}: no mesh {Path(seq.object_mesh).name} or {seq.object_id}.ply "
+                     f"in {mesh_dir}")  # fmt: skip
+
+
+def load_test_items(paths: list[Path], mesh_dir: Path) -> list[EvalItem]:
+    """Read the test sequences and their meshes' (cached) distance structures; ValueError if there are none."""
+    from grip.data.sequence import read_sequence
+    from grip.sensors.precompute import distance_for_mesh
+
+    if not paths:
+        raise ValueError("no test sequences")
+    items, distances = [], {}
+    for path in paths:
+        seq = read_sequence(path)
+        mesh = mesh_in(Path(mesh_dir), seq)
+        if mesh not in distances:
+            distances[mesh] = distance_for_mesh(mesh)
+        items.append(EvalItem(seq, mesh, distances[mesh]))
+    return items
+
+
+# -- pooling ----------------------------------------------------------------------------------------
+
+
+def _weighted(values: list[tuple[float | None, float]]) -> float | None:
+    """Weighted mean of (value, weight) pairs, skipping missing values and zero weights; None if nothing is left."""
+    kept = [(v, w) for v, w in values if v is not None and w and math.isfinite(v)]
+    total = sum(w for _, w in kept)
+    return sum(v * w for v, w in kept) / total if total else None
+
+
+def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Pool per-sequence results (each with ``hands`` and optional ``physics`` and ``runtime_s``) into one.
+
+    Per hand: counts summed, means weighted by ``HAND_WEIGHTS``, ``*_max`` maximised. Physics: shares and
+    mean displacements weighted by frames checked. ``runtime_ms_per_frame``: total runtime / total frames.
+    """
+    out: dict[str, Any] = {"sequences": len(results), "frames": sum(r.get("frames", 0) for r in results)}
+    hands = {}
+    for side in HANDS:
+        rows = [r["hands"][side] for r in results if "hands" in r]
+        keys = sorted({k for row in rows for k in row})
+        pooled: dict[str, Any] = {}
+        for key in keys:
+            present = [row.get(key) for row in rows]
+            if key in HAND_WEIGHTS:
+                pooled[key] = _weighted([(row.get(key), row.get(HAND_WEIGHTS[key], 0)) for row in rows])
+            elif key.endswith("_max"):
+                pooled[key] = max((v for v in present if v is not None), default=None)
+            else:
+                pooled[key] = sum(v for v in present if v is not None)
+        hands[side] = pooled
+    out["hands"] = hands
+    physics = [r["physics"] for r in results if r.get("physics")]
+    if physics:
+        pooled = {"frames_checked": sum(p["frames_checked"] for p in physics)}
+        for key in PHYSICS_WEIGHTED:
+            pooled[key] = _weighted([(p.get(key), p["frames_checked"]) for p in physics])
+        out["physics"] = pooled
+    runtimes = [r["runtime_s"] for r in results if "runtime_s" in r]
+    if runtimes and out["frames"]:
+        out["runtime_ms_per_frame"] = 1000.0 * sum(runtimes) / out["frames"]
+    return out
+
+
+# -- the two benchmarks ----------------------------------------------------------------------------
+
+
+def _evaluator(body: BodyModel, item: EvalItem, config: EvaluationConfig) -> tuple[HandEvaluator, Any]:
+    """The sequence's evaluator (ground truth from itself) and its cleaned mesh."""
+    from grip.mesh.clean import load_clean_mesh
+
+    if item.seq.hands_gt is None:
+        raise ValueError(f"sequence {item.seq.sequence_id}: the tables need ground-truth hands (hands_gt)")
+    mesh = load_clean_mesh(item.mesh_path)
+    return HandEvaluator(body, item.seq, mesh, item.distance, item.seq, config.metrics), mesh
+
+
+def evaluate_methods(body: BodyModel, items: list[EvalItem], methods: dict[str, Predictor],
+                     config: EvaluationConfig = EvaluationConfig(),
+                     progress: Callable[[str], None] | None = None) -> dict[str, Any]:  # fmt: skip
+    """The main table: ``{"rows": {method: pooled}, "per_sequence": {method: [sequence results]}}``.
+
+    ``progress``: called with "<sequence>: <method>" after each run."""
+    per_sequence: dict[str, list[dict[str, Any]]] = {name: [] for name in methods}
+    for item in items:
+        evaluator, mesh = _evaluator(body, item, config)
+        contact, _ = evaluator.contact(evaluator.gt_sd[:, :, :-1])
+        frames = select_frames(contact.any(axis=1), config.every, config.max_frames)
+        with SequencePhysics(body, item.seq.shape, mesh, config.physics) as physics:
+            for name, predict in methods.items():
+                start = time.perf_counter()
+                fingers = predict(item.seq, item.distance)
+                runtime = time.perf_counter() - start
+                result = evaluator.evaluate(fingers)
+                readings = physics.check(item.seq, result.hands, result.sd, frames, config.gravity_world)
+                summary = {k: v for k, v in result.summary.items() if k != "config"} | {"runtime_s": runtime}
+                summary["physics"] = json_ready(physics_summary(frames, readings, config.physics))
+                per_sequence[name].append(summary)
+                if progress:
+                    progress(f"{item.seq.sequence_id}: {name}")
+    return {"rows": {name: aggregate(results) for name, results in per_sequence.items()}, "per_sequence": per_sequence}
+
+
+def perturbations(config: EvaluationConfig) -> list[tuple[str, str, float]]:
+    """(label, kind, level) of every perturbation: "pose" (rad) then "translation" (m)."""
+    return [(f"hand pose {s:g} rad", "pose", s) for s in config.pose_noise] + [
+        (f"hand translation {s:g} m", "translation", s) for s in config.translation_noise
+    ]
+
+
+def perturbed(body: BodyModel, seq: Sequence, kind: str, level: float, rng: np.random.Generator) -> Sequence:
+    """A copy of ``seq`` whose input hands are the ground truth perturbed by finger ("pose", rad) or wrist
+    ("translation", m) noise."""
+    from grip.synth.noise import add_hand_pose_noise, add_hand_translation_noise, with_input_hands
+
+    if kind == "pose":
+        return add_hand_pose_noise(seq, body, level, rng)
+    if kind == "translation":
+        return add_hand_translation_noise(with_input_hands(seq, body, "gt"), body, level, rng)
+    raise ValueError(f"perturbation kind is 'pose' or 'translation', got {kind!r}")
+
+
+def perturbation_benchmark(body: BodyModel, items: list[EvalItem], refiner: Predictor,
+                           config: EvaluationConfig = EvaluationConfig()) -> dict[str, Any]:  # fmt: skip
+    """``{label: {"kind", "level", "before": pooled, "after": pooled}}`` over the test sequences."""
+    results: dict[str, dict[str, list]] = {label: {"before": [], "after": []} for label, _, _ in perturbations(config)}
+    for s, item in enumerate(items):
+        evaluator, _ = _evaluator(body, item, config)
+        for p, (label, kind, level) in enumerate(perturbations(config)):
+            noisy = perturbed(body, item.seq, kind, level, np.random.default_rng([config.seed, s, p]))
+            start = time.perf_counter()
+            refined = refiner(noisy, item.distance)
+            runtime = time.perf_counter() - start
+            results[label]["before"].append(evaluator.evaluate(sequence_fingers(noisy, body), on=noisy).summary)
+            results[label]["after"].append(evaluator.evaluate(refined, on=noisy).summary | {"runtime_s": runtime})
+    return {
+        label: {"kind": kind, "level": level, **{k: aggregate(v) for k, v in results[label].items()}}
+        for label, kind, level in perturbations(config)
+    }
+
+
+def run_evaluation(body: BodyModel, items: list[EvalItem], methods: dict[str, Predictor], refiner: Predictor | None,
+                   out: Path, config: EvaluationConfig = EvaluationConfig()) -> list[Path]:  # fmt: skip
+    """Both benchmarks (the perturbation one only with a ``refiner``), written by ``write_tables``."""
+    from tqdm import tqdm
+
+    with tqdm(total=len(items) * len(methods), desc="evaluate", unit="run") as bar:
+
+        def step(label: str) -> None:
+            bar.set_postfix_str(label)
+            bar.update()
+
+        main = evaluate_methods(body, items, methods, config, progress=step)
+    perturbation = None if refiner is None else perturbation_benchmark(body, items, refiner, config)
+    return write_tables(Path(out), main, perturbation, config, [item.seq.sequence_id for item in items])
+
+
+# -- writing -----------------------------------------------------------------------------------------
+
+
+def _pair(hands: dict[str, dict[str, Any]], key: str, fmt: str) -> str:
+    """ "right / left" cell of a per-hand key ("-" where missing)."""
+    return " / ".join(_number(hands[side].get(key), fmt) for side in ("right", "left"))
+
+
+def _number(value: float | None, fmt: str) -> str:
+    return "-" if value is None else fmt.format(value)
+
+
+def main_table(rows: dict[str, dict[str, Any]]) -> str:
+    """Markdown of the main table: one line per method."""
+    header = ["method", *[c[0] for c in MAIN_COLUMNS], *[c[0] for c in PHYSICS_COLUMNS], "ms / frame"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for name, row in rows.items():
+        cells = [name, *[_pair(row["hands"], key, fmt) for _, key, fmt in MAIN_COLUMNS]]
+        cells += [_number((row.get("physics") or {}).get(key), "{:.0%}") for _, key in PHYSICS_COLUMNS]
+        cells.append(_number(row.get("runtime_ms_per_frame"), "{:.2f}"))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def perturbation_table(results: dict[str, dict[str, Any]]) -> str:
+    """Markdown of the perturbation benchmark: "before -> after" per column."""
+    header = ["perturbation", *[c[0] for c in PERTURBATION_COLUMNS]]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for label, result in results.items():
+        cells = [label] + [
+            f"{_pair(result['before']['hands'], key, fmt)} -> {_pair(result['after']['hands'], key, fmt)}"
+            for _, key, fmt in PERTURBATION_COLUMNS
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write_tables(out: Path, main: dict[str, Any], perturbation: dict[str, Any] | None,
+                 config: EvaluationConfig, sequences: list[str]) -> list[Path]:  # fmt: skip
+    """Write ``tables.md``, ``tables.json``, ``tables.png`` and ``perturbation.png`` into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    frames = next(iter(main["rows"].values()))["frames"] if main["rows"] else 0
+    physics = config.physics
+    text = [
+        "# Evaluation tables",
+        "",
+        f"{len(sequences)} test sequences, {frames} frames. Per-hand cells are right / left. Penetration: mean over"
+        f" contact frames. Physics: share of the checked contact frames (one in {config.every}, at most"
+        f" {config.max_frames} per sequence) where the object moves < {physics.rule_threshold * 1000:g} mm in"
+        f" {physics.rule_steps} steps (rule) and < {physics.hold_threshold * 100:g} cm in {physics.hold_seconds:g} s"
+        f" (held), hands static, object {physics.mass:g} kg, friction {physics.friction:g}.",
+        "",
+        "## Methods",
+        "",
+        main_table(main["rows"]),
+    ]
+    if perturbation is not None:
+        text += ["", "## Perturbation benchmark (before -> after refinement)", "", perturbation_table(perturbation)]
+    (out / "tables.md").write_text("\n".join(text) + "\n")
+    payload = {"sequences": sequences, "config": asdict(config), **main, "perturbation": perturbation}
+    (out / "tables.json").write_text(json.dumps(json_ready(payload), indent=1))
+    _methods_plot(out / "tables.png", main["rows"])
+    _perturbation_plot(out / "perturbation.png", perturbation)
+    return [out / name for name in ("tables.md", "tables.json", "tables.png", "perturbation.png")]
+
+
+def _bars(ax, labels: list[str], series: dict[str, list[float | None]], ylabel: str) -> None:
+    """Grouped bars: one group per label, one bar per series (missing values drawn as 0)."""
+    width = 0.8 / max(1, len(series))
+    x = np.arange(len(labels))
+    for k, (name, values) in enumerate(series.items()):
+        heights = [0.0 if v is None else v for v in values]
+        ax.bar(x + (k - (len(series) - 1) / 2) * width, heights, width, label=name)
+    ax.set_xticks(x, labels, rotation=20, ha="right")
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=8)
+
+
+def _methods_plot(path: Path, rows: dict[str, dict[str, Any]]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(rows)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    panels = (("mpvpe_mm", "MPVPE (mm)"), ("penetration_exact_cm3_mean", "penetration, exact (cm^3)"))
+    for ax, (key, ylabel) in zip(axes, panels, strict=True):
+        series = {side: [rows[n]["hands"][side].get(key) for n in names] for side in ("right", "left")}
+        _bars(ax, names, series, ylabel)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _perturbation_plot(path: Path, results: dict[str, dict[str, Any]] | None) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    if results:
+        labels = list(results)
+        series = {
+            f"{stage}, {side}": [results[label][stage]["hands"][side].get("mpjpe_mm") for label in labels]
+            for stage in ("before", "after")
+            for side in ("right", "left")
+        }
+        _bars(ax, labels, series, "MPJPE (mm)")
+    else:
+        ax.text(0.5, 0.5, "no perturbation benchmark (no refiner)", ha="center", va="center")
+        ax.set_axis_off()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -1,0 +1,151 @@
+"""What every export shares: the error type, provenance, the source-file lookup, safe atomic writes.
+
+* ``export_provenance``: grip version, weights and config hashes (from the upgraded
+  file's ``predict_*`` provenance), the source file and its sha256, the exported
+  sequence file and its sha256, the format, the time.
+* ``resolve_source``: the raw dataset file a canonical sequence came from: ``--source``,
+  else the file's ``source_file`` provenance, followed through intermediate canonical
+  files (ingest -> prepare -> predict each record the previous file).
+* ``check_target``: an export never replaces its source or the sequence it reads.
+* ``atomic_write``: a temporary name in the target's folder, renamed when complete.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Callable
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import BinaryIO
+
+import h5py
+import numpy as np
+
+import grip
+from grip.data.sequence import SCHEMA, Sequence
+
+NETWORKS = ("cnet", "rnet", "anet")
+MAX_SOURCE_HOPS = 8
+
+
+class ExportError(ValueError):
+    """An export cannot be written (names the file and what is wrong)."""
+
+
+def sha256_file(path: Path) -> str:
+    """Full sha256 (hex) of a file."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def source_digest(source: Path | None) -> str:
+    """sha256 of the source file; of a source folder (an InterCap segment), JSON {file name: sha256}."""
+    if source is None or not source.exists():
+        return "unavailable"
+    if source.is_dir():
+        return json.dumps({p.name: sha256_file(p) for p in sorted(source.iterdir()) if p.is_file()})
+    return sha256_file(source)
+
+
+def export_provenance(seq: Sequence, sequence_file: Path, source: Path | None, fmt: str) -> dict[str, str]:
+    """The provenance every export carries (str -> str)."""
+    weights = {n: seq.provenance[f"predict_{n}_sha256"] for n in NETWORKS if f"predict_{n}_sha256" in seq.provenance}
+    config_hash = seq.provenance.get("predict_config_hash", seq.provenance.get("config_hash", "unknown"))
+    return {
+        "grip_version": grip.__version__,
+        "format": fmt,
+        "exported_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "weights_sha256": json.dumps(weights) if weights else "unknown",
+        "config_hash": config_hash,
+        "hands": seq.provenance.get("hands", "input"),
+        "sequence_file": str(sequence_file),
+        "sequence_sha256": sha256_file(sequence_file),
+        "source_file": str(source) if source is not None else "unavailable",
+        "source_sha256": source_digest(source),
+    }
+
+
+def _canonical_source(path: Path) -> str | None:
+    """The ``source_file`` provenance of a canonical sequence file, or None for any other file."""
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("schema") != SCHEMA:
+                return None
+            value = f.attrs.get("provenance_source_file")
+            return None if value is None else str(value)
+    except (OSError, ValueError):
+        return None
+
+
+def _existing(raw: str, relative_to: Path) -> Path | None:
+    path = Path(raw)
+    for candidate in (path, relative_to / path):
+        if candidate.exists():
+            return candidate
+    return None
+
+
+def resolve_source(seq: Sequence, sequence_file: Path, explicit: str | Path | None) -> Path | None:
+    """The dataset file behind ``seq``: ``explicit``, else its provenance followed through canonical files."""
+    if explicit is not None:
+        if not Path(explicit).exists():
+            raise ExportError(f"{explicit}: the source file does not exist")
+        return Path(explicit)
+    raw, base = seq.provenance.get("source_file"), sequence_file.parent
+    for _ in range(MAX_SOURCE_HOPS):
+        path = None if raw is None else _existing(raw, base)
+        if path is None:
+            return None
+        upstream = _canonical_source(path) if path.is_file() else None
+        if upstream is None:
+            return path
+        raw, base = upstream, path.parent
+    return None
+
+
+def check_target(out: Path, protected: list[Path]) -> None:
+    """``ExportError`` when ``out`` is (or is a link to) one of the ``protected`` files."""
+    for path in protected:
+        same = path.exists() and out.exists() and os.path.samefile(out, path)
+        if same or out.resolve() == path.resolve():
+            raise ExportError(f"{out}: refusing to overwrite {path} (write the export next to it, under another name)")
+
+
+def atomic_write(path: Path, write: Callable[[BinaryIO], None]) -> Path:
+    """Call ``write(file)`` on a temporary file next to ``path``, then rename it to ``path``."""
+    if path.is_dir():
+        raise ExportError(f"{path} is a folder; give a file name")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "wb") as fh:
+            write(fh)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def hand_pca_coefficients(
+    pose: np.ndarray, components: np.ndarray, mean: np.ndarray, flat_hand_mean: bool
+) -> np.ndarray:
+    """(T, 45) absolute hand pose -> (T, 45) coefficients in the model's FULL PCA basis.
+
+    The exact inverse of ``grip.data.adapters.base.hand_pca_to_pose`` with all 45
+    components: ``pose = coeffs @ components (+ mean unless flat_hand_mean)``.
+    """
+    basis = np.asarray(components, dtype=np.float64)
+    if basis.shape != (45, 45) or np.linalg.cond(basis) > 1e8:
+        raise ExportError(f"the model's hand PCA basis is not an invertible 45 x 45 matrix (shape {basis.shape})")
+    relative = pose if flat_hand_mean else pose - np.asarray(mean, dtype=np.float64)
+    return np.linalg.solve(basis.T, relative.T).T
+
+
+def smplx_hands(seq: Sequence) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 45) left and right hand of a SMPL-X sequence's ``pose`` (absolute, SMPL-X joint order)."""
+    return seq.pose[:, 24:39].reshape(-1, 45), seq.pose[:, 39:54].reshape(-1, 45)

@@ -1,0 +1,93 @@
+"""``grip predict``: upgrade sequence files with the hands GRIP generates (CNet, RNet, optional ANet)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from grip.inference import DEFAULT_WEIGHTS, WEIGHTS_DIR
+from grip.paths import PACKAGE_DIR
+
+DESCRIPTION = f"""\
+Generate both hands' finger poses for canonical sequence files (body motion + rigid object
+motion, flat or mean input hands) and write each upgraded sequence as OUT/<input file name>:
+the same file with the predicted fingers in body/pose (and, with --anet, the denoised
+arms), hands_gt and everything else kept, the provenance naming the weights (sha256), the
+config hash and the source file. Stages: [ANet: arm denoising] -> stage-1 sensors -> CNet
+-> proximity recomputed on CNet's hands -> RNet. A sequence that fails is reported and
+skipped; the exit status is 1 if any failed.
+
+Packaged weights, in {WEIGHTS_DIR.relative_to(PACKAGE_DIR.parent)}/: cnet.safetensors (the default --cnet),
+rnet.safetensors (used when present, unless --no-rnet), anet.safetensors (only with --anet)."""
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Register ``grip predict`` and ``grip train`` (``grip.train.cli``): one registration in ``grip.cli``."""
+    from grip.train.cli import add_parser as add_train
+
+    add_parser(sub)
+    add_train(sub)
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "predict",
+        help="generate both hands' finger poses for sequence files (CNet, RNet, optional ANet arm denoising)",
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("sequences", nargs="+", type=Path, metavar="SEQUENCE_H5", help="canonical sequence files")
+    p.add_argument("--out", type=Path, required=True, help="output folder for the upgraded sequence files")
+    p.add_argument("--cnet", type=Path, default=None, help="CNet model file (default: the packaged weights)")
+    p.add_argument("--rnet", type=Path, default=None, help="RNet model file (default: the packaged weights if present)")
+    p.add_argument("--no-rnet", action="store_true", help="CNet's hands only (the 'w/o RNet' result)")
+    p.add_argument("--anet", nargs="?", const="default", default=None, metavar="PATH",
+                   help="denoise the arms with ANet first (PATH; without it the packaged weights)")  # fmt: skip
+    p.add_argument("--mesh", type=Path, default=None, help="cleaned object mesh for every sequence "
+                   "(default: each file's object/mesh)")  # fmt: skip
+    p.add_argument("--batch", type=int, default=1024, help="frames per CNet / RNet batch")
+    p.add_argument("--device", default="cpu", help="where the networks run: cpu, cuda or cuda:N (sensors: CPU)")
+    p.add_argument("--bf16", action="store_true", help="run the networks in bfloat16 (faster on CPUs with AMX and "
+                   "on GPUs; about 3 significant digits)")  # fmt: skip
+    p.add_argument("--stream", action="store_true", help="run frame by frame as a stream (same outputs, "
+                   "measures the per-frame rate)")  # fmt: skip
+    p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (weights trained for SMPL-X only)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from grip.inference.predict import Pipeline, body_for_weights, resolve_weights
+
+    try:
+        cnet = resolve_weights("cnet", args.cnet)
+        rnet = None if args.no_rnet else resolve_weights("rnet", args.rnet, required=args.rnet is not None)
+        anet = None if args.anet is None else resolve_weights("anet", None if args.anet == "default" else args.anet)
+        body = body_for_weights(cnet, args.smplx_dir)
+        dtype = torch.bfloat16 if args.bf16 else torch.float32
+        pipeline = Pipeline.from_files(cnet, rnet, anet, body=body, device=args.device, batch_size=args.batch,
+                                       dtype=dtype)  # fmt: skip
+    except (ValueError, OSError, RuntimeError) as exc:  # missing or wrong model files, spec mismatches, no CUDA
+        print(f"grip predict: {exc}", file=sys.stderr)
+        return 2
+    if rnet is None and not args.no_rnet:
+        print(f"grip predict: no RNet weights ({DEFAULT_WEIGHTS['rnet']} absent): CNet's hands only", file=sys.stderr)
+    report = pipeline.predict_many(args.sequences, args.out, args.mesh, stream=args.stream,
+                                   progress=not args.no_progress)  # fmt: skip
+    for path, error in report.failed.items():
+        print(f"FAIL  {path}: {error}", file=sys.stderr)
+    summary = {
+        "written": len(report.written),
+        "failed": report.failed,
+        "frames": report.frames,
+        "frames_per_s": round(report.frames_per_s, 1),
+        "seconds_per_stage": {k: round(v, 3) for k, v in report.timings.items()},
+        "weights": {k: str(v) for k, v in (("cnet", cnet), ("rnet", rnet), ("anet", anet)) if v is not None},
+        "out": str(args.out),
+    }
+    print(json.dumps(summary, indent=1))
+    return 1 if report.failed else 0

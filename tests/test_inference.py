@@ -1,0 +1,254 @@
+"""Inference on REAL demo sequences: batched pipeline, upgraded files, streaming, failures, CLIs."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+from torch import nn
+
+from grip.cli import main
+from grip.data.sequence import read_sequence, write_sequence
+from grip.demo import BOX_HALF, make_demo_sequence
+from grip.geometry.rotations import axis_angle_to_6d, axis_angle_to_matrix, geodesic_angle, sixd_to_matrix
+from grip.inference import DEFAULT_WEIGHTS, MissingWeightsError, Pipeline, StreamingPredictor, resolve_weights
+from grip.inference.predict import sha256_file
+from grip.mesh.clean import clean_mesh
+from grip.models import ANet, ANetConfig, CNet, CNetConfig, InputSpec, RNet, RNetConfig
+from grip.sensors import SensorConfig, compute_sensors
+from grip.sensors.precompute import distance_for_mesh, precompute_shards
+from grip.train.cli import resolve_splits
+from grip.train.data import cnet_features, cnet_inputs, rnet_inputs, sequence_windows
+
+SENSOR = SensorConfig(n_ambient=64)
+SMALL_CNET = CNetConfig(encoder_widths=(64, 32), latent=16, decoder_width=32, decoder_blocks=1, n_future=4)
+SMALL_RNET = RNetConfig(width=32, blocks=2)
+SMALL_ANET = ANetConfig(width=32, encoder_blocks=1, decoder_blocks=1, latent=8, n_frames=3)
+N_FRAMES = 40
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory, anny):
+    """Two real 40-frame sequences (the demo reach-and-grasp; the same 1 cm away) with splits, their box
+    mesh, and their shards."""
+    root = tmp_path_factory.mktemp("inference")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("GRIP_CACHE_DIR", str(root / "cache"))
+        trimesh.creation.box(extents=2 * BOX_HALF).export(root / "box_raw.ply")
+        clean_mesh(root / "box_raw.ply", root / "box.ply")
+        seq, _, _ = make_demo_sequence(anny, n_frames=N_FRAMES)
+        seq.object_mesh = "box.ply"
+        seq.provenance["split"] = "train"
+        shifted = dataclasses.replace(seq, sequence_id="shifted", root_transl=seq.root_transl + 0.01)
+        shifted.provenance = {**seq.provenance, "split": "val"}
+        paths = [write_sequence(seq, root / "demo.h5"), write_sequence(shifted, root / "shifted.h5")]
+        report = precompute_shards(paths, root / "shards", SENSOR, body=anny, progress=False)
+    assert report.done == ["demo_reach_box", "shifted"]
+    return root
+
+
+@pytest.fixture(autouse=True)
+def cache(data, monkeypatch):
+    monkeypatch.setenv("GRIP_CACHE_DIR", str(data / "cache"))
+
+
+def networks(anny, anet: bool = False) -> dict[str, nn.Module]:
+    """Small networks with non-trivial weights: batch-norm statistics from a train-mode pass, RNet's and
+    ANet's zero-initialised heads randomised (else RNet would return its input hands, ANet its input arms)."""
+    torch.manual_seed(0)
+    spec = InputSpec.from_body(anny, SENSOR)
+    models = {"cnet": CNet(SMALL_CNET, spec), "rnet": RNet(SMALL_RNET, spec)}
+    if anet:
+        models["anet"] = ANet(SMALL_ANET, spec)
+    for model in models.values():
+        model.train()
+        with torch.no_grad():
+            model({name: torch.rand(8, *shape) for name, shape in model.shapes.items()})
+        model.eval()
+    with torch.no_grad():
+        models["rnet"].head.weight.normal_(0.0, 0.05)
+        if anet:
+            models["anet"].decoder[-1].weight.normal_(0.0, 0.02)
+    return models
+
+
+def test_pipeline_writes_the_upgraded_sequence_and_rnet_reads_the_recomputed_proximity(data, anny, tmp_path):
+    models = networks(anny)
+    pipeline = Pipeline(anny, models["cnet"], models["rnet"], sensor_config=SENSOR, batch_size=16)
+    report = pipeline.predict_many([data / "demo.h5"], tmp_path / "out", progress=False)
+    assert report.failed == {} and report.frames == N_FRAMES
+    assert {"sensors", "cnet", "recompute", "rnet", "total"} <= set(report.timings)
+    seq = read_sequence(data / "demo.h5")
+    out = read_sequence(tmp_path / "out" / "demo.h5")
+
+    # the body and the object are the input's, bit for bit; only the finger joints changed
+    for name in ("shape", "root_orient", "root_transl", "object_rotation", "object_transl", "hands_gt", "contact"):
+        assert np.array_equal(getattr(out, name), getattr(seq, name)), name
+    fingers = anny.finger_joint_index().reshape(-1).numpy() - 1  # pose excludes the root
+    others = np.setdiff1d(np.arange(seq.pose.shape[1]), fingers)
+    assert np.array_equal(out.pose[:, others], seq.pose[:, others])
+    assert (tmp_path / "out" / out.object_mesh).resolve() == (data / "box.ply").resolve()
+    assert out.provenance["hands"] == "grip-predicted" and out.provenance["split"] == "train"
+    assert out.provenance["predict_source_sha256"] == sha256_file(data / "demo.h5")
+    assert out.provenance["predict_rnet_sha256"].startswith("state:") and out.provenance["arms"] == "input"
+
+    # the stages, recomputed here from the public pieces
+    distance = distance_for_mesh(data / "box.ply")
+    prediction = pipeline.predict_sequence(seq, distance)
+    stage1 = compute_sensors(anny, seq, distance, SENSOR)
+    features = {"body_rot6d": stage1_rot6d(seq), "body_shape": np.tile(seq.shape, (N_FRAMES, 1)), **stage1.as_dict()}
+    windows = sequence_windows(features, cnet_features(SMALL_CNET, targets=False), future=1)
+    with torch.no_grad():
+        cnet6d = models["cnet"](cnet_inputs(windows, pipeline.spec, SMALL_CNET)).rot6d[:, 0]
+    assert torch.allclose(prediction.hands_cnet, sixd_to_matrix(cnet6d), atol=1e-6)
+    recomputed = compute_sensors(anny, seq, distance, SENSOR, fingers=sixd_to_matrix(cnet6d.double()), ambient=False)
+    assert np.allclose(prediction.proximity_refine, recomputed.proximity, atol=1e-6)
+    assert np.abs(recomputed.proximity - stage1.proximity).max() > 0.05  # not the stage-1 (mean-hand) sensor
+    window = {
+        "body_rot6d": windows["body_rot6d"][:, :1],
+        "hands_in_rot6d": cnet6d[:, None],
+        "body_shape": windows["body_shape"][:, :1],
+        "proximity_in": torch.from_numpy(recomputed.proximity)[:, None],
+    }
+    with torch.no_grad():
+        refined = models["rnet"](rnet_inputs(window, pipeline.spec))
+        window["proximity_in"] = torch.from_numpy(stage1.proximity)[:, None]
+        with_stage1 = models["rnet"](rnet_inputs(window, pipeline.spec))
+    assert torch.allclose(prediction.hands, sixd_to_matrix(refined), atol=1e-6)
+    assert (prediction.hands - sixd_to_matrix(with_stage1)).abs().max() > 1e-3  # the proximity input matters
+    assert (prediction.hands - prediction.hands_cnet).abs().max() > 1e-3  # RNet changed CNet's hands
+
+    # the written fingers are the predicted ones
+    written = axis_angle_to_matrix(torch.from_numpy(out.pose[:, fingers]).double()).reshape(N_FRAMES, 2, 15, 3, 3)
+    assert torch.allclose(written.float(), prediction.hands, atol=1e-5)
+
+
+def stage1_rot6d(seq) -> np.ndarray:
+    return axis_angle_to_6d(torch.as_tensor(seq.joint_rotvec())).numpy().astype(np.float32)
+
+
+def test_streaming_equals_batched_with_its_latency(data, anny):
+    models = networks(anny, anet=True)
+    pipeline = Pipeline(anny, models["cnet"], models["rnet"], models["anet"], sensor_config=SENSOR, batch_size=16)
+    seq = read_sequence(data / "demo.h5")
+    distance = distance_for_mesh(data / "box.ply")
+    batched = pipeline.predict_sequence(seq, distance)
+    stream = StreamingPredictor(pipeline, distance, seq.shape)
+    latency = stream.latency_frames
+    assert latency == SMALL_CNET.n_future + SMALL_ANET.n_frames - 1
+    rotvec, outputs = seq.joint_rotvec(), []
+    for t in range(N_FRAMES):
+        ready = stream.push(rotvec[t], seq.root_transl[t], seq.object_rotation[t], seq.object_transl[t])
+        assert [o.frame for o in ready] == ([t - latency] if t >= latency else [])  # out as soon as t + L is in
+        outputs += ready
+    rest = stream.flush()
+    assert [o.frame for o in rest] == list(range(N_FRAMES - latency, N_FRAMES))
+    outputs += rest
+    arms_in = axis_angle_to_matrix(torch.as_tensor(rotvec[:, list(pipeline.spec.arm_joints)])).float()
+    assert (batched.arms - arms_in).abs().max() > 1e-3  # ANet changed the arms
+    for name in ("hands", "hands_cnet", "arms"):
+        streamed = torch.stack([getattr(o, name) for o in outputs])
+        assert torch.allclose(streamed, getattr(batched, name), atol=1e-5), name
+    streamed = np.stack([o.proximity_refine for o in outputs])
+    assert np.allclose(streamed, batched.proximity_refine, atol=1e-5)
+    with pytest.raises(RuntimeError, match="flushed"):
+        stream.push(rotvec[0], seq.root_transl[0], seq.object_rotation[0], seq.object_transl[0])
+
+
+def test_bfloat16_networks_are_an_opt_in_copy(data, anny):
+    models = networks(anny)
+    seq, distance = read_sequence(data / "demo.h5"), distance_for_mesh(data / "box.ply")
+    full = Pipeline(anny, models["cnet"], models["rnet"], sensor_config=SENSOR).predict_sequence(seq, distance)
+    half = Pipeline(anny, models["cnet"], models["rnet"], sensor_config=SENSOR, dtype=torch.bfloat16)
+    assert next(models["cnet"].parameters()).dtype == torch.float32 and half.cnet is not models["cnet"]
+    angle = geodesic_angle(half.predict_sequence(seq, distance).hands, full.hands)
+    assert 0 < float(angle.max()) < 0.05  # radians
+
+
+def test_a_bad_file_fails_only_itself(data, anny, tmp_path):
+    models = networks(anny)
+    pipeline = Pipeline(anny, models["cnet"], sensor_config=SENSOR)
+    corrupt = tmp_path / "corrupt.h5"
+    corrupt.write_bytes(b"not an hdf5 file")
+    fast = dataclasses.replace(read_sequence(data / "demo.h5"), sequence_id="fast", fps=60.0)
+    fast.object_mesh = str(data / "box.ply")
+    write_sequence(fast, tmp_path / "fast.h5")
+    paths = [corrupt, data / "demo.h5", tmp_path / "fast.h5", data / "shifted.h5"]
+    report = pipeline.predict_many(paths, tmp_path / "out", progress=False)
+    assert sorted(report.written) == sorted(str(p) for p in (data / "demo.h5", data / "shifted.h5"))
+    assert "not a readable HDF5 file" in report.failed[str(corrupt)]
+    assert "resample" in report.failed[str(tmp_path / "fast.h5")]
+    assert read_sequence(tmp_path / "out" / "shifted.h5").provenance["hands_stages"] == "cnet"
+
+
+def test_missing_default_weights_give_a_clear_error(data, tmp_path, monkeypatch, capsys):
+    absent = tmp_path / "weights" / "cnet.safetensors"
+    monkeypatch.setitem(DEFAULT_WEIGHTS, "cnet", absent)
+    with pytest.raises(MissingWeightsError, match="--cnet PATH"):
+        resolve_weights("cnet")
+    monkeypatch.setitem(DEFAULT_WEIGHTS, "rnet", tmp_path / "weights" / "rnet.safetensors")
+    assert resolve_weights("rnet", required=False) is None
+    assert main(["predict", str(data / "demo.h5"), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert str(absent) in err and "--cnet PATH" in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["predict"], ["--cnet", "--rnet", "--anet", "--out", "--mesh", "--batch", "--device", "--stream"]),
+        (["train", "cnet"], ["--shards", "--train-split", "--train-ids", "--val-ids", "--epochs", "--resume"]),
+        (["train", "rnet"], ["--cnet", "--rnet-inputs", 'provenance["split"]']),
+    ],
+)
+def test_cli_help(argv, expected, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main([*argv, "--help"])
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    for word in expected:
+        assert word in text, word
+
+
+def test_splits_from_a_file_ids_or_the_sequence_files(data, tmp_path):
+    shards = data / "shards"
+    assert resolve_splits(shards) == (["demo_reach_box"], ["shifted"])  # provenance["split"] of the sources
+    split_file = tmp_path / "split.yaml"
+    split_file.write_text("train: [shifted]\nvalidation: [demo_reach_box]\ntest: []\n")
+    assert resolve_splits(shards, split_file) == (["shifted"], ["demo_reach_box"])
+    assert resolve_splits(shards, split_file, val_ids=["shifted"]) == (["shifted"], ["shifted"])
+    with pytest.raises(ValueError, match="no sequences"):
+        resolve_splits(shards, train_ids=["nope"], val_ids=["shifted"])
+
+
+def test_train_cli_writes_weights_that_predict_loads(data, tmp_path, capsys):
+    config = tmp_path / "small.yaml"
+    config.write_text(json.dumps({"model": dataclasses.asdict(SMALL_CNET), "train": {"seed": 1}}))
+    shards, run = str(data / "shards"), tmp_path / "cnet"
+    assert main(["train", "cnet", "--shards", shards, "--out", str(run), "--epochs", "1", "--batch", "16",
+                 "--config", str(config), "--no-progress"]) == 0  # fmt: skip
+    trained = json.loads(capsys.readouterr().out)
+    assert trained["epochs"] == 1 and trained["train"] == 1 and trained["val"] == 1
+    small_rnet = tmp_path / "rnet.yaml"
+    small_rnet.write_text(json.dumps({"model": dataclasses.asdict(SMALL_RNET)}))
+    rnet_run = tmp_path / "rnet"
+    rnet_argv = ["train", "rnet", "--shards", shards, "--cnet", str(run / "model.safetensors"), "--out", str(rnet_run),
+                 "--batch", "16", "--config", str(small_rnet), "--no-progress"]  # fmt: skip
+    assert main([*rnet_argv, "--epochs", "1"]) == 0
+    capsys.readouterr()
+    resumed = [*rnet_argv, "--epochs", "2", "--resume"]  # continues the run, reusing its RNet inputs
+    assert main(resumed) == 0 and json.loads(capsys.readouterr().out)["epochs"] == 2
+    assert main([*rnet_argv, "--epochs", "2"]) == 2 and "--resume" in capsys.readouterr().err
+    out = tmp_path / "predicted"
+    argv = ["predict", str(data / "demo.h5"), "--cnet", str(run / "model.safetensors"), "--out", str(out)]
+    assert main([*argv, "--rnet", str(rnet_run / "model.safetensors"), "--no-progress"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["written"] == 1 and summary["frames"] == N_FRAMES
+    upgraded = read_sequence(out / "demo.h5")
+    assert upgraded.provenance["predict_cnet_sha256"] == sha256_file(run / "model.safetensors")
+    assert upgraded.provenance["hands_stages"] == "cnet+rnet"

@@ -1,5 +1,5 @@
 # GRIP workflow: upgrade a whole motion-capture dataset with generated hands.
-# Thin top level: configuration, validation, and one rules file per stage.
+# Thin top level: configuration, validation, one rules file per stage.
 from snakemake.utils import min_version
 
 min_version("9.0")
@@ -9,13 +9,28 @@ configfile: "config/config.yaml"
 
 
 include: "workflow/rules/common.smk"
-include: "workflow/rules/demo.smk"
+include: "workflow/rules/synth.smk"
+include: "workflow/rules/ingest.smk"
 include: "workflow/rules/meshes.smk"
 include: "workflow/rules/sensors.smk"
+include: "workflow/rules/hands.smk"
+include: "workflow/rules/physics.smk"
+include: "workflow/rules/metrics.smk"
 include: "workflow/rules/render.smk"
+include: "workflow/rules/export.smk"
+include: "workflow/rules/report.smk"
 
 
 rule all:
     default_target: True
     input:
-        demo_outputs(),
+        final_outputs(),
+
+
+onerror:
+    # --keep-going finished what it could: write the report anyway, listing the sequences that failed.
+    failures = write_failures()
+    shell(
+        f"grip report --results results/{DATASET} --dataset {DATASET} --out results/{DATASET}/report"
+        f" --failures {failures} > logs/report_on_error.log 2>&1 || true"
+    )

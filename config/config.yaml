@@ -1,13 +1,35 @@
-# The embedded demo: runs on a fresh machine with no licensed data.
+# The embedded demo: synthetic sequences (Anny + pybullet_data objects) with flat input hands,
+# upgraded end to end with the shipped default weights. Runs on a fresh machine with no licensed data.
 dataset: demo
+source:
+  adapter: synth                    # synth | canonical | generic | grab | intercap | mogaze | behave
+  config: config/synth/demo.yaml    # synth only: what to generate
+  root: null                        # the dataset's folder (all other adapters)
+  only: []                          # restrict to these sequence ids
 body_model:
   name: anny
   smplx_dir: null
   gender: neutral
+input_hands: flat                   # fingers the upgrade starts from: flat, mean, keep
+arms:
+  denoise: false                    # run ANet on the arms first (for noisy arm capture)
 meshes:
   scale: 1.0
   face_budget: 20000
+  objects: {}                       # per-object overrides, e.g. {duck: {scale: 0.5}}
 sensors:
-  hand_input: mean   # stage-1 hands for the sensors: flat, mean or sequence
+  hand_input: mean                  # stage-1 hands for the sensors: flat, mean or sequence
   n_future: 10
+weights:
+  cnet: null                        # null: the shipped default weights (grip/models/weights/)
+  rnet: null
+  anet: null
+physics:
+  every: 3                          # check every 3rd contact frame ...
+  max_frames: 24                    # ... and at most this many per sequence
+preview:
+  width: 480
+  height: 360
+export:
+  format: hdf5                      # hdf5 (canonical) | grab | intercap | generic
 seed: 0

@@ -86,14 +86,17 @@ def _synth_entries(source: dict[str, Any], synth_dir: str) -> list[TableEntry]:
 
 
 def _canonical_entries(root: Path) -> list[TableEntry]:
+    """Every ``.h5`` under ``root``; a file whose object cannot be read is listed under the object
+    ``unreadable_<id>``, so its own jobs fail with the reader's error and the others go on."""
     entries = []
     for path in sorted(root.rglob("*.h5")):
+        sequence_id = path.relative_to(root).with_suffix("").as_posix()
         try:
             with h5py.File(path, "r") as f:
                 object_id = str(f["object"].attrs["id"])
-        except (OSError, KeyError) as exc:
-            raise DatasetConfigError(f"{path}: not a canonical sequence file (object/id unreadable: {exc})") from exc
-        entries.append(TableEntry(path.relative_to(root).with_suffix("").as_posix(), object_id, str(path)))
+        except (OSError, KeyError):
+            object_id = "unreadable_" + sequence_id.replace("/", "_")
+        entries.append(TableEntry(sequence_id, object_id, str(path)))
     return entries
 
 
@@ -144,21 +147,23 @@ def weight_paths(weights: dict[str, str | None]) -> dict[str, str]:
     return {name: str(weights.get(name) or WEIGHTS_DIR / f"{name}.safetensors") for name in NETWORKS}
 
 
-def collect_failures(dataset: str, sequence_ids: list[str], stages: list[str], root: str | Path = ".") -> dict:
+def collect_failures(dataset: str, sequences: dict[str, str], stages: list[str], root: str | Path = ".") -> dict:
     """sequence id -> the first failed stage and the last error line of its log, for sequences lacking outputs.
 
-    ``stages`` are (rule name, output pattern with ``{dataset}`` and ``{sequence}``) strings
-    ``"rule:pattern"`` in DAG order; the first stage whose output is missing is the one that failed
-    (or never ran because an earlier one failed).
+    ``sequences`` maps sequence id -> object id. ``stages`` are ``"rule:pattern"`` strings in DAG
+    order, patterns with ``{dataset}``, ``{sequence}`` and ``{object}`` (logs are
+    ``logs/<rule>/<dataset>/<sequence or object>.log``); the first stage whose output is missing is
+    the one that failed (or never ran because an earlier one failed).
     """
     root = Path(root)
     failures = {}
-    for sequence in sequence_ids:
+    for sequence, object_id in sequences.items():
         for stage in stages:
             rule, pattern = stage.split(":", 1)
-            if (root / pattern.format(dataset=dataset, sequence=sequence)).exists():
+            if (root / pattern.format(dataset=dataset, sequence=sequence, object=object_id)).exists():
                 continue
-            log = root / "logs" / rule / dataset / f"{sequence}.log"
+            key = object_id if "{object}" in pattern else sequence
+            log = root / "logs" / rule / dataset / f"{key}.log"
             lines = [ln for ln in log.read_text(errors="replace").splitlines() if ln.strip()] if log.is_file() else []
             errors = [ln for ln in lines if "error" in ln.lower()] or lines
             failures[sequence] = {"stage": rule, "log": str(log), "error": errors[-1] if errors else "no log"}

@@ -46,6 +46,14 @@ def test_missing_root_says_what_to_do(tmp_path):
         sequence_table({"dataset": "d", "source": {"adapter": "generic"}})
 
 
+def test_an_unreadable_file_is_listed_under_its_own_object(tmp_path, anny):
+    seq, _, _ = make_demo_sequence(anny, n_frames=10)
+    write_sequence(seq, tmp_path / "data" / "good.h5")
+    (tmp_path / "data" / "bad.h5").write_bytes(b"not hdf5")
+    table = sequence_table({"dataset": "d", "source": {"adapter": "canonical", "root": str(tmp_path / "data")}})
+    assert table["bad"].object_id == "unreadable_bad" and table["good"].object_id == seq.object_id
+
+
 def test_ids_that_would_leave_the_results_folder_are_refused(tmp_path, anny):
     seq, _, _ = make_demo_sequence(anny, n_frames=10)
     seq.object_id = "../../etc"
@@ -78,7 +86,7 @@ def test_collect_failures_names_the_first_missing_stage(tmp_path):
     (tmp_path / "logs/ingest/d").mkdir(parents=True)
     (tmp_path / "logs/ingest/d/bad.log").write_text("reading\nerror: bad.h5: field 'body/pose': has NaN\n")
     stages = ["ingest:results/{dataset}/input/{sequence}.h5", "refine_hands:results/{dataset}/hands/{sequence}.h5"]
-    failures = collect_failures("d", ["ok", "bad"], stages, tmp_path)
+    failures = collect_failures("d", {"ok": "box", "bad": "box"}, stages, tmp_path)
     assert list(failures) == ["bad"]
     assert failures["bad"]["stage"] == "ingest" and "has NaN" in failures["bad"]["error"]
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from grip.geometry.distance import exact_signed_distance
 from grip.geometry.rotations import axis_angle_to_matrix
 from grip.mesh.clean import load_clean_mesh
 from grip.metrics.penetration import intersection_volume, solid
+from grip.synth import engine
 from grip.synth.cli import load_config
 from grip.synth.engine import SynthConfig, SynthConfigError, generate
 
@@ -141,6 +143,21 @@ def test_same_seed_same_bytes_whatever_the_workers(tiny, tmp_path):
     first, second = _sequences(out), _sequences(tmp_path)
     assert [p.name for p in first] == [p.name for p in second]
     for a, b in zip(first, second, strict=True):
+        assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_a_stopped_run_resumes_after_its_finished_objects(tiny, tmp_path, monkeypatch):
+    out, card = tiny
+    shutil.copytree(out, tmp_path / "run")
+    (tmp_path / "run" / "progress" / "box_large.json").unlink()  # as if stopped before that object finished
+    for path in (tmp_path / "run").rglob("box_large*.h5"):
+        path.unlink()
+    ran = []
+    real = engine.run_object
+    monkeypatch.setattr(engine, "run_object", lambda args: ran.append(args[0]) or real(args))
+    again = generate(TINY, tmp_path / "run", progress=False)
+    assert ran == ["box_large"] and again["sequences"] == card["sequences"]
+    for a, b in zip(_sequences(out), _sequences(tmp_path / "run"), strict=True):
         assert a.read_bytes() == b.read_bytes(), a.name
 
 

@@ -21,6 +21,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sequences", type=int, default=None, help="override the number of sequences")
     p.add_argument("--seed", type=int, default=None, help="override the seed")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--fresh", action="store_true", help="ignore progress/ of an earlier run and start again")
     p.set_defaults(func=run)
 
 
@@ -50,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
         config = load_config(args.config, workers=args.workers, sequences=args.sequences, seed=args.seed)
     except SynthConfigError as exc:
         raise SystemExit(f"grip synth: {exc}") from None
-    card = generate(config, args.out, progress=not args.no_progress)
+    card = generate(config, args.out, progress=not args.no_progress, resume=not args.fresh)
     keys = ("sequences", "frames", "generation_seconds", "frames_per_second_generated")
     print(json.dumps({k: card[k] for k in keys} | {"failed": len(card["failed_sequences"])}, indent=1))
     return 0

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import logging
 import os
 import time
 from collections import Counter, defaultdict
@@ -33,6 +34,7 @@ from grip.physics.stability import PhysicsConfig
 from grip.synth.grasp import GraspConfig
 from grip.synth.motion import MotionConfig
 
+log = logging.getLogger(__name__)
 PHENOTYPE_KEYS = ("gender", "age", "muscle", "weight", "height", "proportions")
 # Soft finger pads: a static rigid hand cannot squeeze, so compliant contacts (3000 N/m, 30 N s/m) stand in
 # for the pads' give. Measured on 32 candidates of 4 objects: 1 s holds went from 4 (rigid) to 8.
@@ -403,6 +405,16 @@ class ObjectWorker:
         }
 
 
+def _run_isolated(worker: ObjectWorker, job: Job) -> SequenceResult:
+    """``worker.run(job)``; an error of this one job (a geometry it cannot handle) is its result, not the run's."""
+    try:
+        return worker.run(job)
+    except (ValueError, RuntimeError, ArithmeticError) as exc:
+        log.error("synth: %s: %s", job.sequence_id, exc)
+        return SequenceResult(job.sequence_id, job.object_id, job.split, job.subject, job.sides, False,
+                              f"{type(exc).__name__}: {exc}")  # fmt: skip
+
+
 def run_object(args: tuple[str, list[Job], SynthConfig, Path]) -> tuple[str, list[SequenceResult], dict, str]:
     """Worker entry: all jobs of one object -> results, gate statistics, error (object-level)."""
     import grip  # noqa: F401  (thread settings)
@@ -424,7 +436,7 @@ def run_object(args: tuple[str, list[Job], SynthConfig, Path]) -> tuple[str, lis
             str(exc),
         )
     try:
-        results = [worker.run(job) for job in jobs]
+        results = [_run_isolated(worker, job) for job in jobs]
         library = out / "grasp_library" / f"{object_id}.json"
         library.parent.mkdir(parents=True, exist_ok=True)
         tmp = library.with_name(f".{library.name}.tmp")
@@ -436,8 +448,40 @@ def run_object(args: tuple[str, list[Job], SynthConfig, Path]) -> tuple[str, lis
 
 
 # -- driver --------------------------------------------------------------------------------------
-def generate(config: SynthConfig, out_dir: str | Path, progress: bool = True) -> dict:
-    """Run every job of ``config`` into ``out_dir``; returns the dataset card (also written)."""
+def _progress_path(out: Path, object_id: str) -> Path:
+    return out / "progress" / f"{object_id}.json"
+
+
+def _save_progress(out: Path, config: SynthConfig, object_id: str, results: list[SequenceResult], gate: dict,
+                   error: str) -> None:  # fmt: skip
+    """One finished object group, so a later run with the same config resumes after it."""
+    path = _progress_path(out, object_id)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    record = {"config_hash": config.digest(), "results": [asdict(r) for r in results], "gate": gate, "error": error}
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(record))
+    os.replace(tmp, path)
+
+
+def _load_progress(out: Path, config: SynthConfig, object_id: str) -> tuple[list[SequenceResult], dict, str] | None:
+    path = _progress_path(out, object_id)
+    if not path.is_file():
+        return None
+    record = json.loads(path.read_text())
+    if record.get("config_hash") != config.digest():
+        return None
+    results = [SequenceResult(**(r | {"sides": tuple(r["sides"])})) for r in record["results"]]
+    return results, record["gate"], record["error"]
+
+
+def generate(config: SynthConfig, out_dir: str | Path, progress: bool = True, resume: bool = True) -> dict:
+    """Run every job of ``config`` into ``out_dir``; returns the dataset card (also written).
+
+    Each object's jobs are one group; a finished group is recorded in ``progress/<object>.json``.
+    With ``resume``, groups recorded for the same config hash are not run again: a run that was
+    stopped (or crashed) continues where it was, with the same files a fresh run writes (groups
+    do not share state).
+    """
     validate(config)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -446,12 +490,22 @@ def generate(config: SynthConfig, out_dir: str | Path, progress: bool = True) ->
     groups: dict[str, list[Job]] = defaultdict(list)
     for job in jobs:
         groups[job.object_id].append(job)
-    tasks = [(o, g, config, out) for o, g in sorted(groups.items(), key=lambda kv: -len(kv[1]))]
     results: list[SequenceResult] = []
     stats: dict[str, dict] = {}
     object_errors: dict[str, str] = {}
-    bar = tqdm(total=len(jobs), desc="synth", unit="seq", disable=not progress)
+    tasks = []
+    for object_id, group in sorted(groups.items(), key=lambda kv: -len(kv[1])):
+        done = _load_progress(out, config, object_id) if resume else None
+        if done is None:
+            tasks.append((object_id, group, config, out))
+            continue
+        results += done[0]
+        stats[object_id] = done[1]
+        if done[2]:
+            object_errors[object_id] = done[2]
+    bar = tqdm(total=len(jobs), initial=len(results), desc="synth", unit="seq", disable=not progress)
     for object_id, done, gate, error in _map(run_object, tasks, config.workers):
+        _save_progress(out, config, object_id, done, gate, error)
         results += done
         stats[object_id] = gate
         if error:

@@ -1,51 +1,39 @@
-"""Real Snakemake on the embedded config, in a scratch working directory."""
+"""The embedded demo config: its DAG plans every stage; lint; config validation; the real run (slow)."""
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
+STAGES = ("synth", "clean_mesh", "ingest", "sensors", "predict_hands", "refine_hands", "check_physics",
+          "compute_metrics", "render_preview", "export", "report")  # fmt: skip
 
 
-def _snakemake(workdir: Path, *args: str) -> subprocess.CompletedProcess:
+def _snakemake(workdir: Path, *args: str, configfile: Path = ROOT / "config" / "config.yaml", timeout: int = 900):
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"
-    cmd = [
-        sys.executable,
-        "-m",
-        "snakemake",
-        "--snakefile",
-        str(ROOT / "Snakefile"),
-        "--directory",
-        str(workdir),
-        "--configfile",
-        str(ROOT / "config" / "config.yaml"),
-        "--cores",
-        "1",
-        *args,
-    ]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
+    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"), "--directory", str(workdir),
+           "--configfile", str(configfile), "--cores", "2", *args]  # fmt: skip
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
-def test_demo_workflow_runs_then_has_nothing_to_do(tmp_path):
-    first = _snakemake(tmp_path)
-    assert first.returncode == 0, first.stderr[-3000:]
-    for name in ("summary.json", "demo.png", "sequence.h5"):
-        assert (tmp_path / "results" / "demo" / "demo" / name).is_file()
-    assert (tmp_path / "logs" / "demo" / "demo.log").is_file()
-    assert (tmp_path / "benchmarks" / "demo" / "demo.tsv").is_file()
-    for name in ("meshes/box.ply", "meshes/box.json", "sensors/index.json", "previews/demo_reach_box.mp4",
-                 "previews/demo_reach_box.png"):  # fmt: skip
-        assert (tmp_path / "results" / "demo" / name).is_file(), name
-    second = _snakemake(tmp_path, "--dry-run")
-    assert second.returncode == 0
-    assert "Nothing to be done" in second.stdout + second.stderr
-    report = _snakemake(tmp_path, "--report", str(tmp_path / "report.html"))
-    assert report.returncode == 0, report.stderr[-2000:]
-    html = (tmp_path / "report.html").read_text(errors="replace")
-    for item in ("demo_reach_box.mp4", "demo_reach_box.png", "box.json", "demo.png", "Previews", "Meshes"):
-        assert item in html, item
+def _jobs(text: str) -> dict[str, int]:
+    table = text.split("Job stats:", 1)[1].split("\n\n", 1)[0]
+    return {m.group(1): int(m.group(2)) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.M)}
+
+
+def test_the_demo_plans_every_stage_for_its_six_sequences(tmp_path):
+    out = _snakemake(tmp_path, "--dry-run")
+    assert out.returncode == 0, out.stderr[-3000:]
+    jobs = _jobs(out.stdout + out.stderr)
+    assert jobs["synth"] == 1 and jobs["report"] == 1 and jobs["clean_mesh"] == 6
+    for rule in STAGES[2:-1]:
+        assert jobs[rule] == 6, (rule, jobs)
+    assert "denoise_arms" not in jobs  # the demo's arms are clean
 
 
 def test_lint_is_clean():
@@ -62,23 +50,20 @@ def test_lint_is_clean():
 def test_invalid_config_is_rejected(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("dataset: ../escape\n")
-    out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "snakemake",
-            "--snakefile",
-            str(ROOT / "Snakefile"),
-            "--directory",
-            str(tmp_path),
-            "--configfile",
-            str(bad),
-            "--cores",
-            "1",
-            "--dry-run",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    out = _snakemake(tmp_path, "--dry-run", configfile=bad, timeout=300)
     assert out.returncode != 0 and "dataset" in out.stdout + out.stderr
+
+
+@pytest.mark.slow
+def test_the_demo_runs_end_to_end_and_its_report_has_the_previews(tmp_path):
+    first = _snakemake(tmp_path, timeout=1800)
+    assert first.returncode == 0, first.stderr[-4000:]
+    results = tmp_path / "results" / "demo"
+    assert len(list((results / "hands").glob("*.h5"))) == 6
+    assert len(list((results / "previews").glob("*.mp4"))) == 6
+    assert "Nothing to be done" in (lambda o: o.stdout + o.stderr)(_snakemake(tmp_path, "--dry-run"))
+    report = _snakemake(tmp_path, "--report", str(tmp_path / "report.html"))
+    assert report.returncode == 0, report.stderr[-2000:]
+    html = (tmp_path / "report.html").read_text(errors="replace")
+    for item in ("Previews", "Summary", "Meshes", ".mp4", "heatmaps.png"):
+        assert item in html, item

@@ -3,7 +3,7 @@
 
 rule clean_mesh:
     input:
-        raw="results/{dataset}/demo/{object}.ply",
+        raw=object_raw,
     output:
         mesh="results/{dataset}/meshes/{object}.ply",
         report=report(
@@ -15,8 +15,9 @@ rule clean_mesh:
         "logs/clean_mesh/{dataset}/{object}.log",
     params:
         grip_version=GRIP_VERSION,
-        scale=lambda wildcards: config["meshes"]["scale"],
-        face_budget=lambda wildcards: config["meshes"]["face_budget"],
+        source=object_raw_file,
+        scale=mesh_setting("scale"),
+        face_budget=mesh_setting("face_budget"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -24,5 +25,5 @@ rule clean_mesh:
     conda:
         CONDA_ENV
     shell:
-        "grip clean-mesh {input.raw} --out {output.mesh} --report {output.report} --scale {params.scale}"
-        " --face-budget {params.face_budget} > {log} 2>&1"
+        "grip clean-mesh --from-sequence {params.source} --out {output.mesh} --report {output.report}"
+        " --scale {params.scale} --face-budget {params.face_budget} > {log} 2>&1"

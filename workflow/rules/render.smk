@@ -3,18 +3,21 @@
 
 rule render_preview:
     input:
-        sequence="results/{dataset}/demo/sequence.h5",
-        mesh="results/{dataset}/meshes/box.ply",
+        sequence="results/{dataset}/input/{sequence}.h5",
+        upgraded="results/{dataset}/hands/{sequence}.h5",
+        mesh=mesh_of,
     output:
         mp4=report(
             "results/{dataset}/previews/{sequence}.mp4",
             caption="../report/preview.rst",
             category="Previews",
+            subcategory="{sequence}",
         ),
         png=report(
             "results/{dataset}/previews/{sequence}.png",
             caption="../report/contact_sheet.rst",
             category="Previews",
+            subcategory="{sequence}",
         ),
     log:
         "logs/render_preview/{dataset}/{sequence}.log",
@@ -22,6 +25,8 @@ rule render_preview:
         "benchmarks/render_preview/{dataset}/{sequence}.tsv"
     params:
         grip_version=GRIP_VERSION,
+        width=config["preview"]["width"],
+        height=config["preview"]["height"],
     threads: 1
     resources:
         mem_mb=3000,
@@ -29,4 +34,5 @@ rule render_preview:
     conda:
         CONDA_ENV
     shell:
-        "grip render {input.sequence} --mesh {input.mesh} --mp4 {output.mp4} --png {output.png} > {log} 2>&1"
+        "grip render {input.sequence} --upgraded {input.upgraded} --mesh {input.mesh} --mp4 {output.mp4}"
+        " --png {output.png} --width {params.width} --height {params.height} > {log} 2>&1"

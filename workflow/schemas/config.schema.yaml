@@ -6,6 +6,27 @@ properties:
     type: string
     pattern: "^[A-Za-z0-9][A-Za-z0-9_.-]*$"
     description: dataset name; results go to results/<dataset>/
+  source:
+    type: object
+    properties:
+      adapter:
+        type: string
+        enum: [synth, canonical, generic, grab, intercap, mogaze, behave]
+        default: synth
+      config:
+        type: [string, "null"]
+        default: null
+        description: synth config YAML (adapter synth)
+      root:
+        type: [string, "null"]
+        default: null
+        description: the dataset's folder (every adapter but synth)
+      only:
+        type: array
+        items: {type: string}
+        default: []
+    additionalProperties: false
+    default: {}
   body_model:
     type: object
     properties:
@@ -22,6 +43,17 @@ properties:
         enum: [neutral, male, female]
         default: neutral
     additionalProperties: false
+    default: {}
+  input_hands:
+    type: string
+    enum: [flat, mean, keep]
+    default: flat
+  arms:
+    type: object
+    properties:
+      denoise: {type: boolean, default: false}
+    additionalProperties: false
+    default: {}
   meshes:
     type: object
     properties:
@@ -33,6 +65,16 @@ properties:
         type: integer
         minimum: 100
         default: 20000
+      objects:
+        type: object
+        description: per-object overrides of scale and face_budget
+        additionalProperties:
+          type: object
+          properties:
+            scale: {type: number, exclusiveMinimum: 0}
+            face_budget: {type: integer, minimum: 100}
+          additionalProperties: false
+        default: {}
     additionalProperties: false
     default: {}
   sensors:
@@ -46,6 +88,37 @@ properties:
         type: integer
         minimum: 0
         default: 10
+    additionalProperties: false
+    default: {}
+  weights:
+    type: object
+    properties:
+      cnet: {type: [string, "null"], default: null}
+      rnet: {type: [string, "null"], default: null}
+      anet: {type: [string, "null"], default: null}
+    additionalProperties: false
+    default: {}
+  physics:
+    type: object
+    properties:
+      every: {type: integer, minimum: 1, default: 3}
+      max_frames: {type: integer, minimum: 1, default: 24}
+    additionalProperties: false
+    default: {}
+  preview:
+    type: object
+    properties:
+      width: {type: integer, minimum: 64, default: 480}
+      height: {type: integer, minimum: 64, default: 360}
+    additionalProperties: false
+    default: {}
+  export:
+    type: object
+    properties:
+      format:
+        type: string
+        enum: [hdf5, grab, intercap, generic]
+        default: hdf5
     additionalProperties: false
     default: {}
   seed:

@@ -1,0 +1,149 @@
+"""Real Snakemake on a tiny canonical dataset: the whole DAG, incremental re-runs, failure isolation.
+
+Two sequences of two objects (boxes of different sizes), tiny real networks (random weights:
+what is tested is the DAG, not the hands), small previews. One run builds everything; the
+scenarios then change one thing each and read which jobs Snakemake plans.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import trimesh
+import yaml
+
+from grip.data.sequence import write_sequence
+from grip.demo import BOX_HALF, make_demo_sequence
+from grip.models import CNet, RNet, save_model
+from grip.models.config import CNetConfig, InputSpec, RNetConfig
+from grip.sensors import SensorConfig
+
+ROOT = Path(__file__).resolve().parents[2]
+OUTPUTS = (("input", ".h5"), ("cnet", ".h5"), ("hands", ".h5"), ("physics", ".json"), ("metrics", ".json"),
+           ("previews", ".mp4"), ("previews", ".png"), ("export", ".h5"))  # fmt: skip
+PER_SEQUENCE = ("ingest", "sensors", "predict_hands", "refine_hands", "check_physics", "compute_metrics",
+                "render_preview", "export")  # fmt: skip
+
+
+def snakemake(workdir: Path, *args: str, timeout: int = 900) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"
+    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"), "--directory", str(workdir),
+           "--configfile", str(workdir / "config.yaml"), "--cores", "2", *args]  # fmt: skip
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def planned(workdir: Path) -> dict[str, int]:
+    """rule -> number of jobs a dry run plans ({} when there is nothing to do)."""
+    out = snakemake(workdir, "--dry-run")
+    assert out.returncode == 0, out.stderr[-3000:]
+    text = out.stdout + out.stderr
+    if "Nothing to be done" in text:
+        return {}
+    table = text.split("Job stats:", 1)[1].split("\n\n", 1)[0]
+    return {m.group(1): int(m.group(2)) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.M) if m.group(1) != "total"}
+
+
+def write_weights(folder: Path, body, seed: int) -> dict[str, str]:
+    import torch
+
+    torch.manual_seed(seed)
+    spec = InputSpec.from_body(body, SensorConfig(hand_input="mean", n_future=10))
+    cnet = CNet(CNetConfig(encoder_widths=(32,), latent=16, decoder_width=32, decoder_blocks=1), spec)
+    rnet = RNet(RNetConfig(width=32, blocks=1), spec)
+    folder.mkdir(parents=True, exist_ok=True)
+    return {"cnet": str(save_model(cnet, folder / "cnet.safetensors")),
+            "rnet": str(save_model(rnet, folder / "rnet.safetensors"))}  # fmt: skip
+
+
+def write_sequence_file(data: Path, body, name: str, object_id: str, scale: float, n_frames: int = 24) -> None:
+    seq, _, _ = make_demo_sequence(body, n_frames=n_frames)
+    seq.sequence_id, seq.object_id = name, object_id
+    trimesh.creation.box(extents=2 * BOX_HALF * scale).export(data / f"{object_id}.ply")
+    seq.object_mesh = f"{object_id}.ply"
+    write_sequence(seq, data / f"{name}.h5")
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory, anny):
+    """A finished first run of the whole DAG."""
+    work = tmp_path_factory.mktemp("workflow")
+    data = work / "data"
+    data.mkdir()
+    write_sequence_file(data, anny, "a", "box_small", 1.0)
+    write_sequence_file(data, anny, "b", "box_large", 1.2)
+    config = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+    config.update(dataset="wt", source={"adapter": "canonical", "root": str(data)},
+                  weights=write_weights(work / "weights", anny, seed=0),
+                  physics={"every": 8, "max_frames": 2}, preview={"width": 128, "height": 96})  # fmt: skip
+    (work / "config.yaml").write_text(yaml.safe_dump(config))
+    first = snakemake(work)
+    assert first.returncode == 0, first.stderr[-4000:]
+    return work
+
+
+def test_the_whole_dag_runs_and_a_second_run_has_nothing_to_do(project):
+    results = project / "results" / "wt"
+    for name in ("a", "b"):
+        for stage, suffix in OUTPUTS:
+            assert (results / stage / f"{name}{suffix}").is_file(), (stage, name)
+        assert (project / "logs" / "predict_hands" / "wt" / f"{name}.log").is_file()
+    for name in ("summary.html", "summary.md", "metrics.png", "physics.png", "heatmaps.png"):
+        assert (results / "report" / name).is_file(), name
+    assert (project / "benchmarks" / "refine_hands" / "wt" / "a.tsv").is_file()
+    assert planned(project) == {}
+
+
+def test_new_cnet_weights_rerun_the_hands_and_what_follows_only(project, anny):
+    config = yaml.safe_load((project / "config.yaml").read_text())
+    shutil.copy(write_weights(project / "weights_new", anny, seed=1)["cnet"], config["weights"]["cnet"])
+    jobs = planned(project)
+    for rule in ("predict_hands", "refine_hands", "check_physics", "compute_metrics", "render_preview", "export"):
+        assert jobs.get(rule) == 2, jobs
+    assert not {"ingest", "clean_mesh", "sensors"} & set(jobs), jobs
+    assert snakemake(project).returncode == 0
+    assert planned(project) == {}
+
+
+def test_a_mesh_setting_reruns_that_object_and_its_sequences_only(project):
+    config = yaml.safe_load((project / "config.yaml").read_text())
+    config["meshes"]["objects"] = {"box_large": {"scale": 0.9}}
+    (project / "config.yaml").write_text(yaml.safe_dump(config))
+    jobs = planned(project)
+    assert jobs.get("clean_mesh") == 1, jobs
+    for rule in PER_SEQUENCE:
+        assert jobs.get(rule) == 1, (rule, jobs)  # sequence b only
+    assert snakemake(project).returncode == 0
+
+
+def test_adding_a_sequence_runs_only_its_jobs(project, anny):
+    write_sequence_file(project / "data", anny, "c", "box_small", 1.0, n_frames=20)
+    jobs = planned(project)
+    assert "clean_mesh" not in jobs  # its object is cleaned already
+    for rule in PER_SEQUENCE:
+        assert jobs.get(rule) == 1, (rule, jobs)
+    assert jobs.get("report") == 1
+    assert snakemake(project).returncode == 0
+
+
+def test_a_corrupt_input_fails_alone_and_the_report_lists_it(project):
+    (project / "data" / "d.h5").write_bytes(b"\x89HDF\r\n\x1a\n but truncated")
+    out = snakemake(project, "--keep-going")
+    assert out.returncode != 0
+    results = project / "results" / "wt"
+    assert not (results / "hands" / "d.h5").exists()
+    for name in ("a", "b", "c"):
+        assert (results / "hands" / f"{name}.h5").is_file()
+    failures = json.loads((results / "report" / "failures.json").read_text())
+    assert list(failures) == ["d"] and failures["d"]["stage"] == "clean_mesh"
+    assert "d.h5" in failures["d"]["error"]
+    assert "d.h5" in (project / failures["d"]["log"]).read_text()
+    assert "d" in (results / "report" / "summary.html").read_text()
+    (project / "data" / "d.h5").unlink()

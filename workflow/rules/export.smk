@@ -1,0 +1,21 @@
+# Export of the upgraded dataset (canonical HDF5 here; source formats next to, never over, the raw data).
+
+
+rule export:
+    input:
+        sequence="results/{dataset}/hands/{sequence}.h5",
+    output:
+        "results/{dataset}/export/{sequence}.h5",
+    log:
+        "logs/export/{dataset}/{sequence}.log",
+    params:
+        grip_version=GRIP_VERSION,
+        format=config["export"]["format"],
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    conda:
+        CONDA_ENV
+    shell:
+        "grip export {input.sequence} --format {params.format} --out {output} > {log} 2>&1"

@@ -1,0 +1,72 @@
+# The hands: ANet on noisy arms (optional), CNet from the stage-1 sensors, then the proximity
+# recomputed on CNet's hands and RNet. The weights are inputs: replacing a file reruns what follows.
+
+
+rule denoise_arms:
+    input:
+        sequence="results/{dataset}/input/{sequence}.h5",
+        mesh=mesh_of,
+        anet=WEIGHTS["anet"],
+    output:
+        "results/{dataset}/arms/{sequence}.h5",
+    log:
+        "logs/denoise_arms/{dataset}/{sequence}.log",
+    benchmark:
+        "benchmarks/denoise_arms/{dataset}/{sequence}.tsv"
+    params:
+        grip_version=GRIP_VERSION,
+    threads: 1
+    resources:
+        mem_mb=3000,
+        runtime=20,
+    conda:
+        CONDA_ENV
+    shell:
+        "grip predict-stage anet {input.sequence} --mesh {input.mesh} --anet {input.anet} --out {output} > {log} 2>&1"
+
+
+rule predict_hands:
+    input:
+        sequence=hands_input,
+        sensors="results/{dataset}/sensors/{sequence}",
+        cnet=WEIGHTS["cnet"],
+    output:
+        "results/{dataset}/cnet/{sequence}.h5",
+    log:
+        "logs/predict_hands/{dataset}/{sequence}.log",
+    benchmark:
+        "benchmarks/predict_hands/{dataset}/{sequence}.tsv"
+    params:
+        grip_version=GRIP_VERSION,
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=20,
+    conda:
+        CONDA_ENV
+    shell:
+        "grip predict-stage cnet {input.sequence} --shards {input.sensors} --cnet {input.cnet} --out {output}"
+        " > {log} 2>&1"
+
+
+rule refine_hands:
+    input:
+        sequence="results/{dataset}/cnet/{sequence}.h5",
+        mesh=mesh_of,
+        rnet=WEIGHTS["rnet"],
+    output:
+        "results/{dataset}/hands/{sequence}.h5",
+    log:
+        "logs/refine_hands/{dataset}/{sequence}.log",
+    benchmark:
+        "benchmarks/refine_hands/{dataset}/{sequence}.tsv"
+    params:
+        grip_version=GRIP_VERSION,
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=20,
+    conda:
+        CONDA_ENV
+    shell:
+        "grip predict-stage rnet {input.sequence} --mesh {input.mesh} --rnet {input.rnet} --out {output} > {log} 2>&1"

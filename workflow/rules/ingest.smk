@@ -1,0 +1,46 @@
+# Ingestion: dataset files -> canonical sequences (adapters), then the pipeline's input per sequence.
+
+
+rule convert:
+    output:
+        "results/{dataset}/raw/{sequence}.h5",
+    log:
+        "logs/convert/{dataset}/{sequence}.log",
+    params:
+        grip_version=GRIP_VERSION,
+        adapter=ADAPTER,
+        root=config["source"].get("root"),
+        smplx=config["body_model"].get("smplx_dir") or "",
+        outdir=lambda wildcards: f"results/{wildcards.dataset}/raw",
+    threads: 1
+    resources:
+        mem_mb=3000,
+        runtime=10,
+    conda:
+        CONDA_ENV
+    shell:
+        "grip ingest --adapter {params.adapter} --root {params.root} --only {wildcards.sequence:q}"
+        " --out {params.outdir} $( [ -n '{params.smplx}' ] && echo --smplx-dir {params.smplx} ) > {log} 2>&1"
+
+
+rule ingest:
+    input:
+        raw=raw_sequence,
+        mesh=mesh_of,
+    output:
+        "results/{dataset}/input/{sequence}.h5",
+    log:
+        "logs/ingest/{dataset}/{sequence}.log",
+    params:
+        grip_version=GRIP_VERSION,
+        source=raw_sequence_file,
+        input_hands=config["input_hands"],
+    threads: 1
+    resources:
+        mem_mb=3000,
+        runtime=10,
+    conda:
+        CONDA_ENV
+    shell:
+        "grip prepare {params.source} --out {output} --mesh {input.mesh} --input-hands {params.input_hands}"
+        " > {log} 2>&1"

@@ -1,0 +1,24 @@
+# Metrics per sequence: errors against ground truth where it exists, penetration, contact, smoothness.
+
+
+rule compute_metrics:
+    input:
+        sequence="results/{dataset}/hands/{sequence}.h5",
+        mesh=mesh_of,
+    output:
+        summary="results/{dataset}/metrics/{sequence}.json",
+        arrays="results/{dataset}/metrics/{sequence}.npz",
+    log:
+        "logs/compute_metrics/{dataset}/{sequence}.log",
+    benchmark:
+        "benchmarks/compute_metrics/{dataset}/{sequence}.tsv"
+    params:
+        grip_version=GRIP_VERSION,
+    threads: 1
+    resources:
+        mem_mb=3000,
+        runtime=20,
+    conda:
+        CONDA_ENV
+    shell:
+        "grip metrics {input.sequence} --mesh {input.mesh} --out {output.summary} --npz {output.arrays} > {log} 2>&1"

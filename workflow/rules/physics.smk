@@ -1,0 +1,27 @@
+# Physics checks (pybullet): the paper's 5-step rule, the 35-step protocol and a 1 s hold on contact frames.
+
+
+rule check_physics:
+    input:
+        sequence="results/{dataset}/hands/{sequence}.h5",
+        mesh=mesh_of,
+    output:
+        summary="results/{dataset}/physics/{sequence}.json",
+        frames="results/{dataset}/physics/{sequence}.npz",
+    log:
+        "logs/check_physics/{dataset}/{sequence}.log",
+    benchmark:
+        "benchmarks/check_physics/{dataset}/{sequence}.tsv"
+    params:
+        grip_version=GRIP_VERSION,
+        every=config["physics"]["every"],
+        max_frames=config["physics"]["max_frames"],
+    threads: 1
+    resources:
+        mem_mb=3000,
+        runtime=30,
+    conda:
+        CONDA_ENV
+    shell:
+        "grip check-physics {input.sequence} --mesh {input.mesh} --out {output.summary}"
+        " --frames-npz {output.frames} --every {params.every} --max-frames {params.max_frames} > {log} 2>&1"

@@ -1,0 +1,44 @@
+# The dataset report: summary table, metric distributions, per-object bars, physics pass rates, heatmaps.
+
+
+rule report:
+    input:
+        metrics=results("metrics", ".json"),
+        physics=results("physics", ".json"),
+    output:
+        html="results/{dataset}/report/summary.html",
+        md="results/{dataset}/report/summary.md",
+        metrics=report(
+            "results/{dataset}/report/metrics.png",
+            caption="../report/metrics.rst",
+            category="Summary",
+        ),
+        per_object=report(
+            "results/{dataset}/report/per_object.png",
+            caption="../report/metrics.rst",
+            category="Summary",
+        ),
+        physics=report(
+            "results/{dataset}/report/physics.png",
+            caption="../report/physics.rst",
+            category="Summary",
+        ),
+        heatmaps=report(
+            "results/{dataset}/report/heatmaps.png",
+            caption="../report/heatmaps.rst",
+            category="Summary",
+        ),
+    log:
+        "logs/report/{dataset}.log",
+    params:
+        grip_version=GRIP_VERSION,
+        results=lambda wildcards: f"results/{wildcards.dataset}",
+        outdir=subpath(output.html, parent=True),
+    threads: 1
+    resources:
+        mem_mb=3000,
+        runtime=10,
+    conda:
+        CONDA_ENV
+    shell:
+        "grip report --results {params.results} --dataset {wildcards.dataset} --out {params.outdir} > {log} 2>&1"

@@ -1,0 +1,22 @@
+# Synthetic data: the embedded demo's source, and the default weights' training set.
+
+
+rule synth:
+    input:
+        config=config["source"].get("config") or [],
+    output:
+        directory("results/{dataset}/synth"),
+    log:
+        "logs/synth/{dataset}.log",
+    benchmark:
+        "benchmarks/synth/{dataset}.tsv"
+    params:
+        grip_version=GRIP_VERSION,
+    threads: 2
+    resources:
+        mem_mb=6000,
+        runtime=120,
+    conda:
+        CONDA_ENV
+    shell:
+        "grip synth {input.config} --out {output} --workers {threads} --no-progress > {log} 2>&1"

@@ -174,3 +174,18 @@ def test_bad_configs_are_refused_clearly(tmp_path):
     path.write_text("phenotype:\n  height: [0.2, 1.4]\n")
     with pytest.raises(SynthConfigError, match=r"phenotype\.height"):
         load_config(path)
+
+
+def test_the_shipped_object_split_is_the_configs_split():
+    """config/synth/train_split.json (what the default weights were trained on) is what the config computes."""
+    from pathlib import Path
+
+    from grip.synth.engine import splits
+
+    shipped = json.loads(Path("config/synth/train_split.json").read_text())
+    config = load_config(Path(shipped["config"]))
+    assert shipped["config_hash"] == config.digest()
+    computed = splits(config)
+    for split, objects in shipped["objects"].items():
+        assert objects == sorted(o for o, v in computed.items() if v == split)
+    assert not set(shipped["objects"]["test"]) & set(shipped["objects"]["train"])

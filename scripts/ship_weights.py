@@ -1,0 +1,113 @@
+"""Copy trained CNet / RNet runs into grip/models/weights/ and write their model card.
+
+Usage: .venv/bin/python scripts/ship_weights.py --cnet RUN_DIR --rnet RUN_DIR --data SYNTH_OUT
+       --synth-config config/synth/train.yaml [--tables EVAL_DIR/tables.json]
+
+Reads each run's model.safetensors (float16 when trained with half_weights), log.csv and
+curves.png; the data's card.json when present, else counts from its sequence files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import json
+import shutil
+from pathlib import Path
+
+import grip  # noqa: F401  (first: thread settings)
+from grip.models import read_header
+
+WEIGHTS = Path(__file__).resolve().parents[1] / "grip" / "models" / "weights"
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _log(run: Path) -> list[dict[str, float]]:
+    with open(run / "log.csv") as handle:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+
+
+def _data_summary(data: Path, synth_config: Path) -> dict:
+    from grip.synth.cli import load_config
+
+    config = load_config(synth_config)
+    card = data / "card.json"
+    if card.is_file():
+        saved = json.loads(card.read_text())
+        return {k: saved[k] for k in ("sequences", "frames", "config_hash", "per_split", "generation_seconds")}
+    import h5py
+
+    per_split = {}
+    for split in ("train", "validation", "test"):
+        files = sorted((data / "sequences" / split).glob("*.h5"))
+        frames = 0
+        for f in files:
+            with h5py.File(f, "r") as h:
+                frames += int(h.attrs["n_frames"])
+        per_split[split] = {"sequences": len(files), "frames": frames}
+    return {"config_hash": config.digest(), "per_split": per_split,
+            "note": "no card.json: the generating run ended early (counts read from the files)"}  # fmt: skip
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--cnet", type=Path, required=True)
+    parser.add_argument("--rnet", type=Path, required=True)
+    parser.add_argument("--data", type=Path, required=True)
+    parser.add_argument("--synth-config", type=Path, required=True)
+    parser.add_argument("--tables", type=Path, default=None)
+    args = parser.parse_args()
+    WEIGHTS.mkdir(parents=True, exist_ok=True)
+    card = {"data": _data_summary(args.data, args.synth_config), "networks": {}}
+    for kind, run in (("cnet", args.cnet), ("rnet", args.rnet)):
+        target = WEIGHTS / f"{kind}.safetensors"
+        shutil.copy(run / "model.safetensors", target)
+        shutil.copy(run / "curves.png", WEIGHTS / f"{kind}_curves.png")
+        log = _log(run)
+        best = min(log, key=lambda row: row["val_vertex_mm"])
+        header = read_header(target)
+        card["networks"][kind] = {
+            "file": target.name,
+            "bytes": target.stat().st_size,
+            "sha256": _sha256(target),
+            "config": header.get("config"),
+            "epochs": len(log),
+            "training_seconds": round(sum(row["seconds"] for row in log), 1),
+            "best_epoch": int(best["epoch"]),
+            "best_val_vertex_mm": round(best["val_vertex_mm"], 3),
+        }
+    if args.tables is not None and args.tables.is_file():
+        card["test_tables"] = json.loads(args.tables.read_text())
+    (WEIGHTS / "card.json").write_text(json.dumps(card, indent=1))
+    (WEIGHTS / "MODEL_CARD.md").write_text(_markdown(card))
+    print(json.dumps({k: v["bytes"] for k, v in card["networks"].items()}))
+    return 0
+
+
+def _markdown(card: dict) -> str:
+    data = card["data"]
+    lines = ["# Default GRIP weights for the Anny body model", "",
+             "CNet and RNet trained with `grip train` on synthetic data from `grip synth` "
+             "(Anny subjects, pybullet_data objects; test objects never seen in training).", "",
+             "## Data", "", f"Synth config hash `{data['config_hash']}`. " + data.get("note", ""), "",
+             "| split | sequences | frames |", "|---|---|---|"]  # fmt: skip
+    for split, row in data["per_split"].items():
+        lines.append(f"| {split} | {row['sequences']} | {row['frames']} |")
+    lines += ["", "## Networks", "", "| network | file | MB | epochs | training s (this 2-core CPU) | best epoch | "
+              "validation vertex error mm |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for kind, net in card["networks"].items():
+        lines.append(f"| {kind} | {net['file']} | {net['bytes'] / 2**20:.1f} | {net['epochs']} | "
+                     f"{net['training_seconds']} | {net['best_epoch']} | {net['best_val_vertex_mm']} |")  # fmt: skip
+    lines += ["", "Validation vertex error: mean error of the 99 sampled hand vertices in the wrist frame "
+              "(canonical hand), mm. Curves: `cnet_curves.png`, `rnet_curves.png`.", ""]  # fmt: skip
+    if "test_tables" in card:
+        lines += ["## Test split", "", "See `card.json` (`test_tables`): the rows of `grip evaluate`.", ""]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

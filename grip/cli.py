@@ -144,13 +144,17 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_ingest(args: argparse.Namespace) -> int:
+    import yaml
     from tqdm import tqdm
 
     from grip.body.smplx_backend import SmplxModelError
     from grip.data.adapters import get_adapter, sequence_path
     from grip.data.sequence import SequenceFormatError, write_sequence
 
-    options = {"smplx_dir": args.smplx_dir} if args.adapter in ("grab", "intercap") else {}
+    options = {"smplx_dir": args.smplx_dir} if args.adapter in ("grab", "intercap", "behave") else {}
+    for item in args.option or []:
+        key, _, value = item.partition("=")
+        options[key] = yaml.safe_load(value)
     adapter = get_adapter(args.adapter, **options)
     entries = adapter.list_sequences(args.root)
     if args.only:
@@ -206,8 +210,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="output JSON (default: the packaged asset)")
     p.set_defaults(func=cmd_body_assets)
 
-    p = sub.add_parser("ingest", help="convert a dataset (generic, GRAB, InterCap) into canonical sequence files")
-    p.add_argument("--adapter", required=True, choices=["generic", "grab", "intercap"])
+    p = sub.add_parser("ingest", help="convert a dataset (generic, GRAB, InterCap, MoGaze, BEHAVE) to canonical files")
+    p.add_argument("--adapter", required=True, choices=["generic", "grab", "intercap", "mogaze", "behave"])
+    p.add_argument("--option", action="append", metavar="KEY=VALUE",
+                   help="an adapter option (repeatable), e.g. mesh_dir=/data/mogaze/meshes")  # fmt: skip
     p.add_argument("--root", required=True, help="the dataset's root folder")
     p.add_argument("--out", default=None, help="output folder for <sequence id>.h5 files")
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (GRAB, InterCap: hand PCA basis)")

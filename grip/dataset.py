@@ -111,8 +111,10 @@ def _adapter_entries(adapter: str, source: dict[str, Any], config: dict[str, Any
 
 
 def _adapter_options(adapter: str, config: dict[str, Any]) -> dict[str, Any]:
+    """The adapter's constructor options: ``body_model.smplx_dir`` where it reads SMPL-X, plus ``source.options``."""
     body = config.get("body_model", {})
-    return {"smplx_dir": body.get("smplx_dir")} if adapter in ("grab", "intercap") else {}
+    options = {"smplx_dir": body.get("smplx_dir")} if adapter in ("grab", "intercap", "behave") else {}
+    return options | dict(config.get("source", {}).get("options") or {})
 
 
 def prepare_input(src: str | Path, out: str | Path, mesh: str | Path, input_hands: str = "flat",

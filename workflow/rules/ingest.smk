@@ -12,6 +12,7 @@ rule convert:
         root=config["source"].get("root"),
         smplx=config["body_model"].get("smplx_dir") or "",
         outdir=lambda wildcards: f"results/{wildcards.dataset}/raw",
+        options=" ".join(f"--option {k}={v}" for k, v in (config["source"].get("options") or {}).items()),
     threads: 1
     resources:
         mem_mb=3000,
@@ -20,7 +21,8 @@ rule convert:
         CONDA_ENV
     shell:
         "grip ingest --adapter {params.adapter} --root {params.root} --only {wildcards.sequence:q}"
-        " --out {params.outdir} $( [ -n '{params.smplx}' ] && echo --smplx-dir {params.smplx} ) > {log} 2>&1"
+        " --out {params.outdir} {params.options} $( [ -n '{params.smplx}' ] && echo --smplx-dir {params.smplx} )"
+        " > {log} 2>&1"
 
 
 rule ingest:

@@ -25,6 +25,10 @@ properties:
         type: array
         items: {type: string}
         default: []
+      options:
+        type: object
+        description: adapter options (mogaze mesh_dir, objects, scene_file; behave smplh_dir, smplh_as_smplx, objects_dir; ...)
+        default: {}
     additionalProperties: false
     default: {}
   body_model:

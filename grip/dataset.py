@@ -64,13 +64,25 @@ def sequence_table(config: dict[str, Any], results: str = "results") -> dict[str
     return {e.sequence_id: e for e in entries}
 
 
+WHERE_TO_GET = {
+    "grab": "GRAB from https://grab.is.tue.mpg.de (registration; unpack grab/s1..s10 and tools/object_meshes)",
+    "intercap": "InterCap from https://intercap.is.tue.mpg.de (registration; the Res/<subject>/<object>/Seg_* folders)",
+    "mogaze": "MoGaze from https://humans-to-robots-motion.github.io/mogaze (p<n>_<k>_human_data.hdf5, objects)",
+    "behave": "BEHAVE from https://virtualhumans.mpi-inf.mpg.de/behave (the sequences with smpl_fit_all.npz)",
+    "generic": "your files in the generic layout (docs/generic_format.md)",
+    "canonical": "canonical sequence files (docs/sequence_format.md)",
+}
+
+
 def _root(source: dict[str, Any]) -> Path:
+    adapter = source.get("adapter", "synth")
+    what = WHERE_TO_GET.get(adapter, "the dataset")
     root = source.get("root")
     if not root:
-        raise DatasetConfigError("source.root is not set: give the folder that holds the dataset")
+        raise DatasetConfigError(f"source.root is not set: give the folder that holds {what}")
     root = Path(root)
     if not root.is_dir():
-        raise DatasetConfigError(f"source.root {root} does not exist: download the dataset there or fix the path")
+        raise DatasetConfigError(f"source.root {root} does not exist: put {what} there, or fix source.root")
     return root
 
 

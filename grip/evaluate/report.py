@@ -1,6 +1,9 @@
 """The dataset report: gathers ``metrics/*.json`` and ``physics/*.json`` under a results folder and writes
 ``summary.md``, ``summary.html`` and the plots ``metrics.png``, ``per_object.png``, ``physics.png``,
 ``heatmaps.png`` (fixed names, so a workflow can declare them), plus copies of any training-curve PNGs.
+The HTML page also shows each sequence's preview found under ``previews/`` in the results folder (``<seq>.mp4``
+as a ``<video>``, ``<seq>.png`` contact sheet as an image), linked by a path relative to the report folder and
+not copied; the Markdown links them. The page references no network resource: it renders offline.
 
 Failures come from ``--failures`` files (JSON ``{sequence: error}``, or a JSON with a ``failed`` /
 ``failed_sequences`` mapping as the other stages print; any other file is read as a log, whose lines
@@ -16,10 +19,12 @@ from __future__ import annotations
 
 import html
 import json
+import os
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 import numpy as np
 
@@ -37,6 +42,12 @@ CAPTIONS = {
     "and held for 1 s (< 2 cm), over all sequences and per object.",
     "heatmaps.png": "Contact frequency of each hand vertex over the contact frames, pooled over sequences, on the "
     "flat hand seen from the palm: prediction, and ground truth where it exists.",
+}
+PREVIEW_CAPTIONS = {
+    "video": "Preview of {seq}: the input hands (blue, left) beside the generated or ground-truth hands (pink, "
+    "right), each a close-up that follows the active hand with the whole body inset, frame and phase bottom right.",
+    "sheet": "Contact sheet of {seq}: the first frames of approach, grasp, manipulation and release, as the wide "
+    "view, the input close-up and the output close-up.",
 }
 LOG_MARKERS = ("error", "traceback")
 DISPLAY_SIDES = ("right", "left")  # the paper's R / L order
@@ -67,6 +78,34 @@ def gather(results_dir: Path) -> Results:
                     out.heatmaps[key] = {k: arrays[k] for k in ("heatmap", "heatmap_gt", "heatmap_frames")
                                          if k in arrays.files}  # fmt: skip
     return out
+
+
+@dataclass(frozen=True)
+class Preview:
+    """One sequence's previews as URLs relative to the report folder (None where that file is absent)."""
+
+    sequence: str
+    video: str | None = None
+    sheet: str | None = None
+
+
+def _relative_url(path: Path | None, out: Path) -> str | None:
+    """``path`` as a percent-encoded URL relative to the folder ``out`` (symlinks kept as they are)."""
+    if path is None:
+        return None
+    return quote(Path(os.path.relpath(os.path.abspath(path), os.path.abspath(out))).as_posix())
+
+
+def find_previews(results_dir: Path, out: Path) -> list[Preview]:
+    """Every ``<seq>.mp4`` / ``<seq>.png`` in the ``previews`` folders under ``results_dir``, keyed like ``gather``
+    (path in the folder without the suffix), sorted; hidden files (the renderer's partial videos) are skipped."""
+    found: dict[str, dict[str, Path]] = {}
+    for folder in sorted(d for d in Path(results_dir).rglob("previews") if d.is_dir()):
+        for path in sorted(folder.rglob("*")):
+            if path.suffix in (".mp4", ".png") and path.is_file() and not path.name.startswith("."):
+                found.setdefault(path.relative_to(folder).with_suffix("").as_posix(), {})[path.suffix] = path
+    return [Preview(key, _relative_url(files.get(".mp4"), out), _relative_url(files.get(".png"), out))
+            for key, files in sorted(found.items())]  # fmt: skip
 
 
 def read_failures(paths: list[Path]) -> dict[str, str]:
@@ -343,21 +382,55 @@ def _finite(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
 
-def _markdown(tables: list[tuple[str, list[str], list[list[str]]]], figures: list[tuple[str, str]]) -> str:
+def _markdown(tables: list[tuple[str, list[str], list[list[str]]]], figures: list[tuple[str, str]],
+              previews: list[Preview] = ()) -> str:  # fmt: skip
     lines = []
     for title, header, rows in tables:
         lines += [f"## {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         lines += ["| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |" for row in rows] + [""]
     for name, caption in figures:
         lines += [f"![{caption}]({name})", "", f"*{caption}*", ""]
+    if previews:
+        lines += ["## Previews", ""]
+    for preview in previews:
+        lines += [f"### {preview.sequence}", ""]
+        if preview.video:
+            lines += [f"[{preview.sequence}.mp4]({preview.video}): {_caption('video', preview)}", ""]
+        if preview.sheet:
+            caption = _caption("sheet", preview)
+            lines += [f"![{caption}]({preview.sheet})", "", f"*{caption}*", ""]
     return "\n".join(lines)
 
 
-def _html(dataset: str, tables: list[tuple[str, list[str], list[list[str]]]], figures: list[tuple[str, str]]) -> str:
+def _caption(kind: str, preview: Preview) -> str:
+    return PREVIEW_CAPTIONS[kind].format(seq=preview.sequence)
+
+
+def _html_previews(previews: list[Preview]) -> list[str]:
+    """The previews section: per sequence a muted ``<video>`` (metadata preloaded) and its contact sheet."""
+    e = html.escape
+    parts = ["<h2>Previews</h2>"] if previews else []
+    for preview in previews:
+        parts.append(f"<section class='preview'><h3>{e(preview.sequence)}</h3>")
+        if preview.video:
+            src, caption = e(preview.video), e(_caption("video", preview))
+            parts.append(f"<figure><video controls muted preload='metadata' src='{src}'>"
+                         f"<a href='{src}'>{e(preview.sequence)}.mp4</a></video>"
+                         f"<figcaption>{caption}</figcaption></figure>")  # fmt: skip
+        if preview.sheet:
+            src, caption = e(preview.sheet), e(_caption("sheet", preview))
+            parts.append(f"<figure><img src='{src}' alt='{caption}'><figcaption>{caption}</figcaption></figure>")
+        parts.append("</section>")
+    return parts
+
+
+def _html(dataset: str, tables: list[tuple[str, list[str], list[list[str]]]], figures: list[tuple[str, str]],
+          previews: list[Preview] = ()) -> str:  # fmt: skip
     e = html.escape
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{e(dataset)} report</title>",
              "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;margin-bottom:1.5em}"
-             "td,th{border:1px solid #bbb;padding:3px 8px}figure{margin:1.5em 0}img{max-width:100%}</style>",
+             "td,th{border:1px solid #bbb;padding:3px 8px}figure{margin:1.5em 0}img,video{max-width:100%;height:auto}"
+             "video{background:#000}</style>",
              f"</head><body><h1>{e(dataset)}: evaluation report</h1>"]  # fmt: skip
     for title, header, rows in tables:
         parts.append(f"<h2>{e(title)}</h2><table><tr>" + "".join(f"<th>{e(h)}</th>" for h in header) + "</tr>")
@@ -365,6 +438,7 @@ def _html(dataset: str, tables: list[tuple[str, list[str], list[list[str]]]], fi
         parts.append("</table>")
     for name, caption in figures:
         parts.append(f"<figure><img src='{e(name)}' alt='{e(caption)}'><figcaption>{e(caption)}</figcaption></figure>")
+    parts += _html_previews(previews)
     parts.append("</body></html>")
     return "\n".join(parts)
 
@@ -380,7 +454,7 @@ def _body_for(results: Results, smplx_dir: str | None):
 def write_report(results_dir: Path, dataset: str, out: Path, failure_files: list[Path] = (),
                  curves: list[Path] = (), smplx_dir: str | None = None) -> list[Path]:  # fmt: skip
     """Write the report into ``out``; returns the written files (``summary.md``, ``summary.html``, the plots,
-    the copied curves)."""
+    the copied curves). The previews under ``results_dir`` are linked, not copied."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = gather(results_dir)
@@ -398,6 +472,7 @@ def write_report(results_dir: Path, dataset: str, out: Path, failure_files: list
         shutil.copyfile(curve, target)
         figures.append((target.name, f"Training curve {Path(curve).stem}, as written by the trainer."))
     tables = summary_tables(dataset, results, failures, similarity_scores(results, maps))
-    (out / "summary.md").write_text(f"# {dataset}: evaluation report\n\n" + _markdown(tables, figures))
-    (out / "summary.html").write_text(_html(dataset, tables, figures))
+    previews = find_previews(results_dir, out)
+    (out / "summary.md").write_text(f"# {dataset}: evaluation report\n\n" + _markdown(tables, figures, previews))
+    (out / "summary.html").write_text(_html(dataset, tables, figures, previews))
     return [out / "summary.md", out / "summary.html", *[out / name for name, _ in figures]]

@@ -5,6 +5,7 @@ rule report:
     input:
         metrics=results("metrics", ".json"),
         physics=results("physics", ".json"),
+        previews=results("previews", ".mp4"),
     output:
         html="results/{dataset}/report/summary.html",
         md="results/{dataset}/report/summary.md",

@@ -223,7 +223,8 @@ def test_evaluate_cli_runs_every_row_through_the_inference_pipeline(scene, anny,
              for kind, model in small_networks(anny, SensorConfig(n_ambient=64)).items()}  # fmt: skip
     out = tmp_path / "tables"
     run_cli("evaluate", "--sequences", path, "--mesh-dir", scene, "--cnet", files["cnet"], "--rnet", files["rnet"],
-            "--variant", f"no LTC={files['cnet']}", "--train-shards", tmp_path / "shards", "--out", out,
+            "--variant", f"no LTC={files['cnet']}", "--train-shards", tmp_path / "shards", "--train-split", "",
+            "--out", out,
             "--max-frames", "1")  # fmt: skip
     tables = json.loads((out / "tables.json").read_text())
     assert list(tables["rows"]) == ["ground truth", "input flat", "input mean", "nearest neighbour", "CNet",

@@ -59,8 +59,12 @@ def template_hands(body: BodyModel, kind: str) -> Predictor:
 class NearestNeighbour:
     """Retrieval baseline: copy the hands of the training frame with the closest stage-1 sensor features."""
 
-    def __init__(self, body: BodyModel, shard_dir: str | Path, chunk: int = 8192) -> None:
-        """Load every frame's keys and values from ``shard_dir`` (shards with ground truth)."""
+    def __init__(self, body: BodyModel, shard_dir: str | Path, chunk: int = 8192,
+                 sequences: list[str] | None = None) -> None:  # fmt: skip
+        """Load the keys and values of every frame of ``sequences`` (default: all) from ``shard_dir``.
+
+        Pass the training split only: a test frame in the database would retrieve itself.
+        """
         from grip.train.data import sensor_config_from_shards
 
         self.body, self.chunk = body, chunk
@@ -73,6 +77,8 @@ class NearestNeighbour:
         self.dtypes = {name: np.dtype(stored[name]["dtype"]) for name in KEY_FEATURES}
         keys, values, self.sources = [], [], []
         for sequence_id, n_frames in list_sequences(self.shard_dir).items():
+            if sequences is not None and sequence_id not in set(sequences):
+                continue
             features = iter_sequence(self.shard_dir, sequence_id, [*KEY_FEATURES, VALUE_FEATURE])
             keys.append(self.key(features))
             values.append(features[VALUE_FEATURE])

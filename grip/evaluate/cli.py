@@ -66,6 +66,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--variant", action="append", default=[], metavar="NAME=CNET_PATH",
                    help="an ablation row: another CNet model file (repeatable)")  # fmt: skip
     p.add_argument("--train-shards", type=Path, default=None, help="training shards (adds the nearest-neighbour row)")
+    p.add_argument("--train-split", default="train", help="the split of --train-shards the nearest neighbour "
+                   "searches (from each sequence's provenance; '' for every sequence)")  # fmt: skip
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--every", type=int, default=3, help="physics: every N-th contact frame")
     p.add_argument("--max-frames", type=int, default=40, help="physics: at most this many frames per sequence")
@@ -192,7 +194,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         methods = {"ground truth": ground_truth, "input flat": template_hands(body, "flat"),
                    "input mean": template_hands(body, "mean")}  # fmt: skip
         if args.train_shards is not None:
-            methods["nearest neighbour"] = NearestNeighbour(body, args.train_shards)
+            from grip.train.cli import derived_splits
+
+            splits = derived_splits(args.train_shards) if args.train_split else None
+            train_ids = splits[args.train_split] if splits is not None else None
+            methods["nearest neighbour"] = NearestNeighbour(body, args.train_shards, sequences=train_ids)
         model_rows = pipeline_predictors(args.cnet, args.rnet, variants, body)
         with_refiner = args.rnet is not None and not args.no_perturbation
         refiner = rnet_refiner(args.cnet, args.rnet, body) if with_refiner else None

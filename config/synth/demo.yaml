@@ -4,8 +4,8 @@ name: demo
 seed: 7
 sequences: 6
 subjects: 2
-objects: [random_001, random_004, duck, box_large, mug, toy_cylinder]
-test_objects: [mug]
+objects: [random_001, random_004, duck, box_large, random_009, toy_cylinder]
+test_objects: [random_009]
 validation_objects: [toy_cylinder]
 left_share: 0.4
 bimanual_small_share: 0.0

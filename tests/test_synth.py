@@ -182,8 +182,9 @@ def test_the_shipped_object_split_is_the_configs_split():
 
     from grip.synth.engine import splits
 
-    shipped = json.loads(Path("config/synth/train_split.json").read_text())
-    config = load_config(Path(shipped["config"]))
+    root = Path(__file__).resolve().parents[1]
+    shipped = json.loads((root / "config" / "synth" / "train_split.json").read_text())
+    config = load_config(root / shipped["config"])
     assert shipped["config_hash"] == config.digest()
     computed = splits(config)
     for split, objects in shipped["objects"].items():

@@ -85,7 +85,7 @@ def add_hand_translation_noise(
         arm = body.arm_joints(side)
         length = float((frames[0, arm.wrist, :3, 3] - frames[0, arm.shoulder, :3, 3]).norm())
         count = seq.n_frames if per_frame else 1
-        delta = np.broadcast_to(rng.normal(0.0, std / length, (count, 3)), (seq.n_frames, 3))
+        delta = np.broadcast_to(rng.normal(0.0, std / length, (count, 3)), (seq.n_frames, 3)).copy()
         pose[:, arm.shoulder - 1] = _perturb(pose[:, arm.shoulder - 1], delta)
     return dataclasses.replace(seq, pose=pose, provenance=seq.provenance | {"hand_translation_noise": f"{std:g}"})
 

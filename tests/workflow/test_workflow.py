@@ -147,3 +147,51 @@ def test_a_corrupt_input_fails_alone_and_the_report_lists_it(project):
     assert "d.h5" in (project / failures["d"]["log"]).read_text()
     assert "d" in (results / "report" / "summary.html").read_text()
     (project / "data" / "d.h5").unlink()
+
+
+@pytest.mark.slow
+def test_a_killed_run_finished_with_rerun_incomplete_equals_an_uninterrupted_one(tmp_path_factory, anny):
+    """SIGKILL the whole Snakemake process group mid-run, then --unlock and --rerun-incomplete: same outputs."""
+    import signal
+    import time
+
+    import numpy as np
+
+    from grip.data.sequence import read_sequence
+
+    runs = {}
+    for name in ("killed", "clean"):
+        work = tmp_path_factory.mktemp(name)
+        data = work / "data"
+        data.mkdir()
+        write_sequence_file(data, anny, "a", "box_small", 1.0)
+        write_sequence_file(data, anny, "b", "box_large", 1.2)
+        config = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+        config.update(dataset="wt", source={"adapter": "canonical", "root": str(data)},
+                      weights=write_weights(work / "weights", anny, seed=0),
+                      physics={"every": 8, "max_frames": 2}, preview={"width": 128, "height": 96})  # fmt: skip
+        (work / "config.yaml").write_text(yaml.safe_dump(config))
+        runs[name] = work
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"), "--directory",
+           str(runs["killed"]), "--configfile", str(runs["killed"] / "config.yaml"), "--cores", "2"]  # fmt: skip
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    target = runs["killed"] / "results" / "wt" / "cnet" / "a.h5"
+    deadline = time.time() + 600
+    while not target.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.5)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (runs["killed"] / "results" / "wt" / "report" / "summary.html").exists()  # it really stopped early
+    assert snakemake(runs["killed"], "--unlock").returncode == 0  # a killed Snakemake leaves its lock behind
+    resumed = snakemake(runs["killed"], "--rerun-incomplete")
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert snakemake(runs["clean"]).returncode == 0
+    for seq in ("a", "b"):
+        got = read_sequence(runs["killed"] / "results" / "wt" / "hands" / f"{seq}.h5")
+        want = read_sequence(runs["clean"] / "results" / "wt" / "hands" / f"{seq}.h5")
+        assert np.array_equal(got.pose, want.pose) and np.array_equal(got.object_transl, want.object_transl)
+        metrics = [json.loads((w / "results" / "wt" / "metrics" / f"{seq}.json").read_text()) for w in runs.values()]
+        for m in metrics:
+            m.pop("seconds", None)
+        assert json.dumps(metrics[0]["hands"], sort_keys=True) == json.dumps(metrics[1]["hands"], sort_keys=True)

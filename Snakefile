@@ -19,6 +19,8 @@ include: "workflow/rules/metrics.smk"
 include: "workflow/rules/render.smk"
 include: "workflow/rules/export.smk"
 include: "workflow/rules/report.smk"
+include: "workflow/rules/train.smk"
+include: "workflow/rules/evaluate.smk"
 
 
 rule all:

@@ -33,3 +33,15 @@ preview:
 export:
   format: hdf5                      # hdf5 (canonical) | grab | intercap | generic
 seed: 0
+train:                              # `snakemake train`: the networks trained on this dataset's train split
+  cnet: config/train/cnet.yaml      # training configs (grip train --config)
+  rnet: config/train/rnet.yaml
+  anet: config/train/anet.yaml
+  epochs: null                      # cap every network's epochs (null: each config's)
+  device: cpu                       # cpu | cuda | cuda:N
+  split_file: null                  # null: each sequence's split (synth, adapters); else split -> ids
+  variants: {}                      # CNet ablations, e.g. {no_ltc: config/train/ablation/no_ltc.yaml}
+evaluate:                           # `snakemake evaluate`: the paper's tables on the test split
+  weights: configured               # configured (the weights above) | trained (the train target's)
+  split: test
+  perturbation: true

@@ -156,6 +156,31 @@ def raw_object_mesh(sequence_file: str | Path) -> Path:
     return path if path.is_absolute() else Path(sequence_file).parent / path
 
 
+def read_split_file(path: str | Path, table: dict[str, TableEntry]) -> dict[str, str]:
+    """sequence id -> split from a JSON/YAML mapping split -> [ids] (``train.split_file``).
+
+    DatasetConfigError for an unreadable file, an id in two splits, or an id the table does not have.
+    """
+    import yaml
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())  # JSON is YAML
+    except (OSError, yaml.YAMLError) as exc:
+        raise DatasetConfigError(f"train.split_file {path}: cannot be read ({exc})") from exc
+    if not isinstance(data, dict) or not all(isinstance(v, list) for v in data.values()):
+        raise DatasetConfigError(f"train.split_file {path}: must map split names to lists of sequence ids")
+    splits: dict[str, str] = {}
+    for split, ids in data.items():
+        for sid in ids:
+            if sid not in table:
+                raise DatasetConfigError(f"train.split_file {path}: split {split!r}: {sid!r} is not in the dataset")
+            if sid in splits:
+                raise DatasetConfigError(f"train.split_file {path}: {sid!r} is in {splits[sid]!r} and {split!r}")
+            splits[sid] = str(split)
+    return splits
+
+
 def weight_paths(weights: dict[str, str | None]) -> dict[str, str]:
     """Network name -> weights file: the config's, else the shipped default (``grip/models/weights/``)."""
     return {name: str(weights.get(name) or WEIGHTS_DIR / f"{name}.safetensors") for name in NETWORKS}

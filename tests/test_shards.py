@@ -387,3 +387,58 @@ def random_array(rng: np.random.Generator, shape: tuple[int, ...], kind: str) ->
     if kind == "int16":
         return rng.integers(-1000, 1000, shape).astype(np.int16)
     return rng.uniform(size=shape) > 0.5
+
+
+# -- a folder of shard folders (the workflow's per-sequence sensors) reads as one ----------------
+
+
+def _per_sequence_folders(root: Path, data: dict[str, dict[str, np.ndarray]], config: ShardConfig = SMALL) -> None:
+    """One shard folder per sequence, nested like sequence ids with a '/' ("s1/<id>")."""
+    for sid, features in data.items():
+        with ShardWriter(root / "s1" / sid, config, provenance={"sensor_config": "s456"}) as writer:
+            writer.add(sid, features)
+
+
+def test_folder_of_shard_folders_reads_as_one(written, tmp_path):
+    folder, data, _ = written
+    root = tmp_path / "sensors"
+    _per_sequence_folders(root, data)
+    (root / "s1" / "unfinished").mkdir()  # a sequence still being written: no index yet, not part of it
+    assert list_sequences(root) == {sid: FRAMES[sid] for sid in sorted(FRAMES)}
+    merged, single = ShardDataset(root, FEATURES, 1, 3), ShardDataset(folder, FEATURES, 1, 3)
+    assert len(merged) == len(single)
+    for i in range(0, len(merged), 7):  # every 7th window equals the one-folder reading of the same frame
+        s, t = merged.locate(i)
+        j = single.sequences.index(merged.sequences[s])
+        start = int(single._ends[j] - single._frames[j])
+        a, b = merged[i], single[start + t]
+        assert all(torch.equal(a[name], b[name]) for name in FEATURES)
+    back = iter_sequence(root, "mug_2", ["hands_gt"])["hands_gt"]
+    assert np.array_equal(back, data["mug_2"]["hands_gt"])
+
+
+def test_merged_folders_must_agree(written, tmp_path):
+    _, data, _ = written
+    root = tmp_path / "sensors"
+    _per_sequence_folders(root, {"mug_1": data["mug_1"]})
+    other = ShardConfig(max_bytes=40_000, chunk_frames=8)
+    with ShardWriter(root / "s2" / "x", other, provenance={"sensor_config": "s456"}) as writer:
+        writer.add("box_4", data["box_4"])
+    with pytest.raises(ShardFormatError, match=r"s2/x/index.json: config: differs from s1/mug_1"):
+        list_sequences(root)
+    shutil.rmtree(root / "s2")
+    with ShardWriter(root / "s2" / "x", SMALL, provenance={"sensor_config": "s456"}) as writer:
+        writer.add("mug_1", data["mug_1"])
+    with pytest.raises(ShardFormatError, match=r"sequence 'mug_1': is also in another subfolder"):
+        list_sequences(root)
+
+
+def test_an_index_never_points_outside_its_folder(written, tmp_path):
+    folder, _, _ = written
+    copy = tmp_path / "copy"
+    shutil.copytree(folder, copy)
+    index = json.loads((copy / "index.json").read_text())
+    index["sequences"]["mug_1"]["shard"] = "../elsewhere.h5"
+    (copy / "index.json").write_text(json.dumps(index))
+    with pytest.raises(ShardFormatError, match=r"sequences.shard: '../elsewhere.h5' is not a file name"):
+        list_sequences(copy)

@@ -413,10 +413,24 @@ def read_provenance(node: h5py.Group) -> dict[str, str]:
 
 
 def read_index(folder: str | Path) -> dict[str, Any]:
-    """The parsed ``folder/index.json`` (schema ``grip.shard.index``); ShardFormatError if missing or invalid."""
-    path = Path(folder) / INDEX_NAME
-    if not path.is_file():
+    """The parsed index of a shard folder; ShardFormatError if missing or invalid.
+
+    A shard folder has ``index.json``. A folder without one whose subfolders are shard folders
+    (the workflow's ``results/<dataset>/sensors/<sequence>/``) reads as one merged folder: the
+    sequences of every subfolder, with shard paths relative to ``folder``
+    (``merged_index``). Subfolders still being written (no index yet) are not part of it.
+    """
+    folder = Path(folder)
+    path = folder / INDEX_NAME
+    if path.is_file():
+        return _read_index_file(path)
+    subfolders = _indexed_subfolders(folder)
+    if not subfolders:
         raise ShardFormatError(path, "index", "does not exist (not a shard folder, or its writer did not finish)")
+    return merged_index(folder, subfolders)
+
+
+def _read_index_file(path: Path) -> dict[str, Any]:
     try:
         index = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -430,7 +444,52 @@ def read_index(folder: str | Path) -> dict[str, Any]:
     for key in ("config", "features", "shards", "sequences"):
         if not isinstance(index.get(key), dict | list):
             raise ShardFormatError(path, key, "is missing")
+    for entry in index["sequences"].values():
+        if not _is_plain_name(entry.get("shard")):
+            raise ShardFormatError(path, "sequences.shard", f"{entry.get('shard')!r} is not a file name in the folder")
     return index
+
+
+def _is_plain_name(name: Any) -> bool:
+    """A file name inside the folder: no separators, not '.' or '..' (an index never points outside)."""
+    return isinstance(name, str) and name not in ("", ".", "..") and "/" not in name and "\\" not in name
+
+
+def _indexed_subfolders(folder: Path) -> list[Path]:
+    """Subfolders (any depth, sorted) holding an index.json, not below another indexed one."""
+    if not folder.is_dir():
+        return []
+    found = sorted(p.parent for p in folder.rglob(INDEX_NAME) if p.is_file() and p.parent != folder)
+    return [f for f in found if not any(other in f.parents for other in found)]
+
+
+def merged_index(folder: Path, subfolders: list[Path]) -> dict[str, Any]:
+    """One index over several shard folders below ``folder``; they must share config, features and sensor
+    provenance, and sequence ids must be unique (ShardFormatError names the first subfolder that differs)."""
+    merged: dict[str, Any] | None = None
+    for sub in subfolders:
+        index = _read_index_file(sub / INDEX_NAME)
+        prefix = sub.relative_to(folder).as_posix()
+        if merged is None:
+            merged = {**index, "shards": [], "sequences": {}, "n_sequences": 0, "n_frames": 0, "merged_from": []}
+        else:
+            first = f"differs from {merged['merged_from'][0]}/{INDEX_NAME}"
+            for key in ("config", "features"):
+                if index[key] != merged[key]:
+                    raise ShardFormatError(sub / INDEX_NAME, key, first)
+            mine, theirs = index.get("provenance", {}), merged.get("provenance", {})
+            if mine.get("sensor_config") != theirs.get("sensor_config"):
+                raise ShardFormatError(sub / INDEX_NAME, "provenance.sensor_config", first)
+        merged["merged_from"].append(prefix)
+        merged["shards"].extend({**shard, "file": f"{prefix}/{shard['file']}"} for shard in index["shards"])
+        for sid, entry in index["sequences"].items():
+            if sid in merged["sequences"]:
+                raise ShardFormatError(sub / INDEX_NAME, f"sequence {sid!r}", "is also in another subfolder")
+            merged["sequences"][sid] = {**entry, "shard": f"{prefix}/{entry['shard']}"}
+            merged["n_frames"] += int(entry["n_frames"])
+        merged["n_sequences"] = len(merged["sequences"])
+    assert merged is not None
+    return merged
 
 
 def list_sequences(folder: str | Path) -> dict[str, int]:

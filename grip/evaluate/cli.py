@@ -68,6 +68,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--train-shards", type=Path, default=None, help="training shards (adds the nearest-neighbour row)")
     p.add_argument("--train-split", default="train", help="the split of --train-shards the nearest neighbour "
                    "searches (from each sequence's provenance; '' for every sequence)")  # fmt: skip
+    p.add_argument("--split-file", type=Path, default=None, metavar="FILE",
+                   help="JSON/YAML split -> sequence ids, read instead of the provenance splits")  # fmt: skip
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--every", type=int, default=3, help="physics: every N-th contact frame")
     p.add_argument("--max-frames", type=int, default=40, help="physics: at most this many frames per sequence")
@@ -194,9 +196,16 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         methods = {"ground truth": ground_truth, "input flat": template_hands(body, "flat"),
                    "input mean": template_hands(body, "mean")}  # fmt: skip
         if args.train_shards is not None:
-            from grip.train.cli import derived_splits
+            from grip.train.cli import derived_splits, read_split_mapping
 
-            splits = derived_splits(args.train_shards) if args.train_split else None
+            if not args.train_split:
+                splits = None
+            elif args.split_file is not None:
+                splits = read_split_mapping(args.split_file)
+            else:
+                splits = derived_splits(args.train_shards)
+            if splits is not None and args.train_split not in splits:
+                raise ValueError(f"--train-split {args.train_split!r}: the splits are {sorted(splits)}")
             train_ids = splits[args.train_split] if splits is not None else None
             methods["nearest neighbour"] = NearestNeighbour(body, args.train_shards, sequences=train_ids)
         model_rows = pipeline_predictors(args.cnet, args.rnet, variants, body)

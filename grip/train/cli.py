@@ -84,7 +84,8 @@ def _add_common(q: argparse.ArgumentParser) -> None:
 # -- splits --------------------------------------------------------------------------------------------
 
 
-def _read_mapping(path: Path) -> dict[str, Any]:
+def read_split_mapping(path: Path) -> dict[str, Any]:
+    """A JSON/YAML file mapping split -> sequence ids."""
     import yaml
 
     if not path.is_file():
@@ -137,7 +138,7 @@ def resolve_splits(
     from grip.data.shards import list_sequences
 
     if train_ids is None or val_ids is None:
-        splits = _read_mapping(split_file) if split_file is not None else derived_splits(shard_dir)
+        splits = read_split_mapping(split_file) if split_file is not None else derived_splits(shard_dir)
         val_name = next((name for name in VAL_NAMES if name in splits), None)
         if "train" not in splits or val_name is None:
             source = split_file or f"{shard_dir} (derived)"
@@ -161,7 +162,7 @@ def load_configs(args: argparse.Namespace, model_cls: type) -> tuple[Any, Any]:
     from grip.models.config import from_json
     from grip.train import TrainConfig
 
-    data = _read_mapping(args.config) if args.config is not None else {}
+    data = read_split_mapping(args.config) if args.config is not None else {}
     unknown = sorted(set(data) - {"train", "model"})
     if unknown:
         raise ValueError(f"{args.config}: unknown sections {unknown} (expected 'train' and 'model')")

@@ -88,8 +88,10 @@ def cnet_features(config: CNetConfig, targets: bool = True) -> list[str]:
     return names + (GT_FEATURES if targets else [])
 
 
-def cnet_dataset(folder: str | Path, config: CNetConfig, sequences: list[str]) -> ShardDataset:
-    return ShardDataset(folder, cnet_features(config), past=0, future=1, sequences=sequences)
+def cnet_dataset(
+    folder: str | Path, config: CNetConfig, sequences: list[str], cache_bytes: int = 64 << 20
+) -> ShardDataset:
+    return ShardDataset(folder, cnet_features(config), past=0, future=1, sequences=sequences, cache_bytes=cache_bytes)
 
 
 def cnet_inputs(window: dict[str, torch.Tensor], spec: InputSpec, config: CNetConfig) -> dict[str, torch.Tensor]:
@@ -212,8 +214,8 @@ def rnet_sequences(folder: str | Path, source_ids: list[str], variants: tuple[st
     ]
 
 
-def rnet_dataset(folder: str | Path, sequences: list[str]) -> ShardDataset:
-    return ShardDataset(folder, RNET_FEATURES, past=0, future=0, sequences=sequences)
+def rnet_dataset(folder: str | Path, sequences: list[str], cache_bytes: int = 64 << 20) -> ShardDataset:
+    return ShardDataset(folder, RNET_FEATURES, past=0, future=0, sequences=sequences, cache_bytes=cache_bytes)
 
 
 def rnet_inputs(window: dict[str, torch.Tensor], spec: InputSpec) -> dict[str, torch.Tensor]:
@@ -231,8 +233,11 @@ def rnet_inputs(window: dict[str, torch.Tensor], spec: InputSpec) -> dict[str, t
 ANET_FEATURES = ["body_rot6d", "body_shape", "proximity", "future", "object_velocity"]
 
 
-def anet_dataset(folder: str | Path, config: ANetConfig, sequences: list[str]) -> ShardDataset:
-    return ShardDataset(folder, ANET_FEATURES, past=0, future=config.n_frames - 1, sequences=sequences)
+def anet_dataset(
+    folder: str | Path, config: ANetConfig, sequences: list[str], cache_bytes: int = 64 << 20
+) -> ShardDataset:
+    future = config.n_frames - 1
+    return ShardDataset(folder, ANET_FEATURES, past=0, future=future, sequences=sequences, cache_bytes=cache_bytes)
 
 
 def arm_noise_std(spec: InputSpec, per_arm: tuple[float, ...]) -> torch.Tensor:

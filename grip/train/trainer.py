@@ -66,7 +66,7 @@ MODEL_FILE = "model.safetensors"
 STATE_FILE = "train_state.safetensors"
 LOG_FILE = "log.csv"
 CURVES_FILE = "curves.png"
-RESUMABLE_CHANGES = ("max_epochs", "device", "num_workers", "pin_memory")
+RESUMABLE_CHANGES = ("max_epochs", "device", "num_workers", "pin_memory", "cache_mb")
 
 
 @dataclass(frozen=True)
@@ -76,6 +76,9 @@ class TrainConfig:
     Attributes:
         device: "cpu", or "cuda" / "cuda:N" (refused when CUDA is not available).
         num_workers, pin_memory: DataLoader settings for GPU users (0 workers: deterministic, simplest).
+        cache_mb: decoded shard blocks kept in memory per process and dataset; the default (4 GB) holds a
+            ~450K-frame CNet training set (9 KB a frame as stored): shuffled reads decompress each chunk
+            once instead of once per window (3x faster epochs on the 60K-frame set).
         half_weights: store ``model.safetensors`` as float16 (loading casts back to float32).
         arm_noise: ANet's training noise (rad, axis-angle) per arm joint it denoises (shoulder, elbow).
     """
@@ -90,6 +93,7 @@ class TrainConfig:
     device: str = "cpu"
     num_workers: int = 0
     pin_memory: bool = False
+    cache_mb: int = 4096
     half_weights: bool = False
     arm_noise: tuple[float, ...] = (0.01, 0.03)
     loss: LossConfig = field(default_factory=LossConfig)
@@ -355,7 +359,9 @@ def train_cnet(
         out = model(cnet_inputs(batch, spec, model_config))
         return cnet_loss(out, target, gt_sd, hand, config.loss, epoch, spec.sensor.proximity_weight, output_consistency)
 
-    train, val = cnet_dataset(shard_dir, model_config, train_ids), cnet_dataset(shard_dir, model_config, val_ids)
+    cache = config.cache_mb << 20
+    train = cnet_dataset(shard_dir, model_config, train_ids, cache)
+    val = cnet_dataset(shard_dir, model_config, val_ids, cache)
     task = Task("cnet", model, train, val, step, "vertex_mm", _identity(model, train_ids, val_ids))
     return fit(task, out_dir, config, progress, resume)
 
@@ -387,8 +393,9 @@ def train_rnet(
         gt, gt_sd = batch["hands_gt_rot6d"][:, 0], batch["proximity_gt_sd"][:, 0]
         return rnet_loss(pred, inputs["hands_rot6d"], gt, gt_sd, hand, config.loss, epoch, spec.sensor.proximity_weight)
 
-    train = rnet_dataset(rnet_dir, rnet_sequences(rnet_dir, train_ids))
-    val = rnet_dataset(rnet_dir, rnet_sequences(rnet_dir, val_ids, ("cnet",)))
+    cache = config.cache_mb << 20
+    train = rnet_dataset(rnet_dir, rnet_sequences(rnet_dir, train_ids), cache)
+    val = rnet_dataset(rnet_dir, rnet_sequences(rnet_dir, val_ids, ("cnet",)), cache)
     task = Task("rnet", model, train, val, step, "vertex_mm", _identity(model, train_ids, val_ids))
     return fit(task, out_dir, config, progress, resume)
 
@@ -416,6 +423,8 @@ def train_anet(
         pred = rot_in @ sixd_to_matrix(model(inputs).corrections6d)
         return anet_loss(pred, gt, config.loss)
 
-    train, val = anet_dataset(shard_dir, model_config, train_ids), anet_dataset(shard_dir, model_config, val_ids)
+    cache = config.cache_mb << 20
+    train = anet_dataset(shard_dir, model_config, train_ids, cache)
+    val = anet_dataset(shard_dir, model_config, val_ids, cache)
     task = Task("anet", model, train, val, step, "angle_deg", _identity(model, train_ids, val_ids))
     return fit(task, out_dir, config, progress, resume)

@@ -40,9 +40,9 @@ def snakemake(workdir: Path, *args: str, timeout: int = 900) -> subprocess.Compl
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
-def planned(workdir: Path) -> dict[str, int]:
-    """rule -> number of jobs a dry run plans ({} when there is nothing to do)."""
-    out = snakemake(workdir, "--dry-run")
+def planned(workdir: Path, *targets: str) -> dict[str, int]:
+    """rule -> number of jobs a dry run (of ``targets``, default: all) plans ({} when there is nothing to do)."""
+    out = snakemake(workdir, "--dry-run", *targets)
     assert out.returncode == 0, out.stderr[-3000:]
     text = out.stdout + out.stderr
     if "Nothing to be done" in text:

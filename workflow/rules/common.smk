@@ -115,8 +115,119 @@ def write_failures():
 
     path = f"results/{DATASET}/report/failures.json"
     os.makedirs(os.path.dirname(path), exist_ok=True)
-    with open(path + ".tmp", "w") as handle:
+    partial = f"{path}.tmp"
+    with open(partial, "w") as handle:
         objects = {s: e.object_id for s, e in SEQUENCES.items()}
         json.dump(collect_failures(DATASET, objects, STAGES), handle, indent=1)
-    os.replace(path + ".tmp", path)
+    os.replace(partial, path)
     return path
+
+
+# -- splits: training (train + validation) and evaluation (test) sequences ---------------------------
+VALIDATION_SPLITS = ("val", "validation")
+
+
+def _split_table():
+    """sequence id -> split: the train.split_file's when given (ids it does not list have none), else the table's."""
+    from grip.dataset import read_split_file
+
+    split_file = resolve_path(config["train"].get("split_file"))
+    if split_file:
+        return read_split_file(split_file, SEQUENCES)
+    return {s: e.split for s, e in SEQUENCES.items()}
+
+
+SPLITS = _split_table()
+
+
+def split_sequences(*names):
+    """Sequence ids whose split is one of ``names``, in table order."""
+    return [s for s in SEQUENCES if SPLITS.get(s) in names]
+
+
+def train_sequences():
+    """The training and validation sequences; ValueError when either split is empty."""
+    ids = split_sequences("train", *VALIDATION_SPLITS)
+    if not split_sequences("train") or not split_sequences(*VALIDATION_SPLITS):
+        raise ValueError(
+            f"train: dataset {DATASET!r} needs sequences in the 'train' and 'val' (or 'validation') splits"
+            " (each sequence's own split, or train.split_file)"
+        )
+    return ids
+
+
+def folder_above(name, key):
+    """A params function: the path up to ``/<name>`` of the job's first ``key`` input
+    (results/<dataset>/sensors from a sequence's shard folder), derived from the input."""
+
+    def parent(wildcards, input):
+        first = str(input[key][0] if isinstance(input[key], list) else input[key])
+        return first[: first.rindex(f"/{name}/") + len(name) + 1]
+
+    return parent
+
+
+def sensors_of(sequences):
+    return [f"results/{DATASET}/sensors/{s}" for s in sequences]
+
+
+def trained(name):
+    """A network trained by the `train` target on this dataset."""
+    return f"results/{DATASET}/train/{name}/model.safetensors"
+
+
+def evaluated_weights(name):
+    """The weights `evaluate` reads: the configured ones (default: shipped), or the `train` target's."""
+    return trained(name) if config["evaluate"]["weights"] == "trained" else WEIGHTS[name]
+
+
+def training_config(name):
+    return resolve_path(config["train"][name])
+
+
+def variant_outputs():
+    return [f"results/{DATASET}/train/variants/{v}/model.safetensors" for v in config["train"]["variants"]]
+
+
+def training_options(wildcards):
+    """grip train flags shared by every network: epochs, split file, seed, device, no progress bar in logs."""
+    train = config["train"]
+    options = [f"--seed {config['seed']}", f"--device {train['device']}", "--no-progress"]
+    if train.get("epochs"):
+        options.append(f"--epochs {train['epochs']}")
+    if train.get("split_file"):
+        options.append(f"--train-split {resolve_path(train['split_file'])}")
+    return " ".join(options)
+
+
+# -- the evaluate target --------------------------------------------------------------------------
+def test_sequences():
+    return split_sequences(config["evaluate"]["split"])
+
+
+def evaluate_inputs(wildcards):
+    tests = test_sequences()
+    if not tests:
+        raise ValueError(
+            f"evaluate: no sequence of dataset {DATASET!r} is in split {config['evaluate']['split']!r}"
+            " (set evaluate.split, or train.split_file)"
+        )
+    return {
+        "sequences": [f"results/{DATASET}/input/{s}.h5" for s in tests],
+        "meshes": sorted({f"results/{DATASET}/meshes/{SEQUENCES[s].object_id}.ply" for s in tests}),
+        "train_sensors": sensors_of(split_sequences("train")),
+        "cnet": evaluated_weights("cnet"),
+        "rnet": evaluated_weights("rnet"),
+        "variants": variant_outputs(),
+    }
+
+
+def evaluate_options(wildcards, input):
+    """Variant rows (name=model file) and the perturbation switch."""
+    names = list(config["train"]["variants"])
+    options = [f"--variant {name}={path}" for name, path in zip(names, input.variants)]
+    if not config["evaluate"]["perturbation"]:
+        options.append("--no-perturbation")
+    if config["train"].get("split_file"):
+        options.append(f"--split-file {resolve_path(config['train']['split_file'])}")
+    return " ".join(options)

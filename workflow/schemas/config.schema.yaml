@@ -125,6 +125,44 @@ properties:
         default: hdf5
     additionalProperties: false
     default: {}
+  train:
+    type: object
+    description: the `train` target (snakemake train)
+    properties:
+      cnet: {type: string, default: config/train/cnet.yaml, description: CNet training config (grip train --config)}
+      rnet: {type: string, default: config/train/rnet.yaml}
+      anet: {type: string, default: config/train/anet.yaml}
+      epochs:
+        type: [integer, "null"]
+        minimum: 1
+        default: null
+        description: at most this many epochs for every network (null = each training config's)
+      device: {type: string, pattern: "^(cpu|cuda(:[0-9]+)?)$", default: cpu}
+      split_file:
+        type: [string, "null"]
+        default: null
+        description: JSON/YAML split -> sequence ids (train, val, test); null = each sequence's own split
+      variants:
+        type: object
+        description: CNet ablations, name -> training config; trained by `train`, rows of `evaluate`
+        propertyNames: {pattern: "^[A-Za-z0-9][A-Za-z0-9_.-]*$"}
+        additionalProperties: {type: string}
+        default: {}
+    additionalProperties: false
+    default: {}
+  evaluate:
+    type: object
+    description: the `evaluate` target (snakemake evaluate)
+    properties:
+      weights:
+        type: string
+        enum: [configured, trained]
+        default: configured
+        description: configured = weights (shipped by default); trained = the `train` target's networks
+      split: {type: string, default: test}
+      perturbation: {type: boolean, default: true}
+    additionalProperties: false
+    default: {}
   seed:
     type: integer
     default: 0

@@ -112,6 +112,8 @@ class Adapter(ABC):
         seq = resample_sequence(seq, TARGET_FPS)
         seq.provenance.setdefault("adapter", self.name)
         seq.provenance.setdefault("source_file", str(path))
+        if isinstance(source, SequenceEntry) and source.split:
+            seq.provenance.setdefault("split", source.split)  # what training and evaluation select by
         validate_sequence(seq, path)
         return seq
 

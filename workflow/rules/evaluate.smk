@@ -1,0 +1,41 @@
+# The `evaluate` target: the paper's tables on the test split (sequences with ground-truth hands):
+# the input-hand and nearest-neighbour baselines, CNet, CNet+RNet, the ablation variants, physics
+# readings, runtime per frame and the perturbation benchmark (grip evaluate).
+
+
+rule evaluate:
+    input:
+        unpack(evaluate_inputs),
+    output:
+        md=f"results/{DATASET}/evaluate/tables.md",
+        json=f"results/{DATASET}/evaluate/tables.json",
+        methods=report(
+            f"results/{DATASET}/evaluate/tables.png", caption="../report/tables.rst", category="Evaluation"
+        ),
+        perturbation=report(
+            f"results/{DATASET}/evaluate/perturbation.png", caption="../report/tables.rst", category="Evaluation"
+        ),
+    log:
+        f"logs/evaluate/{DATASET}.log",
+    benchmark:
+        f"benchmarks/evaluate/{DATASET}.tsv"
+    params:
+        grip_version=GRIP_VERSION,
+        options=evaluate_options,
+        shards=folder_above("sensors", "train_sensors"),
+        mesh_dir=folder_above("meshes", "meshes"),
+        out=subpath(output.md, parent=True),
+        every=config["physics"]["every"],
+        max_frames=config["physics"]["max_frames"],
+        seed=config["seed"],
+    threads: 2
+    resources:
+        mem_mb=8000,
+        runtime=240,
+    conda:
+        CONDA_ENV
+    shell:
+        "grip evaluate --sequences {input.sequences} --mesh-dir {params.mesh_dir} --cnet {input.cnet}"
+        " --rnet {input.rnet} --train-shards {params.shards} --train-split train --out {params.out}"
+        " --every {params.every} --max-frames {params.max_frames} --seed {params.seed} {params.options}"
+        " > {log} 2>&1"

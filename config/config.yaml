@@ -45,3 +45,4 @@ evaluate:                           # `snakemake evaluate`: the paper's tables o
   weights: configured               # configured (the weights above) | trained (the train target's)
   split: test
   perturbation: true
+  optimisation: true                # the TOCH-like test-time fitting baseline (slow)

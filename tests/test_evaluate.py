@@ -189,7 +189,8 @@ def test_tables_rank_ground_truth_flat_hands_and_nearest_neighbour(scene, anny, 
     assert shift["after"]["hands"] == shift["before"]["hands"]
     text = (tmp_path / "tables.md").read_text()
     columns = ["MPVPE R / L (mm)", "MPJPE R / L (mm)", "CC R / L (mm)", "pen. exact R / L (cm^3)",
-               "pen. voxel R / L (cm^3)", "contact ratio R / L", "stable (rule)", "held 1 s", "ms / frame"]  # fmt: skip
+               "pen. voxel R / L (cm^3)", "contact ratio R / L", "stable (rule)", "35 steps (mm)", "held 1 s",
+               "ms / frame"]  # fmt: skip
     for name in [*methods, "hand pose 0.3 rad", "hand translation 0.02 m", *columns]:
         assert name in text
 
@@ -224,7 +225,7 @@ def test_evaluate_cli_runs_every_row_through_the_inference_pipeline(scene, anny,
     out = tmp_path / "tables"
     run_cli("evaluate", "--sequences", path, "--mesh-dir", scene, "--cnet", files["cnet"], "--rnet", files["rnet"],
             "--variant", f"no LTC={files['cnet']}", "--train-shards", tmp_path / "shards", "--train-split", "",
-            "--out", out,
+            "--out", out, "--no-optimisation",
             "--max-frames", "1")  # fmt: skip
     tables = json.loads((out / "tables.json").read_text())
     assert list(tables["rows"]) == ["ground truth", "input flat", "input mean", "nearest neighbour", "CNet",

@@ -57,8 +57,10 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("evaluate", help="the paper's tables on a test split with ground truth",
                        description="Rows: ground truth, flat and mean input hands, nearest neighbour (--train-shards), "
-                       "CNet, CNet+RNet, variants; columns per hand: MPVPE, MPJPE, CC, penetration, contact ratio, "
-                       "physics, runtime; and the perturbation benchmark.")  # fmt: skip
+                       "the optimisation baseline (test-time grasp fitting per contact window), CNet, CNet+RNet, "
+                       "variants; columns per hand: MPVPE, MPJPE, CC, penetration, contact ratio, physics (5-step "
+                       "rule, 35-step displacement, 1 s hold), runtime; the ablation and future-frames tables from the "
+                       "variants; and the perturbation benchmark.")  # fmt: skip
     p.add_argument("--sequences", type=Path, nargs="+", required=True, help="test sequence files with hands_gt")
     p.add_argument("--mesh-dir", type=Path, required=True, help="cleaned meshes (object_mesh's name or <object>.ply)")
     p.add_argument("--cnet", type=Path, required=True, help="CNet model file")
@@ -74,6 +76,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--every", type=int, default=3, help="physics: every N-th contact frame")
     p.add_argument("--max-frames", type=int, default=40, help="physics: at most this many frames per sequence")
     p.add_argument("--no-perturbation", action="store_true", help="skip the perturbation benchmark (needs --rnet)")
+    p.add_argument("--no-optimisation", action="store_true",
+                   help="skip the optimisation baseline (TOCH-like test-time grasp fitting; slow)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbations")
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (SMPL-X sequences only)")
     p.set_defaults(func=cmd_evaluate)
@@ -166,6 +170,9 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+OPTIMISATION_ROW = "optimisation (TOCH-like)"
+
+
 def _variants(specs: list[str]) -> dict[str, Path]:
     """NAME=PATH strings -> {name: path}; ValueError for a malformed one."""
     out = {}
@@ -208,11 +215,19 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                 raise ValueError(f"--train-split {args.train_split!r}: the splits are {sorted(splits)}")
             train_ids = splits[args.train_split] if splits is not None else None
             methods["nearest neighbour"] = NearestNeighbour(body, args.train_shards, sequences=train_ids)
+        if not args.no_optimisation:
+            from grip.evaluate.optimisation import GraspFitter
+
+            methods[OPTIMISATION_ROW] = GraspFitter(body)
         model_rows = pipeline_predictors(args.cnet, args.rnet, variants, body)
         with_refiner = args.rnet is not None and not args.no_perturbation
         refiner = rnet_refiner(args.cnet, args.rnet, body) if with_refiner else None
         config = EvaluationConfig(every=args.every, max_frames=args.max_frames, seed=args.seed)
-        written = run_evaluation(body, items, methods | model_rows, refiner, args.out, config)
+        from grip.models import read_header
+
+        models = {"CNet": read_header(args.cnet)["config"]}
+        models |= {name: read_header(path)["config"] for name, path in variants.items()}
+        written = run_evaluation(body, items, methods | model_rows, refiner, args.out, config, models)
     except (ValueError, OSError) as exc:  # ModelFileError, SpecMismatchError, MissingWeightsError among them
         return _error("evaluate", exc)
     print(json.dumps({"written": [str(p) for p in written]}, indent=1))

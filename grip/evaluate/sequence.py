@@ -117,7 +117,7 @@ class HandPosing:
         check_body(seq, self.body)
         rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=torch.float64))
         if fingers is not None:
-            fingers = torch.as_tensor(np.asarray(fingers), dtype=torch.float64)
+            fingers = torch.tensor(np.asarray(fingers), dtype=torch.float64)  # a copy: the input may be read-only
             if fingers.shape != (seq.n_frames, 2, 15, 3, 3):
                 raise ValueError(f"fingers must be ({seq.n_frames}, 2, 15, 3, 3), got {tuple(fingers.shape)}")
             rot = self.body.set_fingers(rot, fingers)

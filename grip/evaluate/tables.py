@@ -71,7 +71,13 @@ MAIN_COLUMNS = (
     ("pen. voxel R / L (cm^3)", "penetration_voxel_cm3_mean", "{:.2f}"),
     ("contact ratio R / L", "contact_ratio", "{:.2f}"),
 )
-PHYSICS_COLUMNS = (("stable (rule)", "rule_stable_share"), ("held 1 s", "hold_stable_share"))
+PHYSICS_COLUMNS = (
+    ("stable (rule)", "rule_stable_share", "{:.0%}"),
+    ("35 steps (mm)", "protocol_displacement_mm_mean", "{:.1f}"),
+    ("held 1 s", "hold_stable_share", "{:.0%}"),
+)
+ABLATION_COLUMNS = MAIN_COLUMNS[:3]  # the paper's Table 2 and Table 4: MPVPE, MPJPE, CC per hand
+FULL_ROWS = ("CNet+RNet", "CNet")
 PERTURBATION_COLUMNS = (
     ("MPJPE R / L (mm)", "mpjpe_mm", "{:.2f}"),
     ("MPVPE R / L (mm)", "mpvpe_mm", "{:.2f}"),
@@ -252,8 +258,10 @@ def perturbation_benchmark(body: BodyModel, items: list[EvalItem], refiner: Pred
 
 
 def run_evaluation(body: BodyModel, items: list[EvalItem], methods: dict[str, Predictor], refiner: Predictor | None,
-                   out: Path, config: EvaluationConfig = EvaluationConfig()) -> list[Path]:  # fmt: skip
-    """Both benchmarks (the perturbation one only with a ``refiner``), written by ``write_tables``."""
+                   out: Path, config: EvaluationConfig = EvaluationConfig(),
+                   models: dict[str, dict[str, Any]] | None = None) -> list[Path]:  # fmt: skip
+    """Both benchmarks (the perturbation one only with a ``refiner``), written by ``write_tables``
+    (``models``: the CNet configs of the model rows, for the ablation tables)."""
     from tqdm import tqdm
 
     with tqdm(total=len(items) * len(methods), desc="evaluate", unit="run") as bar:
@@ -264,7 +272,7 @@ def run_evaluation(body: BodyModel, items: list[EvalItem], methods: dict[str, Pr
 
         main = evaluate_methods(body, items, methods, config, progress=step)
     perturbation = None if refiner is None else perturbation_benchmark(body, items, refiner, config)
-    return write_tables(Path(out), main, perturbation, config, [item.seq.sequence_id for item in items])
+    return write_tables(Path(out), main, perturbation, config, [item.seq.sequence_id for item in items], models)
 
 
 # -- writing -----------------------------------------------------------------------------------------
@@ -285,10 +293,47 @@ def main_table(rows: dict[str, dict[str, Any]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for name, row in rows.items():
         cells = [name, *[_pair(row["hands"], key, fmt) for _, key, fmt in MAIN_COLUMNS]]
-        cells += [_number((row.get("physics") or {}).get(key), "{:.0%}") for _, key in PHYSICS_COLUMNS]
+        cells += [_number((row.get("physics") or {}).get(key), fmt) for _, key, fmt in PHYSICS_COLUMNS]
         cells.append(_number(row.get("runtime_ms_per_frame"), "{:.2f}"))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _short_table(rows: list[tuple[str, dict[str, Any]]], first: str) -> str:
+    header = [first, *[c[0] for c in ABLATION_COLUMNS]]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for label, row in rows:
+        lines.append("| " + " | ".join([label, *[_pair(row["hands"], k, f) for _, k, f in ABLATION_COLUMNS]]) + " |")
+    return "\n".join(lines)
+
+
+def config_changes(config: dict[str, Any], full: dict[str, Any]) -> dict[str, Any]:
+    """The CNet config fields of a variant that differ from the full model's."""
+    return {k: v for k, v in config.items() if full.get(k) != v}
+
+
+def ablation_rows(rows: dict[str, dict[str, Any]], models: dict[str, dict[str, Any]]) -> list[tuple[str, dict]]:
+    """Table 2: the full model (with and without RNet), then each variant that changes more than n_future,
+    labelled with its changes."""
+    full = models["CNet"]
+    labels = {"CNet+RNet": "full (CNet+RNet)", "CNet": "without RNet (CNet)"}
+    out = [(labels[name], rows[name]) for name in FULL_ROWS if name in rows]
+    for name, config in models.items():
+        changes = config_changes(config, full)
+        if name in rows and name != "CNet" and set(changes) - {"n_future"}:
+            out.append((f"{name} ({', '.join(f'{k}: {v}' for k, v in changes.items())})", rows[name]))
+    return out
+
+
+def future_rows(rows: dict[str, dict[str, Any]], models: dict[str, dict[str, Any]]) -> list[tuple[str, dict]]:
+    """Table 4 (right): CNet and the variants that change only n_future, by n_future."""
+    full = models["CNet"]
+    kept = [(full["n_future"], "CNet")] + [
+        (config["n_future"], name)
+        for name, config in models.items()
+        if name in rows and name != "CNet" and set(config_changes(config, full)) == {"n_future"}
+    ]
+    return [(f"{n} ({name})", rows[name]) for n, name in sorted(kept)] if len(kept) > 1 else []
 
 
 def perturbation_table(results: dict[str, dict[str, Any]]) -> str:
@@ -305,8 +350,12 @@ def perturbation_table(results: dict[str, dict[str, Any]]) -> str:
 
 
 def write_tables(out: Path, main: dict[str, Any], perturbation: dict[str, Any] | None,
-                 config: EvaluationConfig, sequences: list[str]) -> list[Path]:  # fmt: skip
-    """Write ``tables.md``, ``tables.json``, ``tables.png`` and ``perturbation.png`` into ``out``."""
+                 config: EvaluationConfig, sequences: list[str],
+                 models: dict[str, dict[str, Any]] | None = None) -> list[Path]:  # fmt: skip
+    """Write ``tables.md``, ``tables.json``, ``tables.png`` and ``perturbation.png`` into ``out``.
+
+    ``models``: CNet configs by row name ("CNet" and the variants); with variants, the ablation table and
+    the future-frames table are written too."""
     out.mkdir(parents=True, exist_ok=True)
     frames = next(iter(main["rows"].values()))["frames"] if main["rows"] else 0
     physics = config.physics
@@ -317,16 +366,24 @@ def write_tables(out: Path, main: dict[str, Any], perturbation: dict[str, Any] |
         f" contact frames. Physics: share of the checked contact frames (one in {config.every}, at most"
         f" {config.max_frames} per sequence) where the object moves < {physics.rule_threshold * 1000:g} mm in"
         f" {physics.rule_steps} steps (rule) and < {physics.hold_threshold * 100:g} cm in {physics.hold_seconds:g} s"
-        f" (held), hands static, object {physics.mass:g} kg, friction {physics.friction:g}.",
+        f' (held), hands static, object {physics.mass:g} kg, friction {physics.friction:g}; "35 steps": the'
+        f" mean displacement after {physics.protocol_steps} steps (the older protocol).",
         "",
         "## Methods",
         "",
         main_table(main["rows"]),
     ]
+    if models and "CNet" in models and len(models) > 1:
+        ablations = _short_table(ablation_rows(main["rows"], models), "model")
+        text += ["", "## Ablations (the paper's Table 2 shape)", "", ablations]
+        future = future_rows(main["rows"], models)
+        if future:
+            text += ["", "## Future frames (Table 4, right)", "", _short_table(future, "future frames")]
     if perturbation is not None:
         text += ["", "## Perturbation benchmark (before -> after refinement)", "", perturbation_table(perturbation)]
     (out / "tables.md").write_text("\n".join(text) + "\n")
-    payload = {"sequences": sequences, "config": asdict(config), **main, "perturbation": perturbation}
+    payload = {"sequences": sequences, "config": asdict(config), **main, "perturbation": perturbation,
+               "models": models or {}}  # fmt: skip
     (out / "tables.json").write_text(json.dumps(json_ready(payload), indent=1))
     _methods_plot(out / "tables.png", main["rows"])
     _perturbation_plot(out / "perturbation.png", perturbation)

@@ -192,8 +192,12 @@ def optimise(
     start: torch.Tensor | None = None,
     iterations: int | None = None,
     centre_z: float | None = None,
+    move_wrist: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Optimise K candidates from wrist frames (K, 4, 4): -> frames (K, 4, 4), angles (K, 15, 3)."""
+    """Optimise K candidates from wrist frames (K, 4, 4): -> frames (K, 4, 4), angles (K, 15, 3).
+
+    ``move_wrist`` False keeps the wrist frames as given (fingers only: a test-time fitter's case).
+    """
     K = len(frames)
     base_rot = torch.as_tensor(frames[:, :3, :3], dtype=torch.float32)
     base_pos = torch.as_tensor(frames[:, :3, 3], dtype=torch.float32)
@@ -201,7 +205,7 @@ def optimise(
     angles = (preshape_angles(hand) if start is None else start.float()).expand(K, 15, 3).clone().requires_grad_(True)
     shift = torch.zeros(K, 3, requires_grad=True)
     turn = torch.zeros(K, 3, requires_grad=True)
-    optimiser = torch.optim.Adam([angles, shift, turn], lr=config.learning_rate)
+    optimiser = torch.optim.Adam([angles, shift, turn] if move_wrist else [angles], lr=config.learning_rate)
     limits = hand.body.finger_limits[hand.h].float()
     pads = [torch.as_tensor(p) for p in hand.groups.pads]
     pad_ids = torch.cat(pads)

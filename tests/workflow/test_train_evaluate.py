@@ -9,8 +9,6 @@ with the model, variant and baseline rows; an edited variant config retrains tha
 from __future__ import annotations
 
 import json
-from pathlib import Path
-
 import pytest
 import yaml
 
@@ -63,7 +61,8 @@ def test_train_writes_every_network_and_evaluate_the_tables(trained_project, ann
     tables = json.loads((trained_project / "results" / "te" / "evaluate" / "tables.json").read_text())
     assert tables["sequences"] == ["c"]  # the test split only
     rows = tables["rows"]
-    assert {"ground truth", "input flat", "nearest neighbour", "CNet", "CNet+RNet", "no_ltc"} <= set(rows)
+    expected = {"ground truth", "input flat", "nearest neighbour", "optimisation (TOCH-like)", "CNet", "CNet+RNet"}
+    assert expected | {"no_ltc"} <= set(rows)
     assert rows["ground truth"]["hands"]["right"]["mpvpe_mm"] == 0.0
     assert rows["CNet"]["hands"]["right"]["mpvpe_mm"] > 0.0
     assert (trained_project / "benchmarks" / "train_cnet" / "te.tsv").is_file()

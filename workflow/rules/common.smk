@@ -228,6 +228,8 @@ def evaluate_options(wildcards, input):
     options = [f"--variant {name}={path}" for name, path in zip(names, input.variants)]
     if not config["evaluate"]["perturbation"]:
         options.append("--no-perturbation")
+    if not config["evaluate"]["optimisation"]:
+        options.append("--no-optimisation")
     if config["train"].get("split_file"):
         options.append(f"--split-file {resolve_path(config['train']['split_file'])}")
     return " ".join(options)

@@ -161,6 +161,10 @@ properties:
         description: configured = weights (shipped by default); trained = the `train` target's networks
       split: {type: string, default: test}
       perturbation: {type: boolean, default: true}
+      optimisation:
+        type: boolean
+        default: true
+        description: the optimisation baseline (TOCH-like test-time fitting, about 50 ms a frame)
     additionalProperties: false
     default: {}
   seed:

@@ -9,6 +9,7 @@ with the model, variant and baseline rows; an edited variant config retrains tha
 from __future__ import annotations
 
 import json
+
 import pytest
 import yaml
 

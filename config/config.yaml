@@ -32,6 +32,10 @@ preview:
   height: 360
 export:
   format: hdf5                      # hdf5 (canonical) | grab | intercap | generic
+transfer:                           # `snakemake transfer`: a sequence's motion with another object
+  pairs:
+    - {sequence: duck_s01_00002, object: random_001}
+    - {sequence: random_009_s00_00004, object: toy_cylinder}
 seed: 0
 train:                              # `snakemake train`: the networks trained on this dataset's train split
   cnet: config/train/cnet.yaml      # training configs (grip train --config)

@@ -284,6 +284,9 @@ def build_parser() -> argparse.ArgumentParser:
     from grip.inference.stages import add_parser as add_stages
 
     add_stages(sub)
+    from grip.transfer import add_parser as add_transfer
+
+    add_transfer(sub)
     return parser
 
 

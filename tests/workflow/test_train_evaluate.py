@@ -44,9 +44,10 @@ def trained_project(tmp_path_factory, anny):
         train={**{k: str(work / f"{k}.yaml") for k in ("cnet", "rnet", "anet")}, "epochs": 1,
                "split_file": str(work / "split.json"), "variants": {"no_ltc": str(work / "no_ltc.yaml")}},
         evaluate={"weights": "trained", "split": "test", "perturbation": False},
+        transfer={"pairs": [{"sequence": "c", "object": "box_small"}]},
     )  # fmt: skip
     (work / "config.yaml").write_text(yaml.safe_dump(config))
-    out = snakemake(work, "train", "evaluate")
+    out = snakemake(work, "train", "evaluate", "transfer")
     assert out.returncode == 0, out.stderr[-4000:]
     return work
 
@@ -67,6 +68,9 @@ def test_train_writes_every_network_and_evaluate_the_tables(trained_project, ann
     assert rows["ground truth"]["hands"]["right"]["mpvpe_mm"] == 0.0
     assert rows["CNet"]["hands"]["right"]["mpvpe_mm"] > 0.0
     assert (trained_project / "benchmarks" / "train_cnet" / "te.tsv").is_file()
+    transfer = json.loads((trained_project / "results" / "te" / "transfer" / "c" / "box_small.json").read_text())
+    assert transfer["from_object"] == "box_mid" and transfer["to_object"] == "box_small"
+    assert transfer["scale"] == pytest.approx(1.1, rel=1e-6)  # box_small grown to box_mid's size
 
 
 def test_a_changed_variant_config_retrains_that_variant_and_reevaluates_only(trained_project):
@@ -77,12 +81,18 @@ def test_a_changed_variant_config_retrains_that_variant_and_reevaluates_only(tra
     assert jobs == {"train_variant": 1, "train": 1, "evaluate": 1}, jobs
 
 
-def test_a_split_file_naming_an_unknown_sequence_is_refused(trained_project, tmp_path):
-    bad = tmp_path / "split.json"
-    bad.write_text(json.dumps({"train": ["a", "zzz"], "val": ["b"]}))
+@pytest.mark.parametrize(("section", "value", "message"), [
+    ("split_file", {"train": ["a", "zzz"], "val": ["b"]}, "'zzz' is not in the dataset"),
+    ("transfer", [{"sequence": "a", "object": "teapot"}], "object 'teapot' is not an object of dataset"),
+])  # fmt: skip
+def test_unknown_ids_in_the_config_are_refused(trained_project, tmp_path, section, value, message):
     config = yaml.safe_load((trained_project / "config.yaml").read_text())
-    config["train"]["split_file"] = str(bad)
+    if section == "split_file":
+        (tmp_path / "split.json").write_text(json.dumps(value))
+        config["train"]["split_file"] = str(tmp_path / "split.json")
+    else:
+        config["transfer"]["pairs"] = value
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(config))
-    out = snakemake(tmp_path, "--dry-run", "train")
+    out = snakemake(tmp_path, "--dry-run", "train", "transfer")
     assert out.returncode != 0
-    assert "'zzz' is not in the dataset" in out.stdout + out.stderr
+    assert message in out.stdout + out.stderr

@@ -233,3 +233,18 @@ def evaluate_options(wildcards, input):
     if config["train"].get("split_file"):
         options.append(f"--split-file {resolve_path(config['train']['split_file'])}")
     return " ".join(options)
+
+
+# -- the transfer target -------------------------------------------------------------------------
+
+
+def transfer_outputs():
+    """The summaries of transfer.pairs; ValueError for a pair naming a sequence or object not in the dataset."""
+    outputs = []
+    for pair in config["transfer"]["pairs"]:
+        if pair["sequence"] not in SEQUENCES:
+            raise ValueError(f"transfer.pairs: sequence {pair['sequence']!r} is not in dataset {DATASET!r}")
+        if pair["object"] not in OBJECTS:
+            raise ValueError(f"transfer.pairs: object {pair['object']!r} is not an object of dataset {DATASET!r}")
+        outputs.append(f"results/{DATASET}/transfer/{pair['sequence']}/{pair['object']}.json")
+    return outputs

@@ -167,6 +167,23 @@ properties:
         description: the optimisation baseline (TOCH-like test-time fitting, about 50 ms a frame)
     additionalProperties: false
     default: {}
+  transfer:
+    type: object
+    description: the `transfer` target (snakemake transfer)
+    properties:
+      pairs:
+        type: array
+        description: sequence id -> another object id of this dataset
+        items:
+          type: object
+          properties:
+            sequence: {type: string, pattern: "^[A-Za-z0-9][A-Za-z0-9_.+-]*(/[A-Za-z0-9][A-Za-z0-9_.+-]*)*$"}
+            object: {type: string, pattern: "^[A-Za-z0-9][A-Za-z0-9_.+-]*$"}
+          required: [sequence, object]
+          additionalProperties: false
+        default: []
+    additionalProperties: false
+    default: {}
   seed:
     type: integer
     default: 0

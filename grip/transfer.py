@@ -1,0 +1,200 @@
+"""Grasp transfer (the paper's supplementary application): the same body motion with another object.
+
+``transfer_sequence`` replaces a sequence's object by another mesh of about the same size: the new mesh
+is scaled so that its bounding-box diagonal equals the old one's and moved so that the two boxes share
+their centre in the object frame; then it is shifted (``contact_shift``) so that the point of the hands
+closest to the old object (mean hands, over all frames) is as far from the new surface as it was from
+the old one: the wrists come from the body motion and cannot move, so without this a thinner object
+would be out of the fingers' reach. It follows the old object's rigid motion (same rotation and
+translation per frame). Everything tied to the old object goes: ground-truth hands and contact labels;
+the phase labels (reach, grasp, release timing of the body motion) stay. The hands are then generated
+for the new object by the inference pipeline (stage-1 sensors recomputed against it, CNet, RNet), and
+scored without ground truth: penetration, contact ratio and physics stability (``grip.evaluate``).
+
+Files (``run_transfer``): the new mesh (cleaned PLY, in the object frame), the upgraded sequence
+(canonical HDF5, naming that mesh) and a JSON summary: sizes, scale, metrics per hand, physics readings
+and runtime.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from grip.data.sequence import Sequence, read_sequence, write_sequence
+from grip.mesh.clean import load_clean_mesh
+
+
+def size_of(mesh: trimesh.Trimesh) -> float:
+    """The bounding-box diagonal (m): the size two objects are matched by."""
+    return float(np.linalg.norm(mesh.extents))
+
+
+def matched_mesh(source: trimesh.Trimesh, target: trimesh.Trimesh) -> tuple[trimesh.Trimesh, float]:
+    """``target`` scaled to ``source``'s bounding-box diagonal, its box centred on ``source``'s: (mesh, scale)."""
+    scale = size_of(source) / size_of(target)
+    centre_source = source.bounds.mean(axis=0)
+    centre_target = target.bounds.mean(axis=0)
+    vertices = (np.asarray(target.vertices) - centre_target) * scale + centre_source
+    return trimesh.Trimesh(vertices, np.asarray(target.faces), process=False), scale
+
+
+def contact_shift(source: trimesh.Trimesh, target: trimesh.Trimesh, point: np.ndarray) -> np.ndarray:
+    """(3,) translation of ``target`` that gives ``point`` (object frame) the signed distance it has to ``source``."""
+    (closest_source,), _, (tri_source,) = trimesh.proximity.closest_point(source, point[None])
+    (closest_target,), _, (tri_target,) = trimesh.proximity.closest_point(target, point[None])
+    sd_source = float(np.dot(point - closest_source, source.face_normals[tri_source]))
+    normal = target.face_normals[tri_target]
+    sd_target = float(np.dot(point - closest_target, normal))
+    return (sd_target - sd_source) * normal
+
+
+def closest_hand_point(body, seq: Sequence, distance) -> np.ndarray:
+    """(3,) the vertex of the mean hands closest to the object over the whole sequence, in the object frame."""
+    from grip.evaluate.sequence import HandPosing, signed_distances, to_object_frame
+
+    mean = np.broadcast_to(body.mean_hand().double().numpy(), (seq.n_frames, 2, 15, 3, 3))
+    surfaces = HandPosing(body, seq.shape)(seq, mean).surfaces  # (T, 2, V + 1, 3)
+    sd = signed_distances(distance, seq, surfaces)
+    t, h, v = np.unravel_index(int(np.argmin(sd)), sd.shape)
+    return to_object_frame(surfaces[t : t + 1, h, v : v + 1], seq)[0, 0]
+
+
+def transfer_sequence(seq: Sequence, object_id: str, mesh_file: str, mesh_sha256: str, scale: float) -> Sequence:
+    """``seq`` holding ``object_id`` (its mesh at ``mesh_file``, relative to the sequence file) on the same
+    rigid motion; ground-truth hands and contact labels dropped; the provenance names the transfer."""
+    provenance = {k: v for k, v in seq.provenance.items() if k != "created_utc"}
+    provenance |= {"transfer_from_object": seq.object_id, "transfer_scale": f"{scale:.6g}"}
+    return dataclasses.replace(
+        seq,
+        object_id=object_id,
+        object_mesh=mesh_file,
+        object_mesh_sha256=mesh_sha256,
+        hands_gt=None,
+        contact=None,
+        provenance=provenance,
+    )
+
+
+def _write_ply(mesh: trimesh.Trimesh, path: Path) -> str:
+    """Binary PLY written atomically; its sha256."""
+    data = trimesh.exchange.ply.export_ply(mesh, encoding="binary", vertex_normal=False, include_attributes=False)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    partial.write_bytes(data)
+    os.replace(partial, path)
+    return hashlib.sha256(data).hexdigest()
+
+
+def run_transfer(
+    sequence: str | Path,
+    source_mesh: str | Path,
+    target_mesh: str | Path,
+    object_id: str,
+    out_sequence: str | Path,
+    out_mesh: str | Path,
+    pipeline,
+    every: int = 3,
+    max_frames: int = 40,
+) -> dict[str, Any]:
+    """Transfer one sequence to ``target_mesh`` (a cleaned mesh), generate its hands with ``pipeline``
+    (``grip.inference.Pipeline``), score them; write the mesh and the sequence; return the summary."""
+    from grip.evaluate.sequence import HandEvaluator, check_sequence_physics, json_ready
+    from grip.inference.predict import upgraded_sequence
+    from grip.sensors.precompute import distance_for_mesh
+
+    start = time.perf_counter()
+    out_sequence, out_mesh = Path(out_sequence), Path(out_mesh)
+    seq = read_sequence(sequence)
+    source, target = load_clean_mesh(source_mesh), load_clean_mesh(target_mesh)
+    mesh, scale = matched_mesh(source, target)
+    point = closest_hand_point(pipeline.body, seq, distance_for_mesh(source_mesh))
+    shift = contact_shift(source, mesh, point)
+    mesh.apply_translation(shift)
+    digest = _write_ply(mesh, out_mesh)
+    relative = os.path.relpath(out_mesh.resolve(), out_sequence.parent.resolve())
+    moved = transfer_sequence(seq, object_id, relative, digest, scale)
+    distance = distance_for_mesh(out_mesh)
+    prediction = pipeline.predict_sequence(moved, distance)
+    provenance = pipeline.provenance(Path(sequence))
+    upgraded = upgraded_sequence(moved, prediction, pipeline.body, provenance, relative)
+    out_sequence.parent.mkdir(parents=True, exist_ok=True)
+    write_sequence(upgraded, out_sequence)
+    body = pipeline.body
+    metrics = HandEvaluator(body, upgraded, mesh, distance, upgraded).evaluate().summary
+    physics, _ = check_sequence_physics(body, upgraded, mesh, distance, every=every, max_frames=max_frames)
+    summary = {
+        "sequence": seq.sequence_id,
+        "from_object": seq.object_id,
+        "to_object": object_id,
+        "size_from_m": size_of(source),
+        "size_to_m": size_of(target),
+        "scale": scale,
+        "shift_m": shift.tolist(),
+        "frames": seq.n_frames,
+        "hands": {side: metrics["hands"][side] for side in ("right", "left")},
+        "physics": physics,
+        "prediction_seconds": prediction.timings.get("total"),
+        "seconds": round(time.perf_counter() - start, 3),
+    }
+    return json_ready(summary)
+
+
+# -- command line ---------------------------------------------------------------------------------
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "transfer",
+        help="grasp transfer: a sequence's body motion with another object of about the same size",
+        description="Replace a sequence's object by another cleaned mesh (scaled to the same bounding-box "
+        "diagonal, centred where the old one was, on the same rigid motion), generate the hands for it "
+        "(stage-1 sensors, CNet, RNet) and score them without ground truth (penetration, contact ratio, "
+        "physics). Writes the new mesh, the upgraded sequence and a JSON summary.",
+    )
+    p.add_argument("sequence", type=Path, help="canonical sequence file (.h5), e.g. the workflow's prepared input")
+    p.add_argument("--mesh", type=Path, required=True, help="the sequence's own cleaned object mesh")
+    p.add_argument("--object", type=Path, required=True, help="the new object's cleaned mesh (PLY)")
+    p.add_argument("--object-id", required=True, help="the new object's id")
+    p.add_argument("--out", type=Path, required=True, help="output sequence file (.h5)")
+    p.add_argument("--out-mesh", type=Path, default=None, help="the placed mesh (default: --out with .ply)")
+    p.add_argument("--summary", type=Path, default=None, help="JSON summary (default: --out with .json)")
+    p.add_argument("--cnet", type=Path, default=None, help="CNet model file (default: the packaged weights)")
+    p.add_argument("--rnet", type=Path, default=None, help="RNet model file (default: the packaged weights)")
+    p.add_argument("--every", type=int, default=3, help="physics: every N-th contact frame")
+    p.add_argument("--max-frames", type=int, default=40, help="physics: at most this many frames")
+    p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (weights trained for SMPL-X only)")
+    p.set_defaults(func=cmd_transfer)
+
+
+def cmd_transfer(args: argparse.Namespace) -> int:
+    from grip.data.adapters.base import check_sequence_id
+    from grip.inference.predict import Pipeline, body_for_weights, resolve_weights
+
+    try:
+        object_id = check_sequence_id(args.object_id, "--object-id")
+        cnet, rnet = resolve_weights("cnet", args.cnet), resolve_weights("rnet", args.rnet)
+        pipeline = Pipeline.from_files(cnet, rnet, body=body_for_weights(cnet, args.smplx_dir))
+        out_mesh = args.out_mesh or args.out.with_suffix(".ply")
+        summary = run_transfer(args.sequence, args.mesh, args.object, object_id, args.out, out_mesh, pipeline,
+                               args.every, args.max_frames)  # fmt: skip
+    except (ValueError, OSError, RuntimeError) as exc:
+        print(f"grip transfer: error: {exc}", file=sys.stderr)
+        return 2
+    path = args.summary or args.out.with_suffix(".json")
+    partial = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    partial.write_text(json.dumps(summary, indent=1) + "\n")
+    os.replace(partial, path)
+    keys = ("sequence", "from_object", "to_object", "scale", "seconds")
+    print(json.dumps({k: summary[k] for k in keys} | {"physics_rule": summary["physics"]["rule_stable_share"]}))
+    return 0

@@ -1,0 +1,39 @@
+# The `transfer` target (grasp transfer, the paper's supplementary application): for each pair of
+# transfer.pairs, a sequence's body motion with another object of this dataset (scaled to the same
+# size, placed where the old one was), its hands generated and scored without ground truth.
+
+
+rule transfer:
+    input:
+        transfer_outputs(),
+
+
+rule transfer_grasp:
+    input:
+        sequence="results/{dataset}/input/{sequence}.h5",
+        mesh=mesh_of,
+        target="results/{dataset}/meshes/{object}.ply",
+        cnet=WEIGHTS["cnet"],
+        rnet=WEIGHTS["rnet"],
+    output:
+        sequence="results/{dataset}/transfer/{sequence}/{object}.h5",
+        mesh="results/{dataset}/transfer/{sequence}/{object}.ply",
+        summary="results/{dataset}/transfer/{sequence}/{object}.json",
+    log:
+        "logs/transfer_grasp/{dataset}/{sequence}/{object}.log",
+    benchmark:
+        "benchmarks/transfer_grasp/{dataset}/{sequence}/{object}.tsv"
+    params:
+        grip_version=GRIP_VERSION,
+        every=config["physics"]["every"],
+        max_frames=config["physics"]["max_frames"],
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=20,
+    conda:
+        CONDA_ENV
+    shell:
+        "grip transfer {input.sequence} --mesh {input.mesh} --object {input.target} --object-id {wildcards.object}"
+        " --out {output.sequence} --out-mesh {output.mesh} --summary {output.summary} --cnet {input.cnet}"
+        " --rnet {input.rnet} --every {params.every} --max-frames {params.max_frames} > {log} 2>&1"

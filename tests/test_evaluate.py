@@ -198,13 +198,14 @@ def test_tables_rank_ground_truth_flat_hands_and_nearest_neighbour(scene, anny, 
 def small_networks(body, sensor: SensorConfig) -> dict[str, torch.nn.Module]:
     """Tiny untrained CNet and RNet with non-trivial weights (batch-norm statistics from a train-mode pass,
     RNet's zero-initialised head randomised so that it changes the hands it is given)."""
-    from grip.models import CNet, CNetConfig, InputSpec, RNet, RNetConfig
+    from grip.models import ANet, ANetConfig, CNet, CNetConfig, InputSpec, RNet, RNetConfig
 
     torch.manual_seed(0)
     spec = InputSpec.from_body(body, sensor)
     models = {"cnet": CNet(CNetConfig(encoder_widths=(64, 32), latent=16, decoder_width=32, decoder_blocks=1,
                                       n_future=4), spec),
-              "rnet": RNet(RNetConfig(width=32, blocks=2), spec)}  # fmt: skip
+              "rnet": RNet(RNetConfig(width=32, blocks=2), spec),
+              "anet": ANet(ANetConfig(width=32, encoder_blocks=1, decoder_blocks=1, latent=8), spec)}  # fmt: skip
     for model in models.values():
         model.train()
         with torch.no_grad():
@@ -212,6 +213,7 @@ def small_networks(body, sensor: SensorConfig) -> dict[str, torch.nn.Module]:
         model.eval()
     with torch.no_grad():
         models["rnet"].head.weight.normal_(0.0, 0.05)
+        models["anet"].decoder[-1].weight.normal_(0.0, 0.05)
     return models
 
 
@@ -224,6 +226,7 @@ def test_evaluate_cli_runs_every_row_through_the_inference_pipeline(scene, anny,
              for kind, model in small_networks(anny, SensorConfig(n_ambient=64)).items()}  # fmt: skip
     out = tmp_path / "tables"
     run_cli("evaluate", "--sequences", path, "--mesh-dir", scene, "--cnet", files["cnet"], "--rnet", files["rnet"],
+            "--anet", files["anet"],
             "--variant", f"no LTC={files['cnet']}", "--train-shards", tmp_path / "shards", "--train-split", "",
             "--out", out, "--no-optimisation",
             "--max-frames", "1")  # fmt: skip
@@ -238,3 +241,6 @@ def test_evaluate_cli_runs_every_row_through_the_inference_pipeline(scene, anny,
                                            "hand translation 0.02 m"}  # fmt: skip
     pose = tables["perturbation"]["hand pose 0.3 rad"]
     assert pose["after"]["hands"]["right"]["mpjpe_mm"] != pose["before"]["hands"]["right"]["mpjpe_mm"]  # RNet acts
+    shift = tables["perturbation"]["hand translation 0.01 m"]
+    assert pose["refiner"] == "RNet" and shift["refiner"] == "ANet"  # the paper's split of the two refiners
+    assert shift["after"]["hands"]["right"]["mpvpe_mm"] != shift["before"]["hands"]["right"]["mpvpe_mm"]  # ANet acts

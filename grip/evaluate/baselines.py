@@ -167,3 +167,19 @@ def rnet_refiner(cnet: Path, rnet: Path, body: BodyModel) -> Predictor:
         return sixd_to_matrix(refined).double().numpy()
 
     return predict
+
+
+def anet_refiner(cnet: Path, anet: Path, body: BodyModel) -> Callable[[Sequence, MeshDistance], Sequence]:
+    """ANet on the sequence's own arms: the translation refinement of the perturbation benchmark (the paper
+    refines hand translation with ANet, finger rotations with RNet). Returns the sequence with denoised arms."""
+    from grip.inference import Pipeline
+    from grip.inference.predict import replace_joints, with_rotvec
+
+    pipeline = Pipeline.from_files(cnet, None, anet, body=body)
+
+    def refine_arms(seq: Sequence, distance: MeshDistance) -> Sequence:
+        pipeline.check_sequence(seq)
+        arms = pipeline.denoise(seq, distance, pipeline.rig(seq.shape))
+        return with_rotvec(seq, replace_joints(seq.joint_rotvec(), pipeline.spec.arm_joints, arms))
+
+    return refine_arms

@@ -65,6 +65,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mesh-dir", type=Path, required=True, help="cleaned meshes (object_mesh's name or <object>.ply)")
     p.add_argument("--cnet", type=Path, required=True, help="CNet model file")
     p.add_argument("--rnet", type=Path, default=None, help="RNet model file (adds the CNet+RNet row)")
+    p.add_argument("--anet", type=Path, default=None,
+                   help="ANet model file: refines the translation perturbations (else RNet does)")  # fmt: skip
     p.add_argument("--variant", action="append", default=[], metavar="NAME=CNET_PATH",
                    help="an ablation row: another CNet model file (repeatable)")  # fmt: skip
     p.add_argument("--train-shards", type=Path, default=None, help="training shards (adds the nearest-neighbour row)")
@@ -188,6 +190,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from grip.body import load_body_model
     from grip.evaluate.baselines import (
         NearestNeighbour,
+        anet_refiner,
         ground_truth,
         pipeline_predictors,
         rnet_refiner,
@@ -222,12 +225,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         model_rows = pipeline_predictors(args.cnet, args.rnet, variants, body)
         with_refiner = args.rnet is not None and not args.no_perturbation
         refiner = rnet_refiner(args.cnet, args.rnet, body) if with_refiner else None
+        arm_refiner = anet_refiner(args.cnet, args.anet, body) if with_refiner and args.anet else None
         config = EvaluationConfig(every=args.every, max_frames=args.max_frames, seed=args.seed)
         from grip.models import read_header
 
         models = {"CNet": read_header(args.cnet)["config"]}
         models |= {name: read_header(path)["config"] for name, path in variants.items()}
-        written = run_evaluation(body, items, methods | model_rows, refiner, args.out, config, models)
+        written = run_evaluation(body, items, methods | model_rows, refiner, args.out, config, models, arm_refiner)
     except (ValueError, OSError) as exc:  # ModelFileError, SpecMismatchError, MissingWeightsError among them
         return _error("evaluate", exc)
     print(json.dumps({"written": [str(p) for p in written]}, indent=1))

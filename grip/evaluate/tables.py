@@ -98,6 +98,7 @@ class EvaluationConfig:
     metrics: MetricConfig = DEFAULT_CONFIG
     pose_noise: tuple[float, ...] = (0.3, 0.5)
     translation_noise: tuple[float, ...] = (0.01, 0.02)
+    translation_per_frame: bool = True  # TOCH's Gaussian noise: drawn per frame (a jittering wrist)
     seed: int = 0
 
 
@@ -226,42 +227,62 @@ def perturbations(config: EvaluationConfig) -> list[tuple[str, str, float]]:
     ]
 
 
-def perturbed(body: BodyModel, seq: Sequence, kind: str, level: float, rng: np.random.Generator) -> Sequence:
+def perturbed(body: BodyModel, seq: Sequence, kind: str, level: float, rng: np.random.Generator,
+              per_frame: bool = True) -> Sequence:  # fmt: skip
     """A copy of ``seq`` whose input hands are the ground truth perturbed by finger ("pose", rad) or wrist
-    ("translation", m) noise."""
+    ("translation", m; drawn per frame, or once with ``per_frame`` False) noise."""
     from grip.synth.noise import add_hand_pose_noise, add_hand_translation_noise, with_input_hands
 
     if kind == "pose":
         return add_hand_pose_noise(seq, body, level, rng)
     if kind == "translation":
-        return add_hand_translation_noise(with_input_hands(seq, body, "gt"), body, level, rng)
+        return add_hand_translation_noise(with_input_hands(seq, body, "gt"), body, level, rng, per_frame)
     raise ValueError(f"perturbation kind is 'pose' or 'translation', got {kind!r}")
 
 
+ArmRefiner = Callable[[Sequence, MeshDistance], Sequence]
+
+
 def perturbation_benchmark(body: BodyModel, items: list[EvalItem], refiner: Predictor,
-                           config: EvaluationConfig = EvaluationConfig()) -> dict[str, Any]:  # fmt: skip
-    """``{label: {"kind", "level", "before": pooled, "after": pooled}}`` over the test sequences."""
+                           config: EvaluationConfig = EvaluationConfig(),
+                           arm_refiner: ArmRefiner | None = None) -> dict[str, Any]:  # fmt: skip
+    """``{label: {"kind", "level", "refiner", "before": pooled, "after": pooled}}`` over the test sequences.
+
+    Pose noise is refined by ``refiner`` (fingers); translation noise by ``arm_refiner`` (a sequence with
+    denoised arms: ANet, as the paper does) when given, else by ``refiner`` too."""
     results: dict[str, dict[str, list]] = {label: {"before": [], "after": []} for label, _, _ in perturbations(config)}
     for s, item in enumerate(items):
         evaluator, _ = _evaluator(body, item, config)
         for p, (label, kind, level) in enumerate(perturbations(config)):
-            noisy = perturbed(body, item.seq, kind, level, np.random.default_rng([config.seed, s, p]))
+            rng = np.random.default_rng([config.seed, s, p])
+            noisy = perturbed(body, item.seq, kind, level, rng, config.translation_per_frame)
             start = time.perf_counter()
-            refined = refiner(noisy, item.distance)
-            runtime = time.perf_counter() - start
+            if kind == "translation" and arm_refiner is not None:
+                denoised = arm_refiner(noisy, item.distance)
+                runtime = time.perf_counter() - start
+                after = evaluator.evaluate(sequence_fingers(denoised, body), on=denoised)
+            else:
+                refined = refiner(noisy, item.distance)
+                runtime = time.perf_counter() - start
+                after = evaluator.evaluate(refined, on=noisy)
             results[label]["before"].append(evaluator.evaluate(sequence_fingers(noisy, body), on=noisy).summary)
-            results[label]["after"].append(evaluator.evaluate(refined, on=noisy).summary | {"runtime_s": runtime})
-    return {
-        label: {"kind": kind, "level": level, **{k: aggregate(v) for k, v in results[label].items()}}
-        for label, kind, level in perturbations(config)
-    }
+            results[label]["after"].append(after.summary | {"runtime_s": runtime})
+    arm_name = "ANet" if arm_refiner is not None else "RNet"
+    out = {}
+    for label, kind, level in perturbations(config):
+        name = arm_name if kind == "translation" else "RNet"
+        pooled = {k: aggregate(v) for k, v in results[label].items()}
+        out[label] = {"kind": kind, "level": level, "refiner": name} | pooled
+    return out
 
 
 def run_evaluation(body: BodyModel, items: list[EvalItem], methods: dict[str, Predictor], refiner: Predictor | None,
                    out: Path, config: EvaluationConfig = EvaluationConfig(),
-                   models: dict[str, dict[str, Any]] | None = None) -> list[Path]:  # fmt: skip
-    """Both benchmarks (the perturbation one only with a ``refiner``), written by ``write_tables``
-    (``models``: the CNet configs of the model rows, for the ablation tables)."""
+                   models: dict[str, dict[str, Any]] | None = None,
+                   arm_refiner: ArmRefiner | None = None) -> list[Path]:  # fmt: skip
+    """Both benchmarks (the perturbation one only with a ``refiner``; ``arm_refiner`` for its translation
+    noise), written by ``write_tables`` (``models``: the CNet configs of the model rows, for the ablation
+    tables)."""
     from tqdm import tqdm
 
     with tqdm(total=len(items) * len(methods), desc="evaluate", unit="run") as bar:
@@ -271,7 +292,7 @@ def run_evaluation(body: BodyModel, items: list[EvalItem], methods: dict[str, Pr
             bar.update()
 
         main = evaluate_methods(body, items, methods, config, progress=step)
-    perturbation = None if refiner is None else perturbation_benchmark(body, items, refiner, config)
+    perturbation = None if refiner is None else perturbation_benchmark(body, items, refiner, config, arm_refiner)
     return write_tables(Path(out), main, perturbation, config, [item.seq.sequence_id for item in items], models)
 
 
@@ -338,10 +359,10 @@ def future_rows(rows: dict[str, dict[str, Any]], models: dict[str, dict[str, Any
 
 def perturbation_table(results: dict[str, dict[str, Any]]) -> str:
     """Markdown of the perturbation benchmark: "before -> after" per column."""
-    header = ["perturbation", *[c[0] for c in PERTURBATION_COLUMNS]]
+    header = ["perturbation", "refined by", *[c[0] for c in PERTURBATION_COLUMNS]]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for label, result in results.items():
-        cells = [label] + [
+        cells = [label, result.get("refiner", "RNet")] + [
             f"{_pair(result['before']['hands'], key, fmt)} -> {_pair(result['after']['hands'], key, fmt)}"
             for _, key, fmt in PERTURBATION_COLUMNS
         ]

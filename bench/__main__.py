@@ -10,6 +10,7 @@ import sys
 import grip  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch loads OpenMP)
 
 BENCHMARKS = {
+    "dag": "bench.dag",
     "fk": "bench.fk",
     "inference": "bench.inference",
     "render": "bench.render",

@@ -1,6 +1,6 @@
 """Copy trained CNet / RNet runs into grip/models/weights/ and write their model card.
 
-Usage: .venv/bin/python scripts/ship_weights.py --cnet RUN_DIR --rnet RUN_DIR --data SYNTH_OUT
+Usage: .venv/bin/python scripts/ship_weights.py --cnet RUN_DIR --rnet RUN_DIR [--anet RUN_DIR] --data SYNTH_OUT
        --synth-config config/synth/train.yaml [--tables EVAL_DIR/tables.json]
 
 Reads each run's model.safetensors (float16 when trained with half_weights), log.csv and
@@ -20,6 +20,11 @@ import grip  # noqa: F401  (first: thread settings)
 from grip.models import read_header
 
 WEIGHTS = Path(__file__).resolve().parents[1] / "grip" / "models" / "weights"
+METRICS = {  # the validation metric early stopping watches: log column, meaning
+    "cnet": ("val_vertex_mm", "vertex error (mm)"),
+    "rnet": ("val_vertex_mm", "vertex error (mm)"),
+    "anet": ("val_angle_deg", "arm joint angle error (deg)"),
+}
 
 
 def _sha256(path: Path) -> str:
@@ -57,18 +62,21 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--cnet", type=Path, required=True)
     parser.add_argument("--rnet", type=Path, required=True)
+    parser.add_argument("--anet", type=Path, default=None)
     parser.add_argument("--data", type=Path, required=True)
     parser.add_argument("--synth-config", type=Path, required=True)
     parser.add_argument("--tables", type=Path, default=None)
     args = parser.parse_args()
     WEIGHTS.mkdir(parents=True, exist_ok=True)
     card = {"data": _data_summary(args.data, args.synth_config), "networks": {}}
-    for kind, run in (("cnet", args.cnet), ("rnet", args.rnet)):
+    runs = [("cnet", args.cnet), ("rnet", args.rnet)] + ([("anet", args.anet)] if args.anet else [])
+    for kind, run in runs:
         target = WEIGHTS / f"{kind}.safetensors"
         shutil.copy(run / "model.safetensors", target)
         shutil.copy(run / "curves.png", WEIGHTS / f"{kind}_curves.png")
         log = _log(run)
-        best = min(log, key=lambda row: row["val_vertex_mm"])
+        metric = METRICS[kind][0]
+        best = min(log, key=lambda row: row[metric])
         header = read_header(target)
         card["networks"][kind] = {
             "file": target.name,
@@ -78,7 +86,8 @@ def main() -> int:
             "epochs": len(log),
             "training_seconds": round(sum(row["seconds"] for row in log), 1),
             "best_epoch": int(best["epoch"]),
-            "best_val_vertex_mm": round(best["val_vertex_mm"], 3),
+            "best_val_metric": METRICS[kind][1],
+            "best_val": round(best[metric], 3),
         }
     if args.tables is not None and args.tables.is_file():
         card["test_tables"] = json.loads(args.tables.read_text())
@@ -91,21 +100,30 @@ def main() -> int:
 def _markdown(card: dict) -> str:
     data = card["data"]
     lines = ["# Default GRIP weights for the Anny body model", "",
-             "CNet and RNet trained with `grip train` on synthetic data from `grip synth` "
+             "CNet, RNet and ANet trained with `grip train` on synthetic data from `grip synth` "
              "(Anny subjects, pybullet_data objects; test objects never seen in training).", "",
              "## Data", "", f"Synth config hash `{data['config_hash']}`. " + data.get("note", ""), "",
              "| split | sequences | frames |", "|---|---|---|"]  # fmt: skip
     for split, row in data["per_split"].items():
         lines.append(f"| {split} | {row['sequences']} | {row['frames']} |")
     lines += ["", "## Networks", "", "| network | file | MB | epochs | training s (this 2-core CPU) | best epoch | "
-              "validation vertex error mm |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+              "best validation metric |", "|---|---|---|---|---|---|---|"]  # fmt: skip
     for kind, net in card["networks"].items():
+        best = f"{net['best_val']} {net['best_val_metric']}"
         lines.append(f"| {kind} | {net['file']} | {net['bytes'] / 2**20:.1f} | {net['epochs']} | "
-                     f"{net['training_seconds']} | {net['best_epoch']} | {net['best_val_vertex_mm']} |")  # fmt: skip
-    lines += ["", "Validation vertex error: mean error of the 99 sampled hand vertices in the wrist frame "
-              "(canonical hand), mm. Curves: `cnet_curves.png`, `rnet_curves.png`.", ""]  # fmt: skip
+                     f"{net['training_seconds']} | {net['best_epoch']} | {best} |")  # fmt: skip
+    total = sum(net["bytes"] for net in card["networks"].values()) / 2**20
+    lines += ["", f"{total:.1f} MB in all. Vertex error: mean error of the 99 sampled hand vertices in the wrist "
+              "frame (canonical hand). Arm angle error: geodesic angle of the denoised shoulder and elbow "
+              "rotations. Curves: `<network>_curves.png`.", ""]  # fmt: skip
     if "test_tables" in card:
-        lines += ["## Test split", "", "See `card.json` (`test_tables`): the rows of `grip evaluate`.", ""]
+        from grip.evaluate.tables import main_table
+
+        tables = card["test_tables"]
+        lines += ["## Test split (`grip evaluate`)", "",
+                  f"{len(tables['sequences'])} test sequences (test objects only); per-hand cells right / left. "
+                  "Full tables with the ablations and the perturbation benchmark: `card.json` (`test_tables`).",
+                  "", main_table(tables["rows"]), ""]  # fmt: skip
     return "\n".join(lines)
 
 

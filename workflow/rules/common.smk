@@ -167,6 +167,11 @@ def folder_above(name, key):
     return parent
 
 
+def training_sensors(wildcards):
+    """An input function, so the splits are checked only when training is asked for: train + val sensors."""
+    return sensors_of(train_sequences())
+
+
 def sensors_of(sequences):
     return [f"results/{DATASET}/sensors/{s}" for s in sequences]
 
@@ -238,8 +243,9 @@ def evaluate_options(wildcards, input):
 # -- the transfer target -------------------------------------------------------------------------
 
 
-def transfer_outputs():
-    """The summaries of transfer.pairs; ValueError for a pair naming a sequence or object not in the dataset."""
+def transfer_outputs(wildcards):
+    """An input function (checked only when `transfer` is asked for): the summaries of transfer.pairs;
+    ValueError for a pair naming a sequence or object not in the dataset."""
     outputs = []
     for pair in config["transfer"]["pairs"]:
         if pair["sequence"] not in SEQUENCES:

@@ -14,7 +14,7 @@ rule train:
 
 rule train_cnet:
     input:
-        sensors=sensors_of(train_sequences()),
+        sensors=training_sensors,
         config=training_config("cnet"),
     output:
         model=trained("cnet"),
@@ -45,7 +45,7 @@ rule train_cnet:
 
 rule train_variant:
     input:
-        sensors=sensors_of(train_sequences()),
+        sensors=training_sensors,
         config=lambda wildcards: resolve_path(config["train"]["variants"][wildcards.variant]),
     output:
         model=f"results/{DATASET}/train/variants/{{variant}}/model.safetensors",
@@ -74,7 +74,7 @@ rule train_variant:
 
 rule train_rnet:
     input:
-        sensors=sensors_of(train_sequences()),
+        sensors=training_sensors,
         cnet=trained("cnet"),
         config=training_config("rnet"),
     output:
@@ -107,7 +107,7 @@ rule train_rnet:
 
 rule train_anet:
     input:
-        sensors=sensors_of(train_sequences()),
+        sensors=training_sensors,
         config=training_config("anet"),
     output:
         model=trained("anet"),

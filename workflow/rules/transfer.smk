@@ -5,7 +5,7 @@
 
 rule transfer:
     input:
-        transfer_outputs(),
+        transfer_outputs,
 
 
 rule transfer_grasp:

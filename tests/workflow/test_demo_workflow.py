@@ -36,6 +36,18 @@ def test_the_demo_plans_every_stage_for_its_six_sequences(tmp_path):
     assert "denoise_arms" not in jobs  # the demo's arms are clean
 
 
+def test_the_slurm_profile_groups_four_sequences_post_sensor_stages_per_job(tmp_path):
+    out = _snakemake(tmp_path, "--dry-run", "--profile", str(ROOT / "workflow" / "profiles" / "slurm"))
+    assert out.returncode == 0, out.stderr[-3000:]
+    text = out.stdout + out.stderr
+    groups = text.split("Group job hands")[1:]
+    assert len(groups) == 2  # 6 sequences, 4 per group job
+    members = [re.findall(r"rule (\w+):\n.*?wildcards: dataset=demo, sequence=(\S+)", g, re.S) for g in groups]
+    sequences = [{seq for _, seq in m} for m in members]
+    assert sorted(len(s) for s in sequences) == [2, 4] and not sequences[0] & sequences[1]
+    assert all(len(m) == 6 * len(s) for m, s in zip(members, sequences, strict=True))  # 6 stages per sequence
+
+
 def test_lint_is_clean():
     out = subprocess.run(
         [sys.executable, "-m", "snakemake", "--lint", "--snakefile", str(ROOT / "Snakefile")],

@@ -25,3 +25,6 @@ export:
 #   source.smplh_as_smplx: false    # true: read the SMPL-H bodies with SMPL-X (an approximation, see above)
 #   source.objects_dir: null        # null: <root>/objects
 seed: 0
+
+transfer:                 # `snakemake transfer`: e.g. [{sequence: <id>, object: <another object id>}]
+  pairs: []               # (replaces the demo's pairs from config/config.yaml)

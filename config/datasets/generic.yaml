@@ -15,3 +15,6 @@ input_hands: flat
 export:
   format: generic                   # the upgraded .npz in the same format, next to the source
 seed: 0
+
+transfer:                 # `snakemake transfer`: e.g. [{sequence: <id>, object: <another object id>}]
+  pairs: []               # (replaces the demo's pairs from config/config.yaml)

@@ -21,3 +21,6 @@ export:
 #   source.flat_hand_mean: false    # GRAB's hand PCA poses are relative to the MANO mean
 #   source.betas_dir: null          # subject betas (<sbj>_betas.npy); null: <root>/tools/subject_meshes/<gender>/
 seed: 0
+
+transfer:                 # `snakemake transfer`: e.g. [{sequence: <id>, object: <another object id>}]
+  pairs: []               # (replaces the demo's pairs from config/config.yaml)

@@ -22,3 +22,6 @@ export:
 #   source.mesh_dir: null           # null: <root>/objs
 #   source.flat_hand_mean: false
 seed: 0
+
+transfer:                 # `snakemake transfer`: e.g. [{sequence: <id>, object: <another object id>}]
+  pairs: []               # (replaces the demo's pairs from config/config.yaml)

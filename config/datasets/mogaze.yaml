@@ -25,3 +25,6 @@ export:
 #   source.scene_file: null         # humoro's scene.xml (names the bodies); null: <root>/scene.xml
 #   source.fit: {iterations: 30, smooth_weight: 1.0e-5, prior_weight: 1.0e-6, shape_frames: 16}
 seed: 0
+
+transfer:                 # `snakemake transfer`: e.g. [{sequence: <id>, object: <another object id>}]
+  pairs: []               # (replaces the demo's pairs from config/config.yaml)

@@ -223,6 +223,7 @@ def evaluate_inputs(wildcards):
         "train_sensors": sensors_of(split_sequences("train")),
         "cnet": evaluated_weights("cnet"),
         "rnet": evaluated_weights("rnet"),
+        "anet": evaluated_weights("anet"),
         "variants": variant_outputs(),
     }
 

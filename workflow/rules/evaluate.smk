@@ -36,6 +36,7 @@ rule evaluate:
         CONDA_ENV
     shell:
         "grip evaluate --sequences {input.sequences} --mesh-dir {params.mesh_dir} --cnet {input.cnet}"
-        " --rnet {input.rnet} --train-shards {params.shards} --train-split train --out {params.out}"
+        " --rnet {input.rnet} --anet {input.anet} --train-shards {params.shards} --train-split train"
+        " --out {params.out}"
         " --every {params.every} --max-frames {params.max_frames} --seed {params.seed} {params.options}"
         " > {log} 2>&1"

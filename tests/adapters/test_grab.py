@@ -67,6 +67,7 @@ def test_round_trip_exact_motion_and_hands(pca_smplx_dir, tmp_path):
     keep = np.array([0, 4, 8, 12, 16])  # 120 -> 30 fps
     p = record["body"]["params"]
     assert seq.sequence_id == "s1/mug_drink_1" and seq.fps == 30.0 and seq.n_frames == 5
+    assert entry.split == "test" and seq.provenance["split"] == "test"  # the mug is a test object: training reads it
     assert seq.body_model == "smplx" and seq.gender == "male" and seq.n_joints == 55
     assert np.array_equal(seq.shape, BETAS[0])
     assert np.array_equal(seq.root_orient, p["global_orient"][keep])

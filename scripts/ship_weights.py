@@ -66,9 +66,10 @@ def main() -> int:
     parser.add_argument("--data", type=Path, required=True)
     parser.add_argument("--synth-config", type=Path, required=True)
     parser.add_argument("--tables", type=Path, default=None)
+    parser.add_argument("--note", action="append", default=[], help="a known limitation, as a line of the card")
     args = parser.parse_args()
     WEIGHTS.mkdir(parents=True, exist_ok=True)
-    card = {"data": _data_summary(args.data, args.synth_config), "networks": {}}
+    card = {"data": _data_summary(args.data, args.synth_config), "networks": {}, "notes": args.note}
     runs = [("cnet", args.cnet), ("rnet", args.rnet)] + ([("anet", args.anet)] if args.anet else [])
     for kind, run in runs:
         target = WEIGHTS / f"{kind}.safetensors"
@@ -116,6 +117,8 @@ def _markdown(card: dict) -> str:
     lines += ["", f"{total:.1f} MB in all. Vertex error: mean error of the 99 sampled hand vertices in the wrist "
               "frame (canonical hand). Arm angle error: geodesic angle of the denoised shoulder and elbow "
               "rotations. Curves: `<network>_curves.png`.", ""]  # fmt: skip
+    if card.get("notes"):
+        lines += ["## Known limitations", "", *[f"- {note}" for note in card["notes"]], ""]
     if "test_tables" in card:
         from grip.evaluate.tables import main_table
 

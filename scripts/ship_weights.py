@@ -91,7 +91,8 @@ def main() -> int:
             "best_val": round(best[metric], 3),
         }
     if args.tables is not None and args.tables.is_file():
-        card["test_tables"] = json.loads(args.tables.read_text())
+        tables = json.loads(args.tables.read_text())  # the pooled rows; per-sequence results stay with the run
+        card["test_tables"] = {k: v for k, v in tables.items() if k != "per_sequence"}
     (WEIGHTS / "card.json").write_text(json.dumps(card, indent=1))
     (WEIGHTS / "MODEL_CARD.md").write_text(_markdown(card))
     print(json.dumps({k: v["bytes"] for k, v in card["networks"].items()}))

@@ -16,7 +16,7 @@ per contact window), and with no prior beyond the joint limits.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from itertools import pairwise
 
 import numpy as np
@@ -110,10 +110,9 @@ class GraspFitter:
     ) -> tuple[np.ndarray, np.ndarray]:
         """(4, 4) wrist frame in the object frame -> (15, 3, 3) fitted finger rotations and (15, 3) angles;
         from the pre-shape (``start`` None) or from ``start`` angles with the shorter refit."""
-        grasp = replace(self.config.grasp, max_wrist_shift=0.0)
         begin = None if start is None else torch.as_tensor(start)
         iterations = None if start is None else self.config.refit_iterations
-        _, angles = optimise(hand, wrist[None], sdf, NO_TABLE, grasp, begin, iterations, move_wrist=False)
+        _, angles = optimise(hand, wrist[None], sdf, NO_TABLE, self.config.grasp, begin, iterations, move_wrist=False)
         return hand.rotations_of(angles[0]), angles[0]
 
     @staticmethod

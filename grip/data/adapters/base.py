@@ -35,7 +35,13 @@ from typing import Any, ClassVar
 import numpy as np
 
 from grip.body.hands import file_digest
-from grip.body.smplx_backend import HAND_START, canonical_finger_joints, read_model_arrays, resolve_model_file
+from grip.body.smplx_backend import (
+    HAND_START,
+    SmplxModelError,
+    canonical_finger_joints,
+    read_model_arrays,
+    resolve_model_file,
+)
 from grip.data.resample import TARGET_FPS, resample_sequence
 from grip.data.safe_pickle import PickleDataError
 from grip.data.sequence import Sequence, SequenceFormatError, validate_sequence
@@ -106,7 +112,10 @@ class Adapter(ABC):
         if not path.exists():
             raise AdapterError(path, "<file>", "does not exist")
         sequence_id = check_sequence_id(sequence_id or self.sequence_id_for(path), path)
-        seq = self._read(path, sequence_id, **options)
+        try:
+            seq = self._read(path, sequence_id, **options)
+        except SmplxModelError as exc:  # same type (callers ask for the download), but say which sequence needs it
+            raise SmplxModelError(f"{path}: {exc}") from exc
         if not FPS_RANGE[0] <= seq.fps <= FPS_RANGE[1]:
             raise AdapterError(path, "fps", f"{seq.fps:g} is outside the accepted {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g}")
         seq = resample_sequence(seq, TARGET_FPS)

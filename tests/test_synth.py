@@ -190,3 +190,17 @@ def test_the_shipped_object_split_is_the_configs_split():
     for split, objects in shipped["objects"].items():
         assert objects == sorted(o for o, v in computed.items() if v == split)
     assert not set(shipped["objects"]["test"]) & set(shipped["objects"]["train"])
+
+
+def test_an_extension_batch_plans_exactly_the_jobs_a_longer_run_adds():
+    """first_sequence: N gives jobs N.. of the longer config: same ids, objects, subjects, sides and splits."""
+    from grip.synth.engine import plan, splits
+
+    base = dataclasses.replace(TINY, objects=(), random_objects=30, sequences=20)
+    longer = dataclasses.replace(base, sequences=50)
+    extension = dataclasses.replace(longer, first_sequence=20)
+    assert plan(extension) == plan(longer)[20:]
+    assert not {j.sequence_id for j in plan(base)} & {j.sequence_id for j in plan(extension)}
+    assert splits(extension) == splits(base)
+    with pytest.raises(SynthConfigError, match="first_sequence"):
+        engine.validate(dataclasses.replace(base, first_sequence=20))

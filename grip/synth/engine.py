@@ -64,6 +64,7 @@ class SynthConfig:
     name: str = "synth"
     seed: int = 0
     sequences: int = 12
+    first_sequence: int = 0  # jobs first_sequence .. sequences - 1: a later batch extends a dataset (same splits)
     subjects: int = 10
     objects: tuple[str, ...] = ()  # empty: the whole catalogue
     random_objects: int = 1000  # how many of random_urdfs/000.. the catalogue holds
@@ -83,8 +84,11 @@ class SynthConfig:
     physics: PhysicsConfig = field(default_factory=lambda: SYNTH_PHYSICS)
 
     def digest(self) -> str:
-        """Hash of everything that changes the output (not ``workers``)."""
+        """Hash of everything that changes the output (not ``workers``; ``first_sequence`` only when set,
+        so configs written before it existed keep their hash)."""
         values = {k: v for k, v in asdict(self).items() if k != "workers"}
+        if not self.first_sequence:
+            del values["first_sequence"]
         return hashlib.sha256(json.dumps(values, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     @classmethod
@@ -129,6 +133,10 @@ def validate(config: SynthConfig) -> None:
             raise SynthConfigError(f"phenotype.{key} {(a, b)} must be a range inside [0, 1]")
     if config.sequences < 1 or config.subjects < 1 or config.workers < 1:
         raise SynthConfigError("sequences, subjects and workers must be >= 1")
+    if not 0 <= config.first_sequence < config.sequences:
+        raise SynthConfigError(
+            f"first_sequence {config.first_sequence} must be in 0 .. sequences - 1 ({config.sequences - 1})"
+        )
     if config.input_hands not in ("flat", "mean", "gt"):
         raise SynthConfigError(f"input_hands must be flat, mean or gt, got {config.input_hands!r}")
     if config.test_fraction + config.validation_fraction >= 1.0:
@@ -167,13 +175,17 @@ def splits(config: SynthConfig) -> dict[str, str]:
 
 
 def plan(config: SynthConfig) -> list[Job]:
-    """The jobs of a config: objects cycle through a seeded permutation, so every object is used."""
+    """The jobs of a config: objects cycle through a seeded permutation, so every object is used.
+
+    Job ``i`` depends only on the seed and ``i``, so ``first_sequence: N`` plans exactly the jobs
+    N.. that a config with more ``sequences`` would add (same objects, subjects, sides, splits).
+    """
     entries = _entries(config)
     split = splits(config)
     rng = np.random.default_rng([config.seed, 1])
     order = [list(entries)[i] for i in rng.permutation(len(entries))]
     jobs = []
-    for i in range(config.sequences):
+    for i in range(config.first_sequence, config.sequences):
         object_id = order[i % len(order)]
         r = np.random.default_rng([config.seed, 2, i])
         subject = int(r.integers(config.subjects))

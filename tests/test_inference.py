@@ -56,14 +56,14 @@ def cache(data, monkeypatch):
     monkeypatch.setenv("GRIP_CACHE_DIR", str(data / "cache"))
 
 
-def networks(anny, anet: bool = False) -> dict[str, nn.Module]:
+def networks(anny, anet: bool = False, current_frame: str = "clean") -> dict[str, nn.Module]:
     """Small networks with non-trivial weights: batch-norm statistics from a train-mode pass, RNet's and
     ANet's zero-initialised heads randomised (else RNet would return its input hands, ANet its input arms)."""
     torch.manual_seed(0)
     spec = InputSpec.from_body(anny, SENSOR)
     models = {"cnet": CNet(SMALL_CNET, spec), "rnet": RNet(SMALL_RNET, spec)}
     if anet:
-        models["anet"] = ANet(SMALL_ANET, spec)
+        models["anet"] = ANet(dataclasses.replace(SMALL_ANET, current_frame=current_frame), spec)
     for model in models.values():
         model.train()
         with torch.no_grad():
@@ -131,8 +131,9 @@ def stage1_rot6d(seq) -> np.ndarray:
     return axis_angle_to_6d(torch.as_tensor(seq.joint_rotvec())).numpy().astype(np.float32)
 
 
-def test_streaming_equals_batched_with_its_latency(data, anny):
-    models = networks(anny, anet=True)
+@pytest.mark.parametrize("current_frame", ["clean", "noisy"])
+def test_streaming_equals_batched_with_its_latency(data, anny, current_frame):
+    models = networks(anny, anet=True, current_frame=current_frame)
     pipeline = Pipeline(anny, models["cnet"], models["rnet"], models["anet"], sensor_config=SENSOR, batch_size=16)
     seq = read_sequence(data / "demo.h5")
     distance = distance_for_mesh(data / "box.ply")
@@ -157,6 +158,36 @@ def test_streaming_equals_batched_with_its_latency(data, anny):
     assert np.allclose(streamed, batched.proximity_refine, atol=1e-5)
     with pytest.raises(RuntimeError, match="flushed"):
         stream.push(rotvec[0], seq.root_transl[0], seq.object_rotation[0], seq.object_transl[0])
+
+
+def test_windowed_anet_is_the_mean_of_its_windows_estimates(data, anny):
+    """A "noisy" ANet's frame t is the chordal mean of R_t C_k over the windows t-k holding it: checked against
+    one ``anet_step`` per window (edges repeated), and an ANet that corrects nothing returns its input."""
+    from grip.geometry.rotations import project_to_rotation
+    from grip.inference.predict import anet_step, denoise_arms, object_velocity
+    from grip.sensors.features import compute_sensors
+
+    models = networks(anny, anet=True, current_frame="noisy")
+    anet, seq = models["anet"], read_sequence(data / "demo.h5")
+    pipeline = Pipeline(anny, models["cnet"], anet=anet, sensor_config=SENSOR)
+    sensors = compute_sensors(anny, seq, distance_for_mesh(data / "box.ply"), SENSOR, ambient=False)
+    arms = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec()[:, list(pipeline.spec.arm_joints)])).float()
+    velocity = object_velocity(seq.object_transl, seq.fps)
+    cues = (seq.shape, sensors.proximity, sensors.future, velocity)
+    window, last = anet.config.n_frames, N_FRAMES - 1
+    sums = torch.zeros_like(arms)
+    for s in range(N_FRAMES):
+        j = np.minimum(np.arange(s, s + window), last)
+        rates = sensors.future[s, :, : window - 1, 1]
+        estimates = anet_step(anet, arms[s], arms[j[1:]], seq.shape, sensors.proximity[j[:2]], rates, velocity[j])
+        for k, frame in enumerate(j):
+            sums[frame] += estimates[k]
+    denoised = denoise_arms(anet, arms, *cues)
+    assert torch.allclose(denoised, project_to_rotation(sums), atol=1e-5)
+    assert (denoised - arms).abs().max() > 1e-3
+    with torch.no_grad():
+        anet.decoder[-1].weight.zero_()  # corrections are the identity again
+    assert torch.allclose(denoise_arms(anet, arms, *cues), arms, atol=1e-5)
 
 
 def test_bfloat16_networks_are_an_opt_in_copy(data, anny):

@@ -171,6 +171,14 @@ def test_anet_noise_and_training(shards, anny, tmp_path):
     shoulders, elbows = angle[:, 1:, [0, 2]].mean(), angle[:, 1:, [1, 3]].mean()
     assert 0.012 < float(shoulders) < 0.020 and 0.040 < float(elbows) < 0.056  # 1.6 std
 
+    # "noisy" current frame: frame 0 as noisy as the rest; a scale range U(0, 2) keeps the mean level
+    model.config = dataclasses.replace(config, current_frame="noisy")
+    _, noisy, gt = anet_batch(batch, model, std, torch.Generator().manual_seed(0), scale=(0.0, 2.0))
+    angle = geodesic_angle(noisy, gt)
+    assert 0.040 < float(angle[:, 0, [1, 3]].mean()) < 0.056
+    per_window = angle[:, :, [1, 3]].mean(dim=(1, 2)) / 0.048  # each window's own factor (about 0 .. 2)
+    assert float(per_window.min()) < 0.4 and float(per_window.max()) > 1.6
+
 
 def test_cuda_is_refused_when_absent():
     if torch.cuda.is_available():

@@ -32,6 +32,7 @@ import numpy as np
 
 from grip.body.base import HANDS, BodyModel
 from grip.data.sequence import Sequence
+from grip.evaluate.arms import ArmRefiner, arm_benchmark, arm_table
 from grip.evaluate.baselines import Predictor
 from grip.evaluate.sequence import (
     HandEvaluator,
@@ -99,6 +100,7 @@ class EvaluationConfig:
     pose_noise: tuple[float, ...] = (0.3, 0.5)
     translation_noise: tuple[float, ...] = (0.01, 0.02)
     translation_per_frame: bool = True  # TOCH's Gaussian noise: drawn per frame (a jittering wrist)
+    arm_noise_scales: tuple[float, ...] = (1.0, 2.0)  # the arm benchmark's multiples of the paper's ANet noise
     seed: int = 0
 
 
@@ -240,9 +242,6 @@ def perturbed(body: BodyModel, seq: Sequence, kind: str, level: float, rng: np.r
     raise ValueError(f"perturbation kind is 'pose' or 'translation', got {kind!r}")
 
 
-ArmRefiner = Callable[[Sequence, MeshDistance], Sequence]
-
-
 def perturbation_benchmark(body: BodyModel, items: list[EvalItem], refiner: Predictor,
                            config: EvaluationConfig = EvaluationConfig(),
                            arm_refiner: ArmRefiner | None = None) -> dict[str, Any]:  # fmt: skip
@@ -293,7 +292,12 @@ def run_evaluation(body: BodyModel, items: list[EvalItem], methods: dict[str, Pr
 
         main = evaluate_methods(body, items, methods, config, progress=step)
     perturbation = None if refiner is None else perturbation_benchmark(body, items, refiner, config, arm_refiner)
-    return write_tables(Path(out), main, perturbation, config, [item.seq.sequence_id for item in items], models)
+    arms = None
+    if arm_refiner is not None:
+        pairs = [(item.seq, item.distance) for item in items]
+        arms = arm_benchmark(body, pairs, arm_refiner, config.arm_noise_scales, config.translation_noise, config.seed)
+    sequences = [item.seq.sequence_id for item in items]
+    return write_tables(Path(out), main, perturbation, config, sequences, models, arms)
 
 
 # -- writing -----------------------------------------------------------------------------------------
@@ -372,11 +376,12 @@ def perturbation_table(results: dict[str, dict[str, Any]]) -> str:
 
 def write_tables(out: Path, main: dict[str, Any], perturbation: dict[str, Any] | None,
                  config: EvaluationConfig, sequences: list[str],
-                 models: dict[str, dict[str, Any]] | None = None) -> list[Path]:  # fmt: skip
+                 models: dict[str, dict[str, Any]] | None = None,
+                 arms: dict[str, Any] | None = None) -> list[Path]:  # fmt: skip
     """Write ``tables.md``, ``tables.json``, ``tables.png`` and ``perturbation.png`` into ``out``.
 
     ``models``: CNet configs by row name ("CNet" and the variants); with variants, the ablation table and
-    the future-frames table are written too."""
+    the future-frames table are written too. ``arms``: the arm-denoising benchmark (``arm_benchmark``)."""
     out.mkdir(parents=True, exist_ok=True)
     frames = next(iter(main["rows"].values()))["frames"] if main["rows"] else 0
     physics = config.physics
@@ -402,9 +407,11 @@ def write_tables(out: Path, main: dict[str, Any], perturbation: dict[str, Any] |
             text += ["", "## Future frames (Table 4, right)", "", _short_table(future, "future frames")]
     if perturbation is not None:
         text += ["", "## Perturbation benchmark (before -> after refinement)", "", perturbation_table(perturbation)]
+    if arms is not None:
+        text += ["", "## Arm denoising (before -> after ANet; noise drawn per frame)", "", arm_table(arms)]
     (out / "tables.md").write_text("\n".join(text) + "\n")
     payload = {"sequences": sequences, "config": asdict(config), **main, "perturbation": perturbation,
-               "models": models or {}}  # fmt: skip
+               "arms": arms, "models": models or {}}  # fmt: skip
     (out / "tables.json").write_text(json.dumps(json_ready(payload), indent=1))
     _methods_plot(out / "tables.png", main["rows"])
     _perturbation_plot(out / "perturbation.png", perturbation)

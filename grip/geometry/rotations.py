@@ -51,6 +51,13 @@ def geodesic_angle(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return roma.rotmat_geodesic_distance(a, b)
 
 
+def project_to_rotation(matrix: torch.Tensor) -> torch.Tensor:
+    """(..., 3, 3) any matrices -> the nearest rotations (Frobenius; ``roma.special_procrustes``).
+
+    Applied to a sum of rotations it gives their chordal L2 mean."""
+    return roma.special_procrustes(matrix)
+
+
 def rigid(rotmat: torch.Tensor, translation: torch.Tensor) -> torch.Tensor:
     """(..., 3, 3), (..., 3) -> (..., 4, 4) homogeneous transforms."""
     out = torch.zeros((*rotmat.shape[:-2], 4, 4), dtype=rotmat.dtype, device=rotmat.device)

@@ -3,13 +3,18 @@
 For one sequence of T frames (hands (left, right); K arm joints = ``spec.arm_joints``, left arm
 then right; F = ANet's ``n_frames``):
 
-1. ANet (optional) denoises the arms. It was trained with a CLEAN current frame and noisy next
-   frames (``grip.train.data.anet_batch``). At inference no clean frame exists, so ANet runs
-   autoregressively, one frame per step: the current frame of step t is what step t - 1 gave
-   for frame t (the first frame is taken as given), the next F - 1 frames are the input arms.
-   Step t emits R_t C_0 for frame t and keeps R_{t+1} C_1 as the next current frame. Its sensor
-   inputs (proximity of t and t+1, distance rates, object velocity) are computed on the INPUT
-   arms with the stage-1 hands (training read those of the clean arms: the best available).
+1. ANet (optional) denoises the arms, as its ``ANetConfig.current_frame`` says:
+   * "clean" (the paper): trained with a CLEAN current frame and noisy next frames
+     (``grip.train.data.anet_batch``). At inference no clean frame exists, so ANet runs
+     autoregressively, one frame per step: the current frame of step t is what step t - 1 gave
+     for frame t (the first frame is taken as given), the next F - 1 frames are the input arms.
+     Step t emits R_t C_0 for frame t and keeps R_{t+1} C_1 as the next current frame. Its
+     errors feed back, and can grow.
+   * "noisy": trained with every frame noisy, so every window t .. t+F-1 of the INPUT arms is
+     run independently (batched); frame t is the chordal mean of the estimates R_t C_k of the
+     windows t-k that hold it (k < F). Nothing feeds back.
+   Its sensor inputs (proximity of t and t+1, distance rates, object velocity) are computed on
+   the INPUT arms with the stage-1 hands (training read those of the clean arms: the best available).
 2. Stage-1 sensors on the body with the (denoised) arms and the stage-1 hands of the sensor
    config (``SensorConfig.hand_input``; the mean hand by default).
 3. CNet on the window (t, t+1) of every frame, edge frames repeated, batched: frame t's hands.
@@ -51,6 +56,7 @@ from grip.geometry.rotations import (
     axis_angle_to_matrix,
     matrix_to_6d,
     matrix_to_axis_angle,
+    project_to_rotation,
     sixd_to_matrix,
 )
 from grip.inference import DEFAULT_WEIGHTS
@@ -221,10 +227,12 @@ def anet_step(
 def denoise_arms(
     anet: ANet, arms: torch.Tensor, shape: np.ndarray, proximity: np.ndarray, future: np.ndarray, velocity: np.ndarray
 ) -> torch.Tensor:
-    """ANet over a whole sequence, autoregressively (module docstring): input arms (T, K, 3, 3), shape (S,),
-    stage-1 proximity (T, 2, 99), future cues (T, 2, n, 2), object velocity (T, 3) -> (T, K, 3, 3)."""
+    """ANet over a whole sequence as its ``current_frame`` says (module docstring): input arms (T, K, 3, 3),
+    shape (S,), stage-1 proximity (T, 2, 99), future cues (T, 2, n, 2), object velocity (T, 3) -> (T, K, 3, 3)."""
     n_frames, window = arms.shape[0], anet.config.n_frames
     frames = np.minimum(np.arange(n_frames)[:, None] + np.arange(window), n_frames - 1)  # edges repeated
+    if anet.config.current_frame == "noisy":
+        return _denoise_windows(anet, arms, shape, proximity, future, velocity, frames)
     out = torch.empty(arms.shape, dtype=torch.float32)
     current = arms[0]
     for t in range(n_frames):
@@ -233,6 +241,43 @@ def denoise_arms(
         denoised = anet_step(anet, current, arms[j[1:]], shape, proximity[j[:2]], rates, velocity[j])
         out[t], current = denoised[0], denoised[1]
     return out
+
+
+@torch.inference_mode()
+def _denoise_windows(
+    anet: ANet,
+    arms: torch.Tensor,
+    shape: np.ndarray,
+    proximity: np.ndarray,
+    future: np.ndarray,
+    velocity: np.ndarray,
+    frames: np.ndarray,
+    batch_size: int = 4096,
+) -> torch.Tensor:
+    """ "noisy" ANet: every window (frames (T, F) of the input arms) independently, batched; each frame the
+    chordal mean of the (up to F) estimates of the windows that hold it. -> (T, K, 3, 3)."""
+    window = anet.config.n_frames
+    rot = arms.float()[frames]  # (T, F, K, 3, 3)
+    inputs = {
+        "arm_rot6d": matrix_to_6d(rot[:, 0]),
+        "arm_residual6d": matrix_to_6d(rot[:, :-1].transpose(-1, -2) @ rot[:, 1:]),
+        "body_shape": torch.as_tensor(shape, dtype=torch.float32).expand(len(frames), -1),
+        "proximity": torch.as_tensor(proximity)[frames[:, :2]],
+        "rates": torch.as_tensor(future[:, :, : window - 1, 1]),
+        "object_velocity": torch.as_tensor(velocity, dtype=torch.float32)[frames],
+    }
+    device, dtype = _placement(anet)
+    corrections = torch.cat(
+        [
+            anet({k: v[i : i + batch_size].to(device, dtype) for k, v in inputs.items()}).corrections6d.float().cpu()
+            for i in range(0, len(frames), batch_size)
+        ]
+    )
+    estimates = rot @ sixd_to_matrix(corrections)  # (T, F, K, 3, 3)
+    sums = torch.zeros(arms.shape, dtype=torch.float32).index_add_(
+        0, torch.as_tensor(frames.reshape(-1)), estimates.reshape(-1, *arms.shape[1:])
+    )
+    return project_to_rotation(sums)
 
 
 @torch.inference_mode()

@@ -26,7 +26,7 @@ import torch
 
 from grip.data.sequence import Sequence
 from grip.geometry.distance import MeshDistance
-from grip.geometry.rotations import axis_angle_to_matrix, sixd_to_matrix
+from grip.geometry.rotations import axis_angle_to_matrix, project_to_rotation, sixd_to_matrix
 from grip.inference.predict import (
     FPS,
     Pipeline,
@@ -94,8 +94,9 @@ class _Stage(ABC):
         """What the stage keeps of an arriving frame."""
 
     @abstractmethod
-    def emit(self, t: int, window: list) -> object:
-        """The result for frame t from the records of frames t .. t + lookahead."""
+    def emit(self, t: int, window: list, frames: list[int]) -> object:
+        """The result for frame t from the records of frames t .. t + lookahead (their indices ``frames``:
+        the last one repeated on flush)."""
 
     def push(self, frame: _Frame) -> list:
         self.records[self.received] = self.record(frame)
@@ -109,7 +110,7 @@ class _Stage(ABC):
     def _emit(self, last: int | None) -> object:
         t = self.next
         frames = [t + k if last is None else min(t + k, last) for k in range(self.lookahead + 1)]
-        result = self.emit(t, [self.records[j] for j in frames])
+        result = self.emit(t, [self.records[j] for j in frames], frames)
         del self.records[t]
         self.next += 1
         return result
@@ -125,14 +126,15 @@ class _ArmRecord:
 
 
 class _ArmStage(_Stage):
-    """ANet, autoregressive (``grip.inference.predict``): frames in, frames with denoised arms out."""
+    """ANet as its ``current_frame`` says (``grip.inference.predict``): frames in, frames with denoised arms out."""
 
     def __init__(self, owner: StreamingPredictor) -> None:
         super().__init__()
         self.owner, self.anet = owner, owner.pipeline.anet
         self.joints = list(owner.pipeline.spec.arm_joints)
         self.lookahead = self.anet.config.n_frames - 1
-        self.current: torch.Tensor | None = None
+        self.current: torch.Tensor | None = None  # "clean" ANet: its estimate of the next frame
+        self.sums: dict[int, torch.Tensor] = {}  # "noisy" ANet: summed estimates of frames still open
         self.previous_transl: np.ndarray | None = None
 
     def record(self, frame: _Frame) -> _ArmRecord:
@@ -145,18 +147,24 @@ class _ArmStage(_Stage):
             velocity = object_velocity(transl, self.owner.fps)[-1]
             return _ArmRecord(frame, arms, sensors.proximity[0], mean_distance(sensors.proximity_sd)[0], velocity)
 
-    def emit(self, t: int, window: list[_ArmRecord]) -> _Frame:
+    def emit(self, t: int, window: list[_ArmRecord], frames: list[int]) -> _Frame:
         with timed(self.owner.timings, "anet"):
-            current = window[0].arms if self.current is None else self.current
+            noisy = self.anet.config.current_frame == "noisy"
+            current = window[0].arms if noisy or self.current is None else self.current
             rates = future_cues(torch.stack([r.mean for r in window]), self.lookahead, self.owner.fps)[0, :, :, 1]
             following = torch.stack([r.arms for r in window[1:]])
             proximity = np.stack([window[0].proximity, window[1].proximity])
             velocity = np.stack([r.velocity for r in window])
             denoised = anet_step(self.anet, current, following, self.owner.shape, proximity, rates, velocity)
-        self.current = denoised[1]
+            if noisy:  # every window's estimates summed per frame; frame t has all of its own now
+                for j, estimate in zip(frames, denoised, strict=True):
+                    self.sums[j] = self.sums.get(j, 0) + estimate
+                arms = project_to_rotation(self.sums.pop(t))
+            else:
+                self.current, arms = denoised[1], denoised[0]
         frame = window[0].frame
-        rotvec = replace_joints(frame.rotvec[None], self.joints, denoised[:1])[0]
-        return dataclasses.replace(frame, rotvec=rotvec, arms=denoised[0])
+        rotvec = replace_joints(frame.rotvec[None], self.joints, arms[None])[0]
+        return dataclasses.replace(frame, rotvec=rotvec, arms=arms)
 
 
 @dataclass
@@ -189,7 +197,7 @@ class _HandStage(_Stage):
             features["voxel"] = sensors.voxel[0].astype(np.float32)
         return _HandRecord(frame, body_rot6d(frame.rotvec[None])[0], features, mean_distance(sensors.proximity_sd)[0])
 
-    def emit(self, t: int, window: list[_HandRecord]) -> FrameOutput:
+    def emit(self, t: int, window: list[_HandRecord], frames: list[int]) -> FrameOutput:
         pair = window[:2]
         batch = {"body_rot6d": np.stack([r.rot6d for r in pair]), "body_shape": self.shape[None]}
         batch |= {name: np.stack([r.features[name] for r in pair]) for name in pair[0].features}

@@ -186,6 +186,12 @@ class ANetConfig:
     """ANet: current arm rotations and the next noisy frames -> corrections of ``n_frames`` frames.
 
     ``n_frames`` = the current frame plus ``n_frames - 1`` noisy future frames (6 in the paper).
+    ``current_frame`` says how the network was trained, and so how inference runs it:
+
+    * "clean" (the paper): trained with the ground-truth current frame; inference feeds each step
+      the previous step's output for it (autoregressive), so its errors can accumulate;
+    * "noisy": trained with the current frame as noisy as the others; inference runs every window
+      of the input arms independently and averages the estimates of each frame (no feedback).
     """
 
     width: int = 512
@@ -193,7 +199,10 @@ class ANetConfig:
     decoder_blocks: int = 4
     latent: int = 64
     n_frames: int = 6
+    current_frame: str = "clean"
 
     def __post_init__(self) -> None:
         if self.n_frames < 2 or self.encoder_blocks < 1 or self.decoder_blocks < 1:
             raise ValueError("ANetConfig needs n_frames >= 2 and at least one encoder and decoder block")
+        if self.current_frame not in ("clean", "noisy"):
+            raise ValueError(f"ANetConfig.current_frame is 'clean' or 'noisy', got {self.current_frame!r}")

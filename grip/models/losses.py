@@ -207,10 +207,15 @@ def rnet_loss(
 
 
 def anet_loss(
-    pred: torch.Tensor, target: torch.Tensor, config: LossConfig
+    pred: torch.Tensor, target: torch.Tensor, config: LossConfig, joint_weights: torch.Tensor | None = None
 ) -> tuple[torch.Tensor, dict[str, float], torch.Tensor]:
-    """(B, F, K, 3, 3) denoised and ground-truth arm rotations -> loss, logged terms, mean angle error (deg)."""
-    values = {"arm_rotation": (pred - target).square().mean()}
+    """(B, F, K, 3, 3) denoised and ground-truth arm rotations -> loss, logged terms, mean angle error (deg).
+
+    ``joint_weights`` (K,) weigh each joint's squared error (mean 1 keeps the scale; None: uniform)."""
+    squared = (pred - target).square().mean(dim=(-1, -2))  # (B, F, K)
+    if joint_weights is not None:
+        squared = squared * joint_weights.to(squared)
+    values = {"arm_rotation": squared.mean()}
     total, logged = _combine(values, {"arm_rotation": config.arm_weight})
     cos = ((pred * target).sum(dim=(-1, -2)) - 1) / 2
     angle = torch.rad2deg(torch.acos(cos.clamp(-1.0, 1.0))).mean()

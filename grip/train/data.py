@@ -250,13 +250,23 @@ def arm_noise_std(spec: InputSpec, per_arm: tuple[float, ...]) -> torch.Tensor:
 
 
 def anet_batch(
-    window: dict[str, torch.Tensor], model: ANet, std: torch.Tensor, generator: torch.Generator
+    window: dict[str, torch.Tensor],
+    model: ANet,
+    std: torch.Tensor,
+    generator: torch.Generator,
+    scale: tuple[float, float] = (1.0, 1.0),
 ) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor]:
     """ANet windows (B, F, ...) -> named inputs, the input rotations (B, F, K, 3, 3) the corrections apply to,
-    and the ground truth (B, F, K, 3, 3). Frames 1 .. F-1 get Gaussian axis-angle noise (``std`` (K, 1) rad)."""
+    and the ground truth (B, F, K, 3, 3). Gaussian axis-angle noise of ``std`` (K, 1) rad, times a factor drawn
+    per window from U(``scale``), goes on frames 1 .. F-1, and on frame 0 too when the model's
+    ``current_frame`` is "noisy"."""
     spec, frames = model.spec, model.config.n_frames
     gt6d = window["body_rot6d"][:, :, torch.as_tensor(spec.arm_joints)]  # (B, F, K, 6)
-    noisy6d = torch.cat([gt6d[:, :1], perturb_rot6d(gt6d[:, 1:].cpu(), std, generator).to(gt6d.device)], dim=1)
+    lo, hi = scale
+    factor = lo + (hi - lo) * torch.rand((gt6d.shape[0], 1, 1, 1), generator=generator, dtype=torch.float64)
+    first = 0 if model.config.current_frame == "noisy" else 1
+    noisy = perturb_rot6d(gt6d[:, first:].cpu(), std * factor, generator).to(gt6d.device)
+    noisy6d = torch.cat([gt6d[:, :first], noisy], dim=1)
     rot = sixd_to_matrix(noisy6d)
     residual = rot[:, :-1].transpose(-1, -2) @ rot[:, 1:]  # R_{k-1}^T R_k
     inputs = {

@@ -81,6 +81,10 @@ class TrainConfig:
             once instead of once per window (3x faster epochs on the 60K-frame set).
         half_weights: store ``model.safetensors`` as float16 (loading casts back to float32).
         arm_noise: ANet's training noise (rad, axis-angle) per arm joint it denoises (shoulder, elbow).
+        arm_noise_scale: the range of a factor drawn per window that scales ``arm_noise`` ((1, 1): the
+            paper's fixed level; a range trains one network for noise it was not told the level of).
+        arm_balance: weigh each arm joint's rotation loss by 1 / ``arm_noise``^2 (normalised to mean 1), so
+            the shoulders' small noise counts as much as the elbows' (False: uniform, the paper's loss).
     """
 
     lr: float = 1e-3
@@ -96,6 +100,8 @@ class TrainConfig:
     cache_mb: int = 4096
     half_weights: bool = False
     arm_noise: tuple[float, ...] = (0.01, 0.03)
+    arm_noise_scale: tuple[float, float] = (1.0, 1.0)
+    arm_balance: bool = False
     loss: LossConfig = field(default_factory=LossConfig)
 
 
@@ -417,11 +423,15 @@ def train_anet(
     seed_everything(config.seed)
     model = ANet(model_config, spec)
     std = arm_noise_std(spec, config.arm_noise)
+    weights = None
+    if config.arm_balance:
+        weights = std[:, 0].square().reciprocal()
+        weights = (weights / weights.mean()).float()
 
     def step(batch: dict[str, torch.Tensor], epoch: int, generator: torch.Generator):
-        inputs, rot_in, gt = anet_batch(batch, model, std, generator)
+        inputs, rot_in, gt = anet_batch(batch, model, std, generator, config.arm_noise_scale)
         pred = rot_in @ sixd_to_matrix(model(inputs).corrections6d)
-        return anet_loss(pred, gt, config.loss)
+        return anet_loss(pred, gt, config.loss, weights)
 
     cache = config.cache_mb << 20
     train = anet_dataset(shard_dir, model_config, train_ids, cache)

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from grip.demo import make_demo_sequence
-from grip.evaluate.arms import arm_benchmark, arm_errors, arm_table, perturbed_arms
+from grip.evaluate.arms import arm_benchmark, arm_errors, arm_table, perturbed_arms, smoothed_arms
 from grip.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 
 N_FRAMES = 12
@@ -48,19 +48,26 @@ def test_errors_are_zero_on_the_truth_and_exact_for_a_turned_elbow(anny, seq):
     assert turned["wrist_mm"] == pytest.approx(1000 * float(chord.mean()) / 2, rel=1e-6)
 
 
-def test_the_benchmark_scores_before_and_after_the_refiner(anny, seq):
-    perfect = arm_benchmark(anny, [(seq, None)], lambda noisy, distance: seq, scales=(1.0,), translations=(0.01,))
-    assert list(perfect) == ["arms 1x (0.01 / 0.03 rad)", "hand translation 0.01 m"]
-    for row in perfect.values():
-        assert row["after"]["shoulder_deg"] == row["after"]["elbow_deg"] == row["after"]["wrist_mm"] == 0.0
-        assert row["before"]["wrist_mm"] > 1.0
-    arms = perfect["arms 1x (0.01 / 0.03 rad)"]["before"]
+def test_the_benchmark_scores_the_input_and_every_refiner(anny, seq):
+    truth, same = (lambda noisy, distance: seq), (lambda noisy, distance: noisy)
+    bench = arm_benchmark(anny, [(seq, None)], {"truth": truth, "same": same}, scales=(1.0,), translations=(0.01,))
+    assert list(bench) == ["arms 1x (0.01 / 0.03 rad)", "hand translation 0.01 m"]
+    for row in bench.values():
+        assert row["truth"]["shoulder_deg"] == row["truth"]["elbow_deg"] == row["truth"]["wrist_mm"] == 0.0
+        assert row["same"] == row["input"] and row["input"]["wrist_mm"] > 1.0
+    arms = bench["arms 1x (0.01 / 0.03 rad)"]["input"]
     # Gaussian axis-angle noise of std s: the mean angle is s * sqrt(8 / pi) (Maxwell), 24 samples each
     assert arms["elbow_deg"] == pytest.approx(np.degrees(0.03) * np.sqrt(8 / np.pi), rel=0.3)
-    assert perfect["hand translation 0.01 m"]["before"]["elbow_deg"] == pytest.approx(0.0, abs=1e-9)
-    unchanged = arm_benchmark(anny, [(seq, None)], lambda noisy, distance: noisy, scales=(2.0,), translations=())
-    row = unchanged["arms 2x (0.02 / 0.06 rad)"]
-    assert row["before"] == row["after"]
-    assert "->" in arm_table(unchanged)
+    assert bench["hand translation 0.01 m"]["input"]["elbow_deg"] == pytest.approx(0.0, abs=1e-9)
+    table = arm_table(bench)
+    assert table.count("| arms 1x") == 3 and "| truth |" in table
     with pytest.raises(ValueError, match="'arm' or 'translation'"):
         perturbed_arms(anny, seq, "wrist", 1.0, np.random.default_rng(0))
+
+
+def test_the_moving_average_keeps_constant_arms_and_lowers_white_noise(anny, seq):
+    still = dataclasses.replace(seq, pose=np.broadcast_to(seq.pose[:1], seq.pose.shape).copy())
+    assert arm_errors(anny, smoothed_arms(anny, still), still)["elbow_deg"] == pytest.approx(0.0, abs=1e-6)
+    noisy = perturbed_arms(anny, still, "arm", 2.0, np.random.default_rng(1))
+    before, after = arm_errors(anny, noisy, still), arm_errors(anny, smoothed_arms(anny, noisy), still)
+    assert after["elbow_deg"] < 0.7 * before["elbow_deg"]  # about 1 / sqrt(5) of it inside, more at the edges

@@ -244,10 +244,10 @@ def test_evaluate_cli_runs_every_row_through_the_inference_pipeline(scene, anny,
     shift = tables["perturbation"]["hand translation 0.01 m"]
     assert pose["refiner"] == "RNet" and shift["refiner"] == "ANet"  # the paper's split of the two refiners
     assert shift["after"]["hands"]["right"]["mpvpe_mm"] != shift["before"]["hands"]["right"]["mpvpe_mm"]  # ANet acts
-    arms = tables["arms"]  # the arm-denoising benchmark runs with --anet: before and after ANet
+    arms = tables["arms"]  # the arm-denoising benchmark runs with --anet: the noisy input, ANet and a filter
     assert list(arms) == ["arms 1x (0.01 / 0.03 rad)", "arms 2x (0.02 / 0.06 rad)", "hand translation 0.01 m",
                           "hand translation 0.02 m"]  # fmt: skip
-    assert arms["arms 2x (0.02 / 0.06 rad)"]["before"]["elbow_deg"] > arms["arms 1x (0.01 / 0.03 rad)"]["before"][
+    assert arms["arms 2x (0.02 / 0.06 rad)"]["input"]["elbow_deg"] > arms["arms 1x (0.01 / 0.03 rad)"]["input"][
         "elbow_deg"]  # fmt: skip
-    assert all(row["after"] != row["before"] for row in arms.values())
+    assert all(row["ANet"] != row["input"] != row["moving average (5 frames)"] for row in arms.values())
     assert "## Arm denoising" in (out / "tables.md").read_text()

@@ -19,7 +19,7 @@ from grip.mesh.clean import clean_mesh
 from grip.models import CNet, CNetConfig, InputSpec, LossConfig, RNetConfig, SpecMismatchError, load_model
 from grip.models.config import ANetConfig
 from grip.models.handfk import CanonicalHand
-from grip.models.losses import cnet_loss
+from grip.models.losses import anet_loss, cnet_loss
 from grip.sensors import SensorConfig, compute_sensors
 from grip.sensors.precompute import distance_for_mesh, precompute_shards
 from grip.train import TrainConfig, rnet_inputs_from_cnet, sensor_config_from_shards, train_anet, train_cnet, train_rnet
@@ -186,3 +186,25 @@ def test_cuda_is_refused_when_absent():
     else:
         with pytest.raises(RuntimeError, match="CUDA is not available"):
             resolve_device("cuda")
+
+
+def test_the_balanced_arm_loss_weighs_each_joint_and_bad_noise_settings_are_refused():
+    """anet_loss with joint weights is the weighted mean of the per-joint squared errors (a slow loop)."""
+    gt = torch.eye(3).expand(2, 3, 4, 3, 3).clone()
+    pred = gt.clone()
+    turn = sixd_to_matrix(torch.tensor([1.0, 0.1, 0.0, -0.1, 1.0, 0.0]))
+    pred[:, :, 0] = turn  # only the left shoulder is wrong
+    weights = torch.tensor([1.8, 0.2, 1.8, 0.2])
+    config = LossConfig()
+    uniform, _, _ = anet_loss(pred, gt, config)
+    weighted, _, _ = anet_loss(pred, gt, config, weights)
+    squared = [
+        float((pred[b, f, k] - gt[b, f, k]).square().mean()) for b in range(2) for f in range(3) for k in range(4)
+    ]
+    expected = np.mean([s * float(weights[i % 4]) for i, s in enumerate(squared)])
+    assert float(weighted) == pytest.approx(config.arm_weight * expected, rel=1e-5)
+    assert float(weighted) == pytest.approx(1.8 * float(uniform), rel=1e-5)
+    with pytest.raises(ValueError, match="arm_noise_scale"):
+        TrainConfig(arm_noise_scale=(2.0, 1.0))
+    with pytest.raises(ValueError, match="arm_balance"):
+        TrainConfig(arm_balance=-1.0)

@@ -81,34 +81,55 @@ def pool(results: list[dict[str, float]]) -> dict[str, float]:
     return pooled | {"frames": int(frames.sum())}
 
 
+def smoothed_arms(body: BodyModel, seq: Sequence, frames: int = 5) -> Sequence:
+    """A copy whose shoulders and elbows are the chordal mean of a centred window of ``frames`` input frames
+    (edges: the frames that exist): the classical filter ANet has to beat."""
+    import dataclasses
+
+    from grip.geometry.rotations import matrix_to_axis_angle, project_to_rotation
+
+    joints = [j for side in HANDS for j in (body.arm_joints(side).shoulder, body.arm_joints(side).elbow)]
+    rot = axis_angle_to_matrix(torch.as_tensor(seq.pose[:, [j - 1 for j in joints]]))  # (T, 4, 3, 3)
+    half = frames // 2
+    sums = torch.stack([rot[max(0, t - half) : t + half + 1].sum(0) for t in range(seq.n_frames)])
+    pose = seq.pose.copy()
+    pose[:, [j - 1 for j in joints]] = matrix_to_axis_angle(project_to_rotation(sums)).numpy()
+    return dataclasses.replace(seq, pose=pose)
+
+
 def arm_benchmark(
     body: BodyModel,
     items: list[tuple[Sequence, MeshDistance]],
-    refiner: ArmRefiner,
+    refiners: dict[str, ArmRefiner],
     scales: tuple[float, ...] = (1.0, 2.0),
     translations: tuple[float, ...] = (0.01,),
     seed: int = 0,
 ) -> dict[str, dict[str, Any]]:
-    """``{label: {"kind", "level", "before": pooled, "after": pooled}}``: each test sequence (with its mesh
-    distance) perturbed, then refined by ``refiner`` (ANet), both scored against the unperturbed sequence."""
+    """``{label: {"kind", "level", "input": pooled, <refiner name>: pooled, ...}}``: each test sequence (with
+    its mesh distance) perturbed, then refined by each of ``refiners`` (ANet, a filter), all scored against
+    the unperturbed sequence."""
     labels = arm_perturbations(scales, translations)
-    out = {label: {"kind": kind, "level": level, "before": [], "after": []} for label, kind, level in labels}
+    scored: dict[str, dict[str, list]] = {label: {"input": []} | {n: [] for n in refiners} for label, _, _ in labels}
     for s, (seq, distance) in enumerate(items):
         for p, (label, kind, level) in enumerate(labels):
             noisy = perturbed_arms(body, seq, kind, level, np.random.default_rng([seed, 7, s, p]))
-            out[label]["before"].append(arm_errors(body, noisy, seq))
-            out[label]["after"].append(arm_errors(body, refiner(noisy, distance), seq))
-    for row in out.values():
-        row["before"], row["after"] = pool(row["before"]), pool(row["after"])
-    return out
+            scored[label]["input"].append(arm_errors(body, noisy, seq))
+            for name, refine in refiners.items():
+                scored[label][name].append(arm_errors(body, refine(noisy, distance), seq))
+    return {
+        label: {"kind": kind, "level": level} | {name: pool(v) for name, v in scored[label].items()}
+        for label, kind, level in labels
+    }
 
 
 def arm_table(benchmark: dict[str, dict[str, Any]]) -> str:
-    """Markdown: one line per perturbation, before -> after for each score."""
-    header = ["perturbation", "shoulder (deg)", "elbow (deg)", "wrist (mm)"]
+    """Markdown: one line per perturbation and arms (the noisy input, then each refiner)."""
+    header = ["perturbation", "arms", "shoulder (deg)", "elbow (deg)", "wrist (mm)"]
+    fmt = {"shoulder_deg": "{:.2f}", "elbow_deg": "{:.2f}", "wrist_mm": "{:.1f}"}
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for label, row in benchmark.items():
-        fmt = {"shoulder_deg": "{:.2f}", "elbow_deg": "{:.2f}", "wrist_mm": "{:.1f}"}
-        cells = [f"{fmt[k].format(row['before'][k])} -> {fmt[k].format(row['after'][k])}" for k in ARM_KEYS]
-        lines.append("| " + " | ".join([label, *cells]) + " |")
+        for name, scores in row.items():
+            if isinstance(scores, dict):
+                cells = [fmt[k].format(scores[k]) for k in ARM_KEYS]
+                lines.append("| " + " | ".join([label, name, *cells]) + " |")
     return "\n".join(lines)

@@ -32,7 +32,7 @@ import numpy as np
 
 from grip.body.base import HANDS, BodyModel
 from grip.data.sequence import Sequence
-from grip.evaluate.arms import ArmRefiner, arm_benchmark, arm_table
+from grip.evaluate.arms import ArmRefiner, arm_benchmark, arm_table, smoothed_arms
 from grip.evaluate.baselines import Predictor
 from grip.evaluate.sequence import (
     HandEvaluator,
@@ -295,7 +295,8 @@ def run_evaluation(body: BodyModel, items: list[EvalItem], methods: dict[str, Pr
     arms = None
     if arm_refiner is not None:
         pairs = [(item.seq, item.distance) for item in items]
-        arms = arm_benchmark(body, pairs, arm_refiner, config.arm_noise_scales, config.translation_noise, config.seed)
+        refiners = {"ANet": arm_refiner, "moving average (5 frames)": lambda seq, _: smoothed_arms(body, seq)}
+        arms = arm_benchmark(body, pairs, refiners, config.arm_noise_scales, config.translation_noise, config.seed)
     sequences = [item.seq.sequence_id for item in items]
     return write_tables(Path(out), main, perturbation, config, sequences, models, arms)
 
@@ -408,7 +409,8 @@ def write_tables(out: Path, main: dict[str, Any], perturbation: dict[str, Any] |
     if perturbation is not None:
         text += ["", "## Perturbation benchmark (before -> after refinement)", "", perturbation_table(perturbation)]
     if arms is not None:
-        text += ["", "## Arm denoising (before -> after ANet; noise drawn per frame)", "", arm_table(arms)]
+        text += ["", "## Arm denoising (noise drawn per frame; the input, ANet, a classical filter)", "",
+                 arm_table(arms)]  # fmt: skip
     (out / "tables.md").write_text("\n".join(text) + "\n")
     payload = {"sequences": sequences, "config": asdict(config), **main, "perturbation": perturbation,
                "arms": arms, "models": models or {}}  # fmt: skip

@@ -83,8 +83,9 @@ class TrainConfig:
         arm_noise: ANet's training noise (rad, axis-angle) per arm joint it denoises (shoulder, elbow).
         arm_noise_scale: the range of a factor drawn per window that scales ``arm_noise`` ((1, 1): the
             paper's fixed level; a range trains one network for noise it was not told the level of).
-        arm_balance: weigh each arm joint's rotation loss by 1 / ``arm_noise``^2 (normalised to mean 1), so
-            the shoulders' small noise counts as much as the elbows' (False: uniform, the paper's loss).
+        arm_balance: weigh each arm joint's rotation loss by ``arm_noise`` ^ (-2 arm_balance), normalised to
+            mean 1: 0 is uniform (the paper's loss, where the elbows' larger noise dominates), 1 makes the
+            shoulders' small noise count as much as the elbows', 0.5 is in between.
     """
 
     lr: float = 1e-3
@@ -101,8 +102,15 @@ class TrainConfig:
     half_weights: bool = False
     arm_noise: tuple[float, ...] = (0.01, 0.03)
     arm_noise_scale: tuple[float, float] = (1.0, 1.0)
-    arm_balance: bool = False
+    arm_balance: float = 0.0
     loss: LossConfig = field(default_factory=LossConfig)
+
+    def __post_init__(self) -> None:
+        lo, hi = self.arm_noise_scale
+        if not 0.0 <= lo <= hi:
+            raise ValueError(f"train.arm_noise_scale {self.arm_noise_scale}: needs 0 <= low <= high")
+        if self.arm_balance < 0.0:
+            raise ValueError(f"train.arm_balance {self.arm_balance}: needs >= 0")
 
 
 @dataclass
@@ -423,10 +431,8 @@ def train_anet(
     seed_everything(config.seed)
     model = ANet(model_config, spec)
     std = arm_noise_std(spec, config.arm_noise)
-    weights = None
-    if config.arm_balance:
-        weights = std[:, 0].square().reciprocal()
-        weights = (weights / weights.mean()).float()
+    weights = std[:, 0].pow(-2.0 * config.arm_balance)
+    weights = (weights / weights.mean()).float()
 
     def step(batch: dict[str, torch.Tensor], epoch: int, generator: torch.Generator):
         inputs, rot_in, gt = anet_batch(batch, model, std, generator, config.arm_noise_scale)

@@ -251,3 +251,6 @@ def test_evaluate_cli_runs_every_row_through_the_inference_pipeline(scene, anny,
         "elbow_deg"]  # fmt: skip
     assert all(row["ANet"] != row["input"] != row["moving average (5 frames)"] for row in arms.values())
     assert "## Arm denoising" in (out / "tables.md").read_text()
+    text = (out / "tables.md").read_text()  # paired differences: the full model against the baselines and variants
+    assert "## Paired differences" in text and "| CNet - no LTC | +0.00 [+0.00, +0.00]" in text  # the same file
+    assert "| CNet+RNet - nearest neighbour |" in text and "| CNet+RNet - CNet |" in text

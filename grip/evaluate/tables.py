@@ -34,6 +34,7 @@ from grip.body.base import HANDS, BodyModel
 from grip.data.sequence import Sequence
 from grip.evaluate.arms import ArmRefiner, arm_benchmark, arm_table, smoothed_arms
 from grip.evaluate.baselines import Predictor
+from grip.evaluate.bootstrap import difference_table
 from grip.evaluate.sequence import (
     HandEvaluator,
     SequencePhysics,
@@ -362,6 +363,16 @@ def future_rows(rows: dict[str, dict[str, Any]], models: dict[str, dict[str, Any
     return [(f"{n} ({name})", rows[name]) for n, name in sorted(kept)] if len(kept) > 1 else []
 
 
+def difference_pairs(rows: dict[str, dict[str, Any]], models: dict[str, dict[str, Any]]) -> list[tuple[str, str, str]]:
+    """(label, A, B) of the differences worth an interval: the full model against the nearest neighbour and
+    against CNet alone, and CNet against each variant."""
+    full = "CNet+RNet" if "CNet+RNet" in rows else "CNet"
+    if full not in rows:
+        return []
+    pairs = [(f"{full} - {b}", full, b) for b in ("nearest neighbour", "CNet") if b in rows and b != full]
+    return pairs + [(f"CNet - {v}", "CNet", v) for v in models if v != "CNet" and v in rows and "CNet" in rows]
+
+
 def perturbation_table(results: dict[str, dict[str, Any]]) -> str:
     """Markdown of the perturbation benchmark: "before -> after" per column."""
     header = ["perturbation", "refined by", *[c[0] for c in PERTURBATION_COLUMNS]]
@@ -406,6 +417,11 @@ def write_tables(out: Path, main: dict[str, Any], perturbation: dict[str, Any] |
         future = future_rows(main["rows"], models)
         if future:
             text += ["", "## Future frames (Table 4, right)", "", _short_table(future, "future frames")]
+    pairs = difference_pairs(main["rows"], models or {})
+    if pairs:
+        text += ["", "## Paired differences (A - B, 95 % interval of a bootstrap over the test sequences)", "",
+                 "An interval that holds 0: these sequences cannot tell A and B apart (one training seed each).", "",
+                 difference_table(main["per_sequence"], pairs)]  # fmt: skip
     if perturbation is not None:
         text += ["", "## Perturbation benchmark (before -> after refinement)", "", perturbation_table(perturbation)]
     if arms is not None:

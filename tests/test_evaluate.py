@@ -254,3 +254,14 @@ def test_evaluate_cli_runs_every_row_through_the_inference_pipeline(scene, anny,
     text = (out / "tables.md").read_text()  # paired differences: the full model against the baselines and variants
     assert "## Paired differences" in text and "| CNet - no LTC | +0.00 [+0.00, +0.00]" in text  # the same file
     assert "| CNet+RNet - nearest neighbour |" in text and "| CNet+RNet - CNet |" in text
+
+    refined = tmp_path / "refinement"  # the refinement benchmarks alone: no method rows
+    run_cli("evaluate", "--sequences", path, "--mesh-dir", scene, "--cnet", files["cnet"], "--rnet", files["rnet"],
+            "--anet", files["anet"], "--out", refined, "--refinement-only")  # fmt: skip
+    only = json.loads((refined / "tables.json").read_text())
+    assert only["rows"] == {} and set(only["perturbation"]) == set(tables["perturbation"])
+    assert only["arms"] == tables["arms"]  # the same seeds, the same rows
+    assert all(
+        only["perturbation"][k]["after"]["hands"] == v["after"]["hands"] for k, v in tables["perturbation"].items()
+    )
+    assert "## Methods" not in (refined / "tables.md").read_text()

@@ -80,6 +80,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-perturbation", action="store_true", help="skip the perturbation benchmark (needs --rnet)")
     p.add_argument("--no-optimisation", action="store_true",
                    help="skip the optimisation baseline (TOCH-like test-time grasp fitting; slow)")  # fmt: skip
+    p.add_argument("--refinement-only", action="store_true",
+                   help="only the perturbation and (with --anet) arm benchmarks: no method rows")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbations")
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (SMPL-X sequences only)")
     p.set_defaults(func=cmd_evaluate)
@@ -205,7 +207,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         body = load_body_model(first.body_model, model_dir=args.smplx_dir, gender=first.gender)
         methods = {"ground truth": ground_truth, "input flat": template_hands(body, "flat"),
                    "input mean": template_hands(body, "mean")}  # fmt: skip
-        if args.train_shards is not None:
+        if args.train_shards is not None and not args.refinement_only:
             from grip.train.cli import derived_splits, read_split_mapping
 
             if not args.train_split:
@@ -218,7 +220,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                 raise ValueError(f"--train-split {args.train_split!r}: the splits are {sorted(splits)}")
             train_ids = splits[args.train_split] if splits is not None else None
             methods["nearest neighbour"] = NearestNeighbour(body, args.train_shards, sequences=train_ids)
-        if not args.no_optimisation:
+        if not args.no_optimisation and not args.refinement_only:
             from grip.evaluate.optimisation import GraspFitter
 
             methods[OPTIMISATION_ROW] = GraspFitter(body)
@@ -231,6 +233,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
         models = {"CNet": read_header(args.cnet)["config"]}
         models |= {name: read_header(path)["config"] for name, path in variants.items()}
+        if args.refinement_only:
+            if refiner is None:
+                raise ValueError("--refinement-only needs --rnet (and not --no-perturbation)")
+            methods, model_rows, models = {}, {}, {}
         written = run_evaluation(body, items, methods | model_rows, refiner, args.out, config, models, arm_refiner)
     except (ValueError, OSError) as exc:  # ModelFileError, SpecMismatchError, MissingWeightsError among them
         return _error("evaluate", exc)

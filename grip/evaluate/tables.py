@@ -291,7 +291,11 @@ def run_evaluation(body: BodyModel, items: list[EvalItem], methods: dict[str, Pr
             bar.set_postfix_str(label)
             bar.update()
 
-        main = evaluate_methods(body, items, methods, config, progress=step)
+        main = (
+            evaluate_methods(body, items, methods, config, progress=step)
+            if methods
+            else {"rows": {}, "per_sequence": {}}
+        )
     perturbation = None if refiner is None else perturbation_benchmark(body, items, refiner, config, arm_refiner)
     arms = None
     if arm_refiner is not None:
@@ -395,7 +399,8 @@ def write_tables(out: Path, main: dict[str, Any], perturbation: dict[str, Any] |
     ``models``: CNet configs by row name ("CNet" and the variants); with variants, the ablation table and
     the future-frames table are written too. ``arms``: the arm-denoising benchmark (``arm_benchmark``)."""
     out.mkdir(parents=True, exist_ok=True)
-    frames = next(iter(main["rows"].values()))["frames"] if main["rows"] else 0
+    pooled = [*main["rows"].values(), *[r["before"] for r in (perturbation or {}).values()]]
+    frames = pooled[0]["frames"] if pooled else 0
     physics = config.physics
     text = [
         "# Evaluation tables",
@@ -406,11 +411,9 @@ def write_tables(out: Path, main: dict[str, Any], perturbation: dict[str, Any] |
         f" {physics.rule_steps} steps (rule) and < {physics.hold_threshold * 100:g} cm in {physics.hold_seconds:g} s"
         f' (held), hands static, object {physics.mass:g} kg, friction {physics.friction:g}; "35 steps": the'
         f" mean displacement after {physics.protocol_steps} steps (the older protocol).",
-        "",
-        "## Methods",
-        "",
-        main_table(main["rows"]),
     ]
+    if main["rows"]:
+        text += ["", "## Methods", "", main_table(main["rows"])]
     if models and "CNet" in models and len(models) > 1:
         ablations = _short_table(ablation_rows(main["rows"], models), "model")
         text += ["", "## Ablations (the paper's Table 2 shape)", "", ablations]

@@ -9,8 +9,10 @@ frame is the same. Anny, float32; sensors with the default config (2 x 1,024 amb
 * ``batched_frames_per_s``: stage-1 sensors + CNet + proximity recomputed on CNet's hands +
   RNet over the whole sequence (``Pipeline.predict_sequence``, batch 1,024), best of 3 runs;
   ``batched_seconds_per_stage`` of the best run. Target >= 1,000.
-* ``anet_frames_per_s``: ANet alone (its stage-1 sensors on the input arms, then one step per
-  frame: it is autoregressive).
+* ``anet_frames_per_s``: ANet alone (its stage-1 sensors on the input arms, then the network as its
+  ``current_frame`` says: every window batched for "noisy", one step per frame for "clean");
+  ``anet_mode`` names it, ``anet_autoregressive_frames_per_s`` runs the same weights one step per
+  frame (the "clean" path) in the same run.
 * ``streaming_frames_per_s``: one sequence pushed frame by frame through ``StreamingPredictor``
   (CNet + recompute + RNet, the paper's runtime setting; each frame's sensors, CNet and RNet at
   batch 1), ``streaming_with_anet_frames_per_s`` with ANet in front. Target >= 60.
@@ -29,6 +31,7 @@ frame is the same. Anny, float32; sensors with the default config (2 x 1,024 amb
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import tempfile
 from collections.abc import Callable
@@ -133,6 +136,10 @@ def run(quick: bool = False) -> dict:
     best_bf16 = best_prediction(bf16, seq, distance, repeats)
     bf16_error = torch.rad2deg(geodesic_angle(best_bf16.hands, best.hands)).max()
     anet_rate = best_rate(lambda: full.denoise(short, distance, full.rig(short.shape)), short.n_frames, 2)
+    stepped = copy.deepcopy(full.anet)
+    stepped.config = dataclasses.replace(stepped.config, current_frame="clean")
+    stepwise = Pipeline(body, full.cnet, None, stepped, full.sensor_config)
+    stepwise_rate = best_rate(lambda: stepwise.denoise(short, distance, full.rig(short.shape)), short.n_frames, 2)
     two_threads = Pipeline(body, full.cnet, full.rnet, sensor_config=full.sensor_config, step_threads=None)
     streams = best_streams({"hands": hands, "anet": full, "two_threads": two_threads}, short, distance, repeats)
     streamed = streams["hands"]
@@ -152,6 +159,8 @@ def run(quick: bool = False) -> dict:
         "batched_bf16_frames_per_s": round(frames / best_bf16.timings["total"], 1),
         "bf16_max_hand_angle_error_deg": round(float(bf16_error), 3),
         "anet_frames_per_s": round(anet_rate, 1),
+        "anet_mode": full.anet.config.current_frame,
+        "anet_autoregressive_frames_per_s": round(stepwise_rate, 1),
         "streaming_frames_per_s": round(short.n_frames / streamed.timings["stream"], 1),
         "streaming_ms_per_frame": per_frame_ms,
         "streaming_with_anet_frames_per_s": round(short.n_frames / streams["anet"].timings["stream"], 1),

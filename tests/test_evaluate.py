@@ -245,11 +245,12 @@ def test_evaluate_cli_runs_every_row_through_the_inference_pipeline(scene, anny,
     assert pose["refiner"] == "RNet" and shift["refiner"] == "ANet"  # the paper's split of the two refiners
     assert shift["after"]["hands"]["right"]["mpvpe_mm"] != shift["before"]["hands"]["right"]["mpvpe_mm"]  # ANet acts
     arms = tables["arms"]  # the arm-denoising benchmark runs with --anet: the noisy input, ANet and a filter
-    assert list(arms) == ["arms 1x (0.01 / 0.03 rad)", "arms 2x (0.02 / 0.06 rad)", "hand translation 0.01 m",
-                          "hand translation 0.02 m"]  # fmt: skip
+    assert list(arms) == ["arms 0x (0 / 0 rad)", "arms 1x (0.01 / 0.03 rad)", "arms 2x (0.02 / 0.06 rad)",
+                          "hand translation 0.01 m", "hand translation 0.02 m"]  # fmt: skip
+    assert arms["arms 0x (0 / 0 rad)"]["input"]["wrist_mm"] == 0.0  # clean arms: what ANet does to them
     assert arms["arms 2x (0.02 / 0.06 rad)"]["input"]["elbow_deg"] > arms["arms 1x (0.01 / 0.03 rad)"]["input"][
         "elbow_deg"]  # fmt: skip
-    assert all(row["ANet"] != row["input"] != row["moving average (5 frames)"] for row in arms.values())
+    assert all(row["ANet"] != row["input"] != row["moving average (5 frames)"] for row in list(arms.values())[1:])
     assert "## Arm denoising" in (out / "tables.md").read_text()
     text = (out / "tables.md").read_text()  # paired differences: the full model against the baselines and variants
     assert "## Paired differences" in text and "| CNet - no LTC | +0.00 [+0.00, +0.00]" in text  # the same file

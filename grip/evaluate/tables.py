@@ -101,7 +101,7 @@ class EvaluationConfig:
     pose_noise: tuple[float, ...] = (0.3, 0.5)
     translation_noise: tuple[float, ...] = (0.01, 0.02)
     translation_per_frame: bool = True  # TOCH's Gaussian noise: drawn per frame (a jittering wrist)
-    arm_noise_scales: tuple[float, ...] = (1.0, 2.0)  # the arm benchmark's multiples of the paper's ANet noise
+    arm_noise_scales: tuple[float, ...] = (0.0, 1.0, 2.0)  # multiples of the paper's ANet noise (0: clean arms)
     seed: int = 0
 
 

@@ -2,9 +2,14 @@
 
 Usage: .venv/bin/python scripts/ship_weights.py --cnet RUN_DIR --rnet RUN_DIR [--anet RUN_DIR] --data SYNTH_OUT
        --synth-config config/synth/train.yaml [--tables EVAL_DIR/tables.json]
+       [--refinement-tables EVAL_DIR/tables.json] [--note TEXT ...]
 
 Reads each run's model.safetensors (float16 when trained with half_weights), log.csv and
 curves.png; the data's card.json when present, else counts from its sequence files.
+``--tables``: a ``grip evaluate`` run of the shipped weights (its pooled rows, and the paired bootstrap
+differences computed from its per-sequence results); ``--refinement-tables``: a later
+``grip evaluate --refinement-only`` run whose perturbation and arm benchmarks replace those of ``--tables``
+(the networks they refine changed since).
 """
 
 from __future__ import annotations
@@ -17,6 +22,8 @@ import shutil
 from pathlib import Path
 
 import grip  # noqa: F401  (first: thread settings)
+from grip.evaluate.bootstrap import difference_table
+from grip.evaluate.tables import difference_pairs
 from grip.models import read_header
 
 WEIGHTS = Path(__file__).resolve().parents[1] / "grip" / "models" / "weights"
@@ -66,6 +73,7 @@ def main() -> int:
     parser.add_argument("--data", type=Path, required=True)
     parser.add_argument("--synth-config", type=Path, required=True)
     parser.add_argument("--tables", type=Path, default=None)
+    parser.add_argument("--refinement-tables", type=Path, default=None)
     parser.add_argument("--note", action="append", default=[], help="a known limitation, as a line of the card")
     args = parser.parse_args()
     WEIGHTS.mkdir(parents=True, exist_ok=True)
@@ -93,6 +101,11 @@ def main() -> int:
     if args.tables is not None and args.tables.is_file():
         tables = json.loads(args.tables.read_text())  # the pooled rows; per-sequence results stay with the run
         card["test_tables"] = {k: v for k, v in tables.items() if k != "per_sequence"}
+        pairs = difference_pairs(tables["rows"], tables.get("models") or {})
+        card["test_tables"]["differences_md"] = difference_table(tables["per_sequence"], pairs) if pairs else ""
+        if args.refinement_tables is not None:
+            refinement = json.loads(args.refinement_tables.read_text())
+            card["test_tables"] |= {"perturbation": refinement["perturbation"], "arms": refinement.get("arms")}
     (WEIGHTS / "card.json").write_text(json.dumps(card, indent=1))
     (WEIGHTS / "MODEL_CARD.md").write_text(_markdown(card))
     print(json.dumps({k: v["bytes"] for k, v in card["networks"].items()}))
@@ -128,6 +141,20 @@ def _markdown(card: dict) -> str:
                   f"{len(tables['sequences'])} test sequences (test objects only); per-hand cells right / left. "
                   "Full tables with the ablations and the perturbation benchmark: `card.json` (`test_tables`).",
                   "", main_table(tables["rows"]), ""]  # fmt: skip
+        if tables.get("differences_md"):
+            lines += ["Paired differences (A - B, 95 % interval of a bootstrap over the test sequences; one "
+                      "training seed each: an interval that holds 0 cannot tell A and B apart):", "",
+                      tables["differences_md"], ""]  # fmt: skip
+        if tables.get("perturbation"):
+            from grip.evaluate.tables import perturbation_table
+
+            lines += ["Perturbation benchmark (before -> after refinement; pose noise refined by RNet, wrist "
+                      "translation noise by ANet):", "", perturbation_table(tables["perturbation"]), ""]  # fmt: skip
+        if tables.get("arms"):
+            from grip.evaluate.arms import arm_table
+
+            lines += ["Arm denoising on the test split (`grip evaluate --refinement-only`; noise drawn per frame; "
+                      "the input, ANet, a 5-frame moving average):", "", arm_table(tables["arms"]), ""]  # fmt: skip
     return "\n".join(lines)
 
 

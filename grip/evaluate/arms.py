@@ -104,13 +104,16 @@ def arm_benchmark(
     scales: tuple[float, ...] = (1.0, 2.0),
     translations: tuple[float, ...] = (0.01,),
     seed: int = 0,
+    progress: bool = True,
 ) -> dict[str, dict[str, Any]]:
     """``{label: {"kind", "level", "input": pooled, <refiner name>: pooled, ...}}``: each test sequence (with
     its mesh distance) perturbed, then refined by each of ``refiners`` (ANet, a filter), all scored against
     the unperturbed sequence."""
+    from tqdm import tqdm
+
     labels = arm_perturbations(scales, translations)
     scored: dict[str, dict[str, list]] = {label: {"input": []} | {n: [] for n in refiners} for label, _, _ in labels}
-    for s, (seq, distance) in enumerate(items):
+    for s, (seq, distance) in enumerate(tqdm(items, desc="arms", unit="seq", disable=not progress)):
         for p, (label, kind, level) in enumerate(labels):
             noisy = perturbed_arms(body, seq, kind, level, np.random.default_rng([seed, 7, s, p]))
             scored[label]["input"].append(arm_errors(body, noisy, seq))

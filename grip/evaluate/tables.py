@@ -245,13 +245,15 @@ def perturbed(body: BodyModel, seq: Sequence, kind: str, level: float, rng: np.r
 
 def perturbation_benchmark(body: BodyModel, items: list[EvalItem], refiner: Predictor,
                            config: EvaluationConfig = EvaluationConfig(),
-                           arm_refiner: ArmRefiner | None = None) -> dict[str, Any]:  # fmt: skip
+                           arm_refiner: ArmRefiner | None = None, progress: bool = True) -> dict[str, Any]:  # fmt: skip
     """``{label: {"kind", "level", "refiner", "before": pooled, "after": pooled}}`` over the test sequences.
 
     Pose noise is refined by ``refiner`` (fingers); translation noise by ``arm_refiner`` (a sequence with
     denoised arms: ANet, as the paper does) when given, else by ``refiner`` too."""
     results: dict[str, dict[str, list]] = {label: {"before": [], "after": []} for label, _, _ in perturbations(config)}
-    for s, item in enumerate(items):
+    from tqdm import tqdm
+
+    for s, item in enumerate(tqdm(items, desc="perturbation", unit="seq", disable=not progress)):
         evaluator, _ = _evaluator(body, item, config)
         for p, (label, kind, level) in enumerate(perturbations(config)):
             rng = np.random.default_rng([config.seed, s, p])

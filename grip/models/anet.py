@@ -2,7 +2,8 @@
 
 Inputs (named, per sample; F = ``config.n_frames``; K = ``spec.n_arm_joints``, left arm then right):
 
-* ``arm_rot6d`` (K, 6): the current (clean-ish) rotations of the arm joints;
+* ``arm_rot6d`` (K, 6): the current rotations of the arm joints (clean-ish, or as noisy as the rest
+  when ``config.current_frame`` is "noisy");
 * ``arm_residual6d`` (F - 1, K, 6): residual rotations of the next noisy frames, each relative to
   the frame before: R_{k-1}^T R_k for k = 1 .. F - 1 (R_0 = the current rotations);
 * ``body_shape`` (S,);

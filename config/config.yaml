@@ -12,7 +12,7 @@ body_model:
   gender: neutral
 input_hands: flat                   # fingers the upgrade starts from: flat, mean, keep
 arms:
-  denoise: false                    # run ANet on the arms first (the shipped ANet drifts: see its model card)
+  denoise: false                    # run ANet on noisy arms first (clean mocap: leave off; see the model card)
 meshes:
   scale: 1.0
   face_budget: 20000

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from grip.evaluate.bootstrap import difference_table, paired_bootstrap
+from grip.evaluate.bootstrap import average_runs, difference_table, paired_bootstrap
 from grip.evaluate.tables import aggregate
 
 
@@ -63,3 +63,16 @@ def test_missing_scores_and_mismatched_sequences():
         paired_bootstrap(a, a[::-1], "right", "mpvpe_mm", "frames")
     table = difference_table({"A": a, "B": a}, [("A - B", "A", "B")])
     assert "| A - B | +0.00 [+0.00, +0.00] | - |" in table
+
+
+def test_averaging_seeds_averages_each_sequences_scores_and_refuses_mismatches():
+    a = results([2.0, 4.0], [10, 30], cc=[1.0, None])
+    b = results([4.0, 8.0], [10, 30], cc=[3.0, None])
+    mean = average_runs([a, b])
+    assert [r["hands"]["right"]["mpvpe_mm"] for r in mean] == [3.0, 6.0]
+    assert mean[0]["hands"]["left"]["cc_mm"] == 2.0 and mean[1]["hands"]["left"]["cc_mm"] is None
+    assert paired_bootstrap(mean, a, "right", "mpvpe_mm", "frames").value == pytest.approx((3 * 10 + 6 * 30) / 40 - 3.5)
+    with pytest.raises(ValueError, match="same sequences"):
+        average_runs([a, b[::-1]])
+    with pytest.raises(ValueError, match="disagree on 'frames'"):
+        average_runs([a, results([2.0, 4.0], [10, 31], cc=[1.0, None])])

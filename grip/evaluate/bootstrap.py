@@ -74,6 +74,31 @@ def paired_bootstrap(
     return Difference(value, float(low), float(high), float((drawn < 0).mean()))
 
 
+def average_runs(runs: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Per-sequence results of one method trained with several seeds -> one list whose per-hand scores are
+    the seeds' means (None where a seed has none); counts (the weights) are the first run's, and must agree
+    (they come from the ground truth)."""
+    if not runs:
+        raise ValueError("average_runs needs at least one run")
+    first = runs[0]
+    for run in runs[1:]:
+        if [r["sequence"] for r in run] != [r["sequence"] for r in first]:
+            raise ValueError("the runs to average must hold the same sequences, in order")
+    out = []
+    for i, result in enumerate(first):
+        hands = {}
+        for side, hand in result["hands"].items():
+            merged = dict(hand)
+            for _, key, weight in DIFFERENCE_COLUMNS:
+                values = [run[i]["hands"][side].get(key) for run in runs]
+                if any(run[i]["hands"][side].get(weight) != hand.get(weight) for run in runs):
+                    raise ValueError(f"{result['sequence']} {side}: the runs disagree on '{weight}'")
+                merged[key] = None if any(v is None for v in values) else float(np.mean(values))
+            hands[side] = merged
+        out.append({"sequence": result["sequence"], "hands": hands})
+    return out
+
+
 DIFFERENCE_COLUMNS = [("MPVPE (mm)", "mpvpe_mm", "frames"), ("CC (mm)", "cc_mm", "cc_contacts")]
 
 

@@ -2,14 +2,15 @@
 
 Usage: .venv/bin/python scripts/ship_weights.py --cnet RUN_DIR --rnet RUN_DIR [--anet RUN_DIR] --data SYNTH_OUT
        --synth-config config/synth/train.yaml [--tables EVAL_DIR/tables.json]
-       [--refinement-tables EVAL_DIR/tables.json] [--note TEXT ...]
+       [--refinement-tables EVAL_DIR/tables.json] [--seed-study STUDY.md] [--note TEXT ...]
 
 Reads each run's model.safetensors (float16 when trained with half_weights), log.csv and
 curves.png; the data's card.json when present, else counts from its sequence files.
 ``--tables``: a ``grip evaluate`` run of the shipped weights (its pooled rows, and the paired bootstrap
 differences computed from its per-sequence results); ``--refinement-tables``: a later
 ``grip evaluate --refinement-only`` run whose perturbation and arm benchmarks replace those of ``--tables``
-(the networks they refine changed since).
+(the networks they refine changed since). ``--seed-study``: the markdown of ``scripts/seed_study.py``
+(variants retrained with another seed), kept in the card.
 """
 
 from __future__ import annotations
@@ -74,6 +75,7 @@ def main() -> int:
     parser.add_argument("--synth-config", type=Path, required=True)
     parser.add_argument("--tables", type=Path, default=None)
     parser.add_argument("--refinement-tables", type=Path, default=None)
+    parser.add_argument("--seed-study", type=Path, default=None)
     parser.add_argument("--note", action="append", default=[], help="a known limitation, as a line of the card")
     args = parser.parse_args()
     WEIGHTS.mkdir(parents=True, exist_ok=True)
@@ -106,6 +108,8 @@ def main() -> int:
         if args.refinement_tables is not None:
             refinement = json.loads(args.refinement_tables.read_text())
             card["test_tables"] |= {"perturbation": refinement["perturbation"], "arms": refinement.get("arms")}
+    if args.seed_study is not None:
+        card["seed_study_md"] = args.seed_study.read_text().split("\n", 2)[2].strip()  # without its title
     (WEIGHTS / "card.json").write_text(json.dumps(card, indent=1))
     (WEIGHTS / "MODEL_CARD.md").write_text(_markdown(card))
     print(json.dumps({k: v["bytes"] for k, v in card["networks"].items()}))
@@ -155,6 +159,10 @@ def _markdown(card: dict) -> str:
 
             lines += ["Arm denoising on the test split (`grip evaluate --refinement-only`; noise drawn per frame; "
                       "the input, ANet, a 5-frame moving average):", "", arm_table(tables["arms"]), ""]  # fmt: skip
+    if card.get("seed_study_md"):
+        lines += ["## Seed study (`scripts/seed_study.py`)", "",
+                  "The variants retrained with a second seed (same data, schedule and epochs), both evaluated "
+                  "on the test split like the table above.", "", card["seed_study_md"], ""]  # fmt: skip
     return "\n".join(lines)
 
 

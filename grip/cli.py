@@ -104,7 +104,15 @@ def cmd_sensors(args: argparse.Namespace) -> int:
     config = SensorConfig(hand_input=args.hand_input, n_future=args.future, n_ambient=args.ambient_points,
                           ambient_radius=args.ambient_radius, seed=args.seed)  # fmt: skip
     shard_config = ShardConfig(max_bytes=int(args.max_shard_mb * 2**20), compression=args.compression)
-    report = precompute_shards([Path(p) for p in args.sequences], Path(args.out), config,
+    paths = [Path(p) for p in args.sequences]
+    if args.skip_indexed:
+        from grip.sensors.precompute import unindexed
+
+        paths = unindexed(paths, Path(args.skip_indexed))
+        if not paths:
+            print(json.dumps({"shards": [], "done": 0, "failed": {}, "skipped": len(args.sequences)}, indent=2))
+            return 0
+    report = precompute_shards(paths, Path(args.out), config,
                                Path(args.mesh) if args.mesh else None, shard_config,
                                smplx_dir=Path(args.smplx_dir) if args.smplx_dir else None)  # fmt: skip
     print(json.dumps({"shards": report.shards, "done": len(report.done), "failed": report.failed}, indent=2))
@@ -246,6 +254,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-shard-mb", type=float, default=1024.0)
     p.add_argument("--compression", default="gzip", choices=["lzf", "gzip", "none"])
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (SMPL-X sequences only)")
+    p.add_argument("--skip-indexed", default=None, metavar="FOLDER",
+                   help="skip sequences already in a shard index under FOLDER (extend a training set)")  # fmt: skip
     p.set_defaults(func=cmd_sensors)
 
     p = sub.add_parser("render", help="render a sequence: side-by-side MP4 (input vs upgraded hands), contact sheet")

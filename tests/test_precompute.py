@@ -78,3 +78,27 @@ def test_smplx_sequences_use_the_model_folder(tmp_path, smplx_dir, smplx_body, m
     stored = iter_sequence(tmp_path / "shards", "smplx_take")
     assert stored["body_rot6d"].shape == (T, 55, 6)
     assert 0.0 < float(stored["proximity"][:, 1].max()) <= 1.0  # the right hand is near the box
+
+
+def test_extending_a_training_set_precomputes_only_the_new_sequences(tmp_path, anny, monkeypatch):
+    """unindexed(): ids already in a shard folder of the parent are skipped; new and unreadable files are not."""
+    from grip.data.shards import read_index
+    from grip.sensors.precompute import unindexed
+
+    monkeypatch.setenv("GRIP_CACHE_DIR", str(tmp_path / "cache"))
+    trimesh.creation.box(extents=2 * BOX_HALF).export(tmp_path / "box_raw.ply")
+    clean_mesh(tmp_path / "box_raw.ply", tmp_path / "box.ply")
+    seq, _, _ = make_demo_sequence(anny, n_frames=20)
+    seq.object_mesh = "box.ply"
+    first = write_sequence(seq, tmp_path / "a.h5")
+    second = write_sequence(dataclasses.replace(seq, sequence_id="b"), tmp_path / "b.h5")
+    broken = tmp_path / "broken.h5"
+    broken.write_bytes(b"not an hdf5 file")
+    parent, config = tmp_path / "training", SensorConfig(n_future=5)
+    assert unindexed([first, second], parent) == [first, second]  # nothing indexed yet
+    precompute_shards([first], parent / "base", config, body=anny, progress=False)
+    todo = unindexed([first, second, broken], parent)
+    assert todo == [second, broken]
+    precompute_shards([second], parent / "extra_01", config, body=anny, progress=False)
+    assert unindexed([first, second], parent) == []
+    assert set(read_index(parent)["sequences"]) == {seq.sequence_id, "b"}  # one merged training set

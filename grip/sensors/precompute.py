@@ -88,6 +88,30 @@ def sequence_features(body: BodyModel, seq: Sequence, distance: MeshDistance, co
     return features
 
 
+def unindexed(sequence_paths: list[Path], folder: Path) -> list[Path]:
+    """The sequence files whose id is in no shard index under ``folder`` (a shard folder, or a folder of
+    them; none yet: all of them): what an extension of a training set still needs. Files whose id cannot
+    be read are kept, so that the precompute reports them."""
+    import h5py
+
+    from grip.data.shards import ShardFormatError, read_index
+
+    try:
+        done = set(read_index(folder)["sequences"])
+    except ShardFormatError:
+        done = set()
+    kept = []
+    for path in sequence_paths:
+        try:
+            with h5py.File(path, "r") as f:
+                sequence_id = str(f.attrs["sequence_id"])
+        except (OSError, KeyError):
+            sequence_id = None
+        if sequence_id not in done:
+            kept.append(path)
+    return kept
+
+
 def precompute_shards(sequence_paths: list[Path], out_dir: Path, config: SensorConfig | None = None,
                       mesh_override: Path | None = None, shard_config=None, body: BodyModel | None = None,
                       progress: bool = True, smplx_dir: Path | None = None) -> PrecomputeReport:  # fmt: skip

@@ -285,6 +285,16 @@ def read_sequence(path: str | Path) -> Sequence:
     return seq
 
 
+def read_sequence_id(path: str | Path) -> str:
+    """The ``sequence_id`` of a sequence file, without reading its arrays."""
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            return str(_attr(path, f, "sequence_id"))
+    except OSError as exc:
+        raise SequenceFormatError(path, "<file>", f"is not a readable HDF5 file ({exc})") from exc
+
+
 def _attr(path: Path, f: h5py.File, key: str, group: str | None = None):
     node = f if group is None else f.get(group)
     where = key if group is None else f"{group}/{key}"

@@ -14,6 +14,7 @@ test sequences per frame.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -39,9 +40,12 @@ def _wrists(body: BodyModel, seq: Sequence) -> torch.Tensor:
     return frames[:, [body.arm_joints(side).wrist for side in HANDS], :3, 3]
 
 
-def arm_errors(body: BodyModel, seq: Sequence, truth: Sequence) -> dict[str, float]:
+def arm_errors(
+    body: BodyModel, seq: Sequence, truth: Sequence, truth_wrists: torch.Tensor | None = None
+) -> dict[str, float]:
     """Mean shoulder and elbow angle errors (deg) and wrist position error (mm) of ``seq`` against ``truth``
-    (the same frames), over frames and both arms; plus ``frames``."""
+    (the same frames), over frames and both arms; plus ``frames``. ``truth_wrists``: ``truth``'s (T, 2, 3)
+    wrists when already computed."""
     if seq.n_frames != truth.n_frames:
         raise ValueError(f"{seq.sequence_id}: {seq.n_frames} frames against {truth.n_frames} of the ground truth")
     errors: dict[str, float] = {}
@@ -50,7 +54,8 @@ def arm_errors(body: BodyModel, seq: Sequence, truth: Sequence) -> dict[str, flo
         a = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec()[:, index]))
         b = axis_angle_to_matrix(torch.as_tensor(truth.joint_rotvec()[:, index]))
         errors[name] = float(torch.rad2deg(geodesic_angle(a, b)).mean())
-    wrist = (_wrists(body, seq) - _wrists(body, truth)).norm(dim=-1).mean()
+    truth_wrists = _wrists(body, truth) if truth_wrists is None else truth_wrists
+    wrist = (_wrists(body, seq) - truth_wrists).norm(dim=-1).mean()
     return errors | {"wrist_mm": 1000.0 * float(wrist), "frames": seq.n_frames}
 
 
@@ -84,8 +89,6 @@ def pool(results: list[dict[str, float]]) -> dict[str, float]:
 def smoothed_arms(body: BodyModel, seq: Sequence, frames: int = 5) -> Sequence:
     """A copy whose shoulders and elbows are the chordal mean of a centred window of ``frames`` input frames
     (edges: the frames that exist): the classical filter ANet has to beat."""
-    import dataclasses
-
     from grip.geometry.rotations import matrix_to_axis_angle, project_to_rotation
 
     joints = [j for side in HANDS for j in (body.arm_joints(side).shoulder, body.arm_joints(side).elbow)]
@@ -114,11 +117,12 @@ def arm_benchmark(
     labels = arm_perturbations(scales, translations)
     scored: dict[str, dict[str, list]] = {label: {"input": []} | {n: [] for n in refiners} for label, _, _ in labels}
     for s, (seq, distance) in enumerate(tqdm(items, desc="arms", unit="seq", disable=not progress)):
+        wrists = _wrists(body, seq)
         for p, (label, kind, level) in enumerate(labels):
             noisy = perturbed_arms(body, seq, kind, level, np.random.default_rng([seed, 7, s, p]))
-            scored[label]["input"].append(arm_errors(body, noisy, seq))
+            scored[label]["input"].append(arm_errors(body, noisy, seq, wrists))
             for name, refine in refiners.items():
-                scored[label][name].append(arm_errors(body, refine(noisy, distance), seq))
+                scored[label][name].append(arm_errors(body, refine(noisy, distance), seq, wrists))
     return {
         label: {"kind": kind, "level": level} | {name: pool(v) for name, v in scored[label].items()}
         for label, kind, level in labels

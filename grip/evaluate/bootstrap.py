@@ -16,17 +16,16 @@ from typing import Any
 import numpy as np
 
 DRAWS = 10_000
+DIFFERENCE_COLUMNS = [("MPVPE (mm)", "mpvpe_mm", "frames"), ("CC (mm)", "cc_mm", "cc_contacts")]
 
 
 @dataclass(frozen=True)
 class Difference:
-    """A - B of a pooled score (lower is better for errors), its 95 % interval, and the share of draws with
-    A < B."""
+    """A - B of a pooled score (lower is better for errors) and its 95 % interval."""
 
     value: float
     low: float
     high: float
-    share_a_lower: float
 
     def cell(self, fmt: str = "{:+.2f}") -> str:
         return f"{fmt.format(self.value)} [{fmt.format(self.low)}, {fmt.format(self.high)}]"
@@ -71,7 +70,7 @@ def paired_bootstrap(
     drawn = drawn[np.isfinite(drawn)]  # draws without any sequence that has the score
     value = float((wa * va).sum() / wa.sum() - (wb * vb).sum() / wb.sum())
     low, high = np.percentile(drawn, [2.5, 97.5])
-    return Difference(value, float(low), float(high), float((drawn < 0).mean()))
+    return Difference(value, float(low), float(high))
 
 
 def average_runs(runs: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
@@ -97,9 +96,6 @@ def average_runs(runs: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
             hands[side] = merged
         out.append({"sequence": result["sequence"], "hands": hands})
     return out
-
-
-DIFFERENCE_COLUMNS = [("MPVPE (mm)", "mpvpe_mm", "frames"), ("CC (mm)", "cc_mm", "cc_contacts")]
 
 
 def difference_table(per_sequence: dict[str, list[dict[str, Any]]], pairs: list[tuple[str, str, str]]) -> str:

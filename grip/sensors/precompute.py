@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from grip.body import BodyModel, load_body_model
 from grip.body.hands import file_digest
-from grip.data.sequence import Sequence, SequenceFormatError, read_sequence
+from grip.data.sequence import Sequence, SequenceFormatError, read_sequence, read_sequence_id
 from grip.geometry.distance import DistanceGridConfig, MeshDistance
 from grip.geometry.rotations import axis_angle_to_6d, axis_angle_to_matrix
 from grip.paths import cache_dir
@@ -92,8 +92,6 @@ def unindexed(sequence_paths: list[Path], folder: Path) -> list[Path]:
     """The sequence files whose id is in no shard index under ``folder`` (a shard folder, or a folder of
     them; none yet: all of them): what an extension of a training set still needs. Files whose id cannot
     be read are kept, so that the precompute reports them."""
-    import h5py
-
     from grip.data.shards import ShardFormatError, read_index
 
     try:
@@ -103,9 +101,8 @@ def unindexed(sequence_paths: list[Path], folder: Path) -> list[Path]:
     kept = []
     for path in sequence_paths:
         try:
-            with h5py.File(path, "r") as f:
-                sequence_id = str(f.attrs["sequence_id"])
-        except (OSError, KeyError):
+            sequence_id = read_sequence_id(path)
+        except SequenceFormatError:
             sequence_id = None
         if sequence_id not in done:
             kept.append(path)

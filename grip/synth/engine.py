@@ -536,7 +536,9 @@ def _map(fn, tasks: list, workers: int):
         return
     import multiprocessing as mp
 
-    with mp.get_context("spawn").Pool(min(workers, len(tasks))) as pool:
+    # One object group per process: a long run's workers grew to 8-14 GB each over 2.5 h (state kept
+    # across groups), which starved the machine; groups share nothing, so the output is unchanged.
+    with mp.get_context("spawn").Pool(min(workers, len(tasks)), maxtasksperchild=1) as pool:
         yield from pool.imap_unordered(fn, tasks)
 
 

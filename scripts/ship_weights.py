@@ -1,7 +1,7 @@
 """Copy trained CNet / RNet runs into grip/models/weights/ and write their model card.
 
-Usage: .venv/bin/python scripts/ship_weights.py --cnet RUN_DIR --rnet RUN_DIR [--anet RUN_DIR] --data SYNTH_OUT
-       --synth-config config/synth/train.yaml [--tables EVAL_DIR/tables.json]
+Usage: .venv/bin/python scripts/ship_weights.py --cnet RUN_DIR --rnet RUN_DIR [--anet RUN_DIR]
+       --data SYNTH_OUT [SYNTH_OUT ...] --synth-config CONFIG [CONFIG ...] [--tables EVAL_DIR/tables.json]
        [--refinement-tables EVAL_DIR/tables.json] [--seed-study STUDY.md] [--note TEXT ...]
 
 Reads each run's model.safetensors (float16 when trained with half_weights), log.csv and
@@ -44,14 +44,16 @@ def _log(run: Path) -> list[dict[str, float]]:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(handle)]
 
 
-def _data_summary(data: Path, synth_config: Path) -> dict:
+def _source_summary(data: Path, synth_config: Path) -> dict:
+    """One synth run: its config hash and per-split counts (its card.json, else read from its files)."""
     from grip.synth.cli import load_config
 
     config = load_config(synth_config)
     card = data / "card.json"
     if card.is_file():
         saved = json.loads(card.read_text())
-        return {k: saved[k] for k in ("sequences", "frames", "config_hash", "per_split", "generation_seconds")}
+        return {"folder": data.name, **{k: saved[k] for k in ("sequences", "frames", "config_hash", "per_split",
+                                                                "generation_seconds")}}  # fmt: skip
     import h5py
 
     per_split = {}
@@ -62,8 +64,19 @@ def _data_summary(data: Path, synth_config: Path) -> dict:
             with h5py.File(f, "r") as h:
                 frames += int(h.attrs["n_frames"])
         per_split[split] = {"sequences": len(files), "frames": frames}
-    return {"config_hash": config.digest(), "per_split": per_split,
-            "note": "no card.json: the generating run ended early (counts read from the files)"}  # fmt: skip
+    return {"folder": data.name, "config_hash": config.digest(), "per_split": per_split,
+            "note": "no card.json: the run was stopped before its last group (counts read from the files)"}  # fmt: skip
+
+
+def _data_summary(folders: list[Path], configs: list[Path]) -> dict:
+    """The training data: each synth run (``folders[i]`` made by ``configs[i]``) and the per-split totals."""
+    if len(folders) != len(configs):
+        raise SystemExit(f"--data ({len(folders)}) and --synth-config ({len(configs)}) must pair up")
+    sources = [_source_summary(d, c) for d, c in zip(folders, configs, strict=True)]
+    totals = {split: {"sequences": sum(s["per_split"][split]["sequences"] for s in sources),
+                      "frames": sum(s["per_split"][split]["frames"] for s in sources)}
+              for split in ("train", "validation", "test")}  # fmt: skip
+    return {"sources": sources, "per_split": totals}
 
 
 def main() -> int:
@@ -71,8 +84,8 @@ def main() -> int:
     parser.add_argument("--cnet", type=Path, required=True)
     parser.add_argument("--rnet", type=Path, required=True)
     parser.add_argument("--anet", type=Path, default=None)
-    parser.add_argument("--data", type=Path, required=True)
-    parser.add_argument("--synth-config", type=Path, required=True)
+    parser.add_argument("--data", type=Path, nargs="+", required=True, help="synth output folders")
+    parser.add_argument("--synth-config", type=Path, nargs="+", required=True, help="their configs, in order")
     parser.add_argument("--tables", type=Path, default=None)
     parser.add_argument("--refinement-tables", type=Path, default=None)
     parser.add_argument("--seed-study", type=Path, default=None)
@@ -121,8 +134,16 @@ def _markdown(card: dict) -> str:
     lines = ["# Default GRIP weights for the Anny body model", "",
              "CNet, RNet and ANet trained with `grip train` on synthetic data from `grip synth` "
              "(Anny subjects, pybullet_data objects; test objects never seen in training).", "",
-             "## Data", "", f"Synth config hash `{data['config_hash']}`. " + data.get("note", ""), "",
-             "| split | sequences | frames |", "|---|---|---|"]  # fmt: skip
+             "## Data", ""]  # fmt: skip
+    sources = data.get("sources") or [data]  # cards written before several runs were combined
+    for source in sources:
+        splits = source["per_split"].items()
+        counts = ", ".join(f"{s} {r['sequences']} sequences / {r['frames']} frames" for s, r in splits)
+        lines.append(
+            f"- `{source.get('folder', 'synth')}` (synth config hash `{source['config_hash']}`): {counts}. "
+            + source.get("note", "")
+        )
+    lines += ["", "| split | sequences | frames |", "|---|---|---|"]
     for split, row in data["per_split"].items():
         lines.append(f"| {split} | {row['sequences']} | {row['frames']} |")
     lines += ["", "## Networks", "", "| network | file | MB | epochs | training s (this 2-core CPU) | best epoch | "

@@ -10,7 +10,9 @@ curves.png; the data's card.json when present, else counts from its sequence fil
 differences computed from its per-sequence results); ``--refinement-tables``: a later
 ``grip evaluate --refinement-only`` run whose perturbation and arm benchmarks replace those of ``--tables``
 (the networks they refine changed since). ``--seed-study``: the markdown of ``scripts/seed_study.py``
-(variants retrained with another seed), kept in the card.
+(variants retrained with another seed), kept in the card. ``--ablation-tables``: an earlier evaluation with
+``--variant`` rows (the ablations, when they were trained on other data than the shipped weights), kept as
+its own section titled ``--ablation-title``.
 """
 
 from __future__ import annotations
@@ -89,6 +91,13 @@ def main() -> int:
     parser.add_argument("--tables", type=Path, default=None)
     parser.add_argument("--refinement-tables", type=Path, default=None)
     parser.add_argument("--seed-study", type=Path, default=None)
+    parser.add_argument(
+        "--ablation-tables",
+        type=Path,
+        default=None,
+        help="an earlier `grip evaluate` run with --variant rows, kept as its own section",
+    )
+    parser.add_argument("--ablation-title", default="Ablations", help="that section's title (say what data)")
     parser.add_argument("--note", action="append", default=[], help="a known limitation, as a line of the card")
     args = parser.parse_args()
     WEIGHTS.mkdir(parents=True, exist_ok=True)
@@ -121,12 +130,29 @@ def main() -> int:
         if args.refinement_tables is not None:
             refinement = json.loads(args.refinement_tables.read_text())
             card["test_tables"] |= {"perturbation": refinement["perturbation"], "arms": refinement.get("arms")}
+    if args.ablation_tables is not None:
+        card["ablation_tables"] = _ablation_section(json.loads(args.ablation_tables.read_text()), args.ablation_title)
     if args.seed_study is not None:
         card["seed_study_md"] = args.seed_study.read_text().split("\n", 2)[2].strip()  # without its title
     (WEIGHTS / "card.json").write_text(json.dumps(card, indent=1))
     (WEIGHTS / "MODEL_CARD.md").write_text(_markdown(card))
     print(json.dumps({k: v["bytes"] for k, v in card["networks"].items()}))
     return 0
+
+
+def _ablation_section(tables: dict, title: str) -> dict:
+    """The variant rows of an earlier evaluation (with its own CNet and CNet+RNet rows to compare against)
+    and their paired differences, as markdown."""
+    from grip.evaluate.tables import main_table
+
+    models = tables.get("models") or {}
+    if len(models) < 2:
+        raise SystemExit("--ablation-tables: the evaluation has no --variant rows")
+    names = [n for n in ("CNet+RNet", *models) if n in tables["rows"]]
+    pairs = [p for p in difference_pairs(tables["rows"], models) if p[1] == "CNet"]
+    return {"title": title, "sequences": len(tables["sequences"]),
+            "rows_md": main_table({n: tables["rows"][n] for n in names}),
+            "differences_md": difference_table(tables["per_sequence"], pairs) if pairs else ""}  # fmt: skip
 
 
 def _markdown(card: dict) -> str:
@@ -180,6 +206,11 @@ def _markdown(card: dict) -> str:
 
             lines += ["Arm denoising on the test split (`grip evaluate --refinement-only`; noise drawn per frame; "
                       "the input, ANet, a 5-frame moving average):", "", arm_table(tables["arms"]), ""]  # fmt: skip
+    if card.get("ablation_tables"):
+        section = card["ablation_tables"]
+        lines += [f"## {section['title']}", "", f"{section['sequences']} test sequences; per-hand cells right / left.",
+                  "", section["rows_md"], "", "Paired differences (A - B, 95 % bootstrap interval over the test "
+                  "sequences):", "", section["differences_md"], ""]  # fmt: skip
     if card.get("seed_study_md"):
         lines += ["## Seed study (`scripts/seed_study.py`)", "",
                   "The variants retrained with a second seed (same data, schedule and epochs), both evaluated "

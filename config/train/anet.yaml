@@ -7,8 +7,9 @@
 # noise (train.arm_noise, rad: shoulder, elbow) is scaled per window by a factor drawn from
 # U(arm_noise_scale), and arm_balance 0.5 weighs each joint's loss by 1 / its noise std, so the
 # shoulders' small noise is learnt too. Chosen on the validation split (grip evaluate's arm benchmark).
+# 4 epochs over the 302K-frame training set (1.2 M windows; the 60K-frame weights had 12 epochs, 0.72 M).
 train:
-  max_epochs: 12
+  max_epochs: 4
   half_weights: true
   arm_noise: [0.01, 0.03]
   arm_noise_scale: [0.0, 3.0]

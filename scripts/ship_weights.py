@@ -161,8 +161,7 @@ def _markdown(card: dict) -> str:
              "CNet, RNet and ANet trained with `grip train` on synthetic data from `grip synth` "
              "(Anny subjects, pybullet_data objects; test objects never seen in training).", "",
              "## Data", ""]  # fmt: skip
-    sources = data.get("sources") or [data]  # cards written before several runs were combined
-    for source in sources:
+    for source in data["sources"]:
         splits = source["per_split"].items()
         counts = ", ".join(f"{s} {r['sequences']} sequences / {r['frames']} frames" for s, r in splits)
         lines.append(

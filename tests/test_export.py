@@ -190,6 +190,17 @@ def test_generic_round_trip(generic_chain, tmp_path):
     assert stamp["source_sha256"] == _sha256(source) and stamp["format"] == "generic"
 
 
+@pytest.mark.parametrize(("split", "written"), [("test", "test"), ("validation", "validation"), ("holdout", None)])
+def test_generic_export_keeps_the_split(tmp_path, split, written):
+    write_box_ply(tmp_path / "box.ply")
+    seq = GenericAdapter().read(write_generic(tmp_path / "seq.npz", generic_fields(n_frames=4)))
+    seq.provenance["split"] = split
+    out = export_sequence(write_sequence(seq, tmp_path / "seq.h5"), "generic", tmp_path / "out.npz")
+    fields = load_npz_arrays(out)
+    assert (str(fields["split"]) if "split" in fields else None) == written  # only splits the format accepts
+    assert GenericAdapter().read(out).provenance.get("split") == written
+
+
 def test_hdf5_round_trip(generic_chain, tmp_path):
     source, first, upgraded, new = generic_chain
     out = export_sequence(upgraded, "hdf5", tmp_path / "export" / "seq.h5")

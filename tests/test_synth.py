@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import shutil
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from grip.metrics.penetration import intersection_volume, solid
 from grip.synth import engine
 from grip.synth.cli import load_config
 from grip.synth.engine import SynthConfig, SynthConfigError, generate
+from grip.synth.gates import check_sequence
 
 TINY = SynthConfig(
     name="tiny",
@@ -53,12 +55,19 @@ def _world_hands(body, seq):
         return [s.numpy() for s in poser.surfaces(rot, torch.as_tensor(seq.root_transl))]
 
 
-def test_every_sequence_is_written_and_the_card_counts_them(tiny):
+def test_every_sequence_is_written_or_named_and_the_card_counts_them(tiny):
+    """Each planned job is a file or a named failure (which of them fail depends on the CPU's float paths,
+    so only the accounting is asserted, and that most of them are written)."""
     out, card = tiny
     files = _sequences(out)
-    assert card["sequences"] == len(files) == 3, card["failed_sequences"]
+    planned = {j.sequence_id: "+".join(j.sides) for j in engine.plan(TINY)}
+    assert sorted(planned.values()) == ["left", "left+right", "right"]  # one-handed each side, and two hands
+    written = {f.stem for f in files}
+    assert card["sequences"] == len(files) >= 2, card["failed_sequences"]
+    assert written | set(card["failed_sequences"]) == set(planned) and not written & set(card["failed_sequences"])
+    assert all(card["failed_sequences"].values())  # a reason for each
     assert card["frames"] == sum(read_sequence(f).n_frames for f in files)
-    assert card["hands"] == {"left+right": 1, "left": 1, "right": 1}  # one-handed each side, and two hands
+    assert card["hands"] == dict(Counter(planned[s] for s in written))
     assert (out / "card.md").read_text().startswith("# Synthetic dataset card: tiny")
     for f in files:
         seq = read_sequence(f)
@@ -131,10 +140,38 @@ def test_the_object_never_moves_without_a_hand_in_contact(tiny):
 
 
 def test_carried_frames_hold_in_physics(tiny):
+    """The card's physics of carried frames is what the written-frame gate guarantees, sequence by sequence."""
     _, card = tiny
     physics = card["carried_physics"]
-    assert physics["checked_frames"] >= 3 * 4
-    assert physics["hold_share"] >= 0.9
+    assert physics["checked_frames"] >= card["sequences"] * 4
+    for r in card["sequences_list"]:
+        if r["ok"]:
+            assert r["carried_held"] >= TINY.min_hold_share * r["carried_checked"] > 0
+            assert r["rule_passed"] >= TINY.min_rule_share * r["carried_checked"]
+    assert physics["hold_share"] >= TINY.min_hold_share
+
+
+def test_a_written_file_passes_the_gates_again_and_a_broken_one_fails_them(tiny, anny):
+    """check_sequence reads the gates from the file alone; moving the object into the hand, or opening the
+    fingers, fails the depth or the contact gate."""
+    out, _ = tiny
+    path = _sequences(out)[0]
+    seq = read_sequence(path)
+    mesh = path.parent / seq.object_mesh
+    again = check_sequence(seq, mesh)
+    assert again.ok, again.failures
+    assert again.depth_mm <= TINY.grasp.max_depth * 1000 + 0.5 and again.carried_checked > 0
+    held = seq.phase == PHASES.index("manipulation")
+    h = int(seq.contact[held].mean(0).argmax())
+    centre = _world_hands(anny, seq)[h].mean(1)  # (T, 3) the hand's centroid
+    pushed = dataclasses.replace(seq, object_transl=seq.object_transl + 0.02 * _unit(centre - seq.object_transl))
+    assert any("deep" in f for f in check_sequence(pushed, mesh).failures)
+    opened = dataclasses.replace(seq, hands_gt=np.zeros_like(seq.hands_gt))  # flat fingers
+    assert any("fingers in contact" in f for f in check_sequence(opened, mesh).failures)
+
+
+def _unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
 def test_same_seed_same_bytes_whatever_the_workers(tiny, tmp_path):

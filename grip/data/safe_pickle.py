@@ -46,6 +46,7 @@ import io
 import math
 import pickle
 import zipfile
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any, BinaryIO, ClassVar
 
@@ -225,9 +226,15 @@ def load_npz_objects(path: str | Path) -> dict[str, Any]:
     return _read_npz(Path(path), allow_objects=True)
 
 
-def load_npz_arrays(path: str | Path) -> dict[str, np.ndarray]:
-    """Read every member of an ``.npz`` that must hold no object arrays (no pickle at all)."""
-    return _read_npz(Path(path), allow_objects=False)
+def load_npz_arrays(
+    path: str | Path, members: Collection[str] | None = None, max_member_bytes: int = MAX_MEMBER_BYTES
+) -> dict[str, np.ndarray]:
+    """Read the members of an ``.npz`` that must hold no object arrays (no pickle at all).
+
+    ``members``: only these names (without ``.npy``; absent ones are left out), else all;
+    ``max_member_bytes``: larger members raise ``PickleDataError`` before they are read.
+    """
+    return _read_npz(Path(path), allow_objects=False, members=members, max_member_bytes=max_member_bytes)
 
 
 def load_npy(path: str | Path) -> np.ndarray:
@@ -240,7 +247,12 @@ def load_npy(path: str | Path) -> np.ndarray:
     return _read_npy_bytes(data, path, "<array>", allow_objects=False)
 
 
-def _read_npz(path: Path, allow_objects: bool) -> dict[str, Any]:
+def _read_npz(
+    path: Path,
+    allow_objects: bool,
+    members: Collection[str] | None = None,
+    max_member_bytes: int = MAX_MEMBER_BYTES,
+) -> dict[str, Any]:
     try:
         archive = zipfile.ZipFile(path)
     except Exception as exc:  # zipfile raises many types on corrupt input (BadZipFile, OSError, ValueError, ...)
@@ -251,8 +263,10 @@ def _read_npz(path: Path, allow_objects: bool) -> dict[str, Any]:
             if info.is_dir():
                 continue
             name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
-            if info.file_size > MAX_MEMBER_BYTES:
-                raise PickleDataError(path, name, f"member of {info.file_size} bytes exceeds {MAX_MEMBER_BYTES}")
+            if members is not None and name not in members:
+                continue
+            if info.file_size > max_member_bytes:
+                raise PickleDataError(path, name, f"member of {info.file_size} bytes exceeds {max_member_bytes}")
             try:
                 data = archive.read(info)
             except Exception as exc:  # CRC / zlib errors, "encrypted" flags (RuntimeError), bad offsets ...

@@ -1,7 +1,8 @@
 """An upgraded sequence as a generic-format ``.npz`` (docs/generic_format.md) or as the canonical HDF5.
 
 * generic: every generic field (``object_rotation`` as matrices, the object mesh as an
-  absolute path, ``hands_gt`` / ``contact`` / ``phase`` when present) plus
+  absolute path, ``hands_gt`` / ``contact`` / ``phase`` when present, ``split`` when the
+  provenance has one the generic format accepts) plus
   ``grip_provenance``, a JSON string the generic adapter ignores. No object arrays:
   the file loads with ``np.load(allow_pickle=False)``.
 * hdf5: the canonical file (``grip.data.sequence``), the provenance as ``export_*``
@@ -17,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from grip.data.adapters.generic import SPLITS
 from grip.data.sequence import Sequence, write_sequence
 from grip.export.base import atomic_write
 
@@ -46,6 +48,8 @@ def generic_fields(seq: Sequence, sequence_file: Path, provenance: dict[str, str
     for name in ("hands_gt", "contact", "phase"):
         if getattr(seq, name) is not None:
             fields[name] = np.asarray(getattr(seq, name))
+    if seq.provenance.get("split") in SPLITS:  # another name would make the file unreadable as generic
+        fields["split"] = seq.provenance["split"]
     return fields
 
 

@@ -31,14 +31,15 @@ from tqdm import tqdm
 from grip.body.base import HANDS
 from grip.data.sequence import write_sequence
 from grip.physics.stability import PhysicsConfig
+from grip.synth.gates import SYNTH_PHYSICS, hand_surfaces
 from grip.synth.grasp import GraspConfig
 from grip.synth.motion import MotionConfig
 
 log = logging.getLogger(__name__)
 PHENOTYPE_KEYS = ("gender", "age", "muscle", "weight", "height", "proportions")
-# Soft finger pads: a static rigid hand cannot squeeze, so compliant contacts (3000 N/m, 30 N s/m) stand in
-# for the pads' give. Measured on 32 candidates of 4 objects: 1 s holds went from 4 (rigid) to 8.
-SYNTH_PHYSICS = PhysicsConfig(contact_stiffness=3000.0, contact_damping=30.0)
+
+
+LATER_KEYS = ("first_sequence", "volume_frames", "min_rule_share", "min_hold_share")
 
 
 class SynthConfigError(ValueError):
@@ -78,17 +79,22 @@ class SynthConfig:
     workers: int = 2
     max_attempts: int = 6
     carried_checks: int = 8  # carried frames per sequence given the 1 s hold, evenly spaced
+    # gates read on every composed sequence before it is written (grip.synth.gates)
+    volume_frames: int = 4  # held frames whose exact penetration volume is read
+    min_rule_share: float = 0.75  # of the carried frames checked: the 5-step rule
+    min_hold_share: float = 0.875  # of the carried frames checked: the 1 s hold (7 of 8)
     phenotype: PhenotypeRanges = field(default_factory=PhenotypeRanges)
     grasp: GraspConfig = field(default_factory=GraspConfig)
     motion: MotionConfig = field(default_factory=MotionConfig)
     physics: PhysicsConfig = field(default_factory=lambda: SYNTH_PHYSICS)
 
     def digest(self) -> str:
-        """Hash of everything that changes the output (not ``workers``; ``first_sequence`` only when set,
-        so configs written before it existed keep their hash)."""
+        """Hash of everything that changes the output (not ``workers``); keys added later (``first_sequence``,
+        the written-frame gates) count only when set away from their defaults, so older configs keep their hash."""
         values = {k: v for k, v in asdict(self).items() if k != "workers"}
-        if not self.first_sequence:
-            del values["first_sequence"]
+        for key in LATER_KEYS:
+            if values[key] == getattr(SynthConfig, key):
+                del values[key]
         return hashlib.sha256(json.dumps(values, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     @classmethod
@@ -139,6 +145,11 @@ def validate(config: SynthConfig) -> None:
         )
     if config.input_hands not in ("flat", "mean", "gt"):
         raise SynthConfigError(f"input_hands must be flat, mean or gt, got {config.input_hands!r}")
+    for key in ("min_rule_share", "min_hold_share"):
+        if not 0.0 <= getattr(config, key) <= 1.0:
+            raise SynthConfigError(f"{key} {getattr(config, key)} must be in [0, 1]")
+    if config.volume_frames < 1 or config.carried_checks < 1:
+        raise SynthConfigError("volume_frames and carried_checks must be >= 1")
     if config.test_fraction + config.validation_fraction >= 1.0:
         raise SynthConfigError("test_fraction + validation_fraction must leave objects for training")
 
@@ -204,6 +215,13 @@ def subject_shape(config: SynthConfig, subject: int) -> np.ndarray:
     return np.array([rng.uniform(*getattr(config.phenotype, k)) for k in PHENOTYPE_KEYS])
 
 
+def gate_config(config: SynthConfig):
+    """The written-frame gates' settings of ``config`` (``grip.synth.gates.SequenceGateConfig``)."""
+    from grip.synth.gates import SequenceGateConfig
+
+    return SequenceGateConfig(config.volume_frames, config.carried_checks, config.min_rule_share, config.min_hold_share)
+
+
 # -- worker side -----------------------------------------------------------------------------
 _BODY = None
 
@@ -229,7 +247,12 @@ class SequenceResult:
     frames: int = 0
     carried_checked: int = 0
     carried_held: int = 0
+    rule_passed: int = 0
     failed_frames: list[int] = field(default_factory=list)
+    depth_mm: float = 0.0  # deepest held-frame vertex, as the written-frame gates read it
+    volume_cm3: float = 0.0
+    attempts: int = 0  # compositions tried
+    rejected: list[str] = field(default_factory=list)  # why the compositions before the written one failed
     contact_frames: int = 0
     moved_without_contact: int = 0
     tilt: float = 0.0
@@ -242,6 +265,7 @@ class ObjectWorker:
     def __init__(self, object_id: str, config: SynthConfig, out: Path) -> None:
         from grip.mesh.clean import load_clean_mesh
         from grip.sensors.precompute import distance_for_mesh
+        from grip.synth.gates import SequenceGates
         from grip.synth.library import GraspSource
         from grip.synth.objects import prepare_mesh
 
@@ -251,6 +275,7 @@ class ObjectWorker:
         self.mesh = load_clean_mesh(self.ply)
         self.distance = distance_for_mesh(self.ply)
         self.source = GraspSource(self.mesh, self.distance, config.grasp, config.physics)
+        self.gates = SequenceGates(self.source, gate_config(config))
         self.subjects: dict[int, tuple] = {}
 
     def _subject(self, subject: int):
@@ -265,6 +290,12 @@ class ObjectWorker:
         return self.subjects[subject]
 
     def run(self, job: Job) -> SequenceResult:
+        """Compose, gate (``grip.synth.gates``, on the composed frames) and write one job's sequence.
+
+        A composition that fails a gate is not written: the next attempt takes another grasp of the
+        library (new candidates once the library's are spent), or, when only a tilted carry's physics
+        failed, the same grasp carried level. After ``max_attempts`` the job fails with the reasons.
+        """
         from grip.body.hands import file_digest
         from grip.synth.motion import CompositionError, Scene, compose
 
@@ -274,13 +305,14 @@ class ObjectWorker:
         shape, hands, ik = self._subject(job.subject)
         across, forward = self._axes(job, rng)
         motion = self.config.motion
-        composed, error = None, "no grasp passed the gates"
+        composed, reading, error = None, None, "no grasp passed the gates"
         tried: set[int] = set()
         for _attempt in range(self.config.max_attempts):
             found = self.source.request(hands, job.subject, job.sides, rng, across, forward, tried)
             if found is None:
                 break
             position, grasps = found
+            result.attempts += 1
             scene = Scene(
                 job.sequence_id,
                 _body(),
@@ -298,23 +330,28 @@ class ObjectWorker:
             try:
                 composed = compose(scene, rng, motion)
             except CompositionError as exc:
-                error = str(exc)
+                error, composed = str(exc), None
+                result.rejected.append(f"composition: {error}")
                 if "point back" in error:  # this grasp cannot be reached naturally: try another
                     tried.add(position)
                 continue
-            held, checked, failed = self._carried_physics(composed, hands)
-            if checked and held / checked < 0.9 and composed.tilt != 0.0:  # keep it level instead
+            composed.sequence.contact = self._contact(composed.sequence, hands)
+            reading = self.gates.check(composed.sequence, hands)
+            if reading.ok:
+                break
+            error = "; ".join(reading.failures)
+            result.rejected.append(f"gates: {error}")
+            physics_only = all("carried frames" in f for f in reading.failures)
+            if physics_only and composed.tilt != 0.0:  # the same grasp, carried level
                 motion = dataclasses.replace(motion, tilt_probability=0.0)
-                error = f"tilted carry held on {held}/{checked} checked frames"
-                composed = None
-                continue
-            break
+            else:
+                tried.add(position)
+            composed = None
         if composed is None:
             result.error, result.seconds = error, time.perf_counter() - start
             return result
         seq = composed.sequence
-        contact = self._contact(seq, hands)
-        seq.contact = contact
+        contact = seq.contact
         moved = np.r_[False, np.linalg.norm(np.diff(seq.object_transl, axis=0), axis=1) > 1e-7]
         seq.provenance |= {
             "created_utc": "not recorded (reproducible output: same config and seed, same bytes)",
@@ -325,7 +362,9 @@ class ObjectWorker:
         }
         write_sequence(seq, self.out / "sequences" / job.split / f"{job.sequence_id}.h5")
         result.ok, result.frames, result.tilt = True, seq.n_frames, composed.tilt
-        result.carried_checked, result.carried_held, result.failed_frames = checked, held, failed
+        result.carried_checked, result.carried_held = reading.carried_checked, reading.carried_held
+        result.rule_passed, result.failed_frames = reading.rule_passed, reading.failed_frames
+        result.depth_mm, result.volume_cm3 = round(reading.depth_mm, 3), round(reading.volume_cm3, 4)
         result.contact_frames = int(contact.any(1).sum())
         result.moved_without_contact = int((moved & ~contact.any(1)).sum())
         result.seconds = time.perf_counter() - start
@@ -342,69 +381,14 @@ class ObjectWorker:
         forward = np.array([-np.sin(yaw), -np.cos(yaw), 0.0])  # R_z(yaw)^T (0, -1, 0): away from the body
         return across, forward
 
-    def _poses(self, seq, hands) -> tuple[torch.Tensor, torch.Tensor]:
-        from grip.geometry.rotations import axis_angle_to_matrix
-
-        body = _body()
-        rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=body.dtype))
-        fingers = axis_angle_to_matrix(torch.as_tensor(seq.hands_gt, dtype=body.dtype))
-        return body.set_fingers(rot, fingers), torch.as_tensor(seq.root_transl, dtype=body.dtype)
-
-    def _surfaces(self, seq, hands, frames: np.ndarray | None = None) -> list[np.ndarray]:
-        rot, transl = self._poses(seq, hands)
-        if frames is not None:
-            rot, transl = rot[frames], transl[frames]
-        with torch.no_grad():
-            return [s.double().numpy() for s in hands["left"].poser.surfaces(rot, transl)]
-
     def _contact(self, seq, hands) -> np.ndarray:
         """(T, 2) a hand-surface vertex within the contact threshold of the object."""
         out = np.zeros((seq.n_frames, 2), dtype=bool)
-        for h, verts in enumerate(self._surfaces(seq, hands)):
+        for h, verts in enumerate(hand_surfaces(seq, _body(), hands["left"].poser)):
             local = np.einsum("tji,tvj->tvi", seq.object_rotation, verts - seq.object_transl[:, None])
             sd = self.distance.signed_distance(torch.as_tensor(local, dtype=torch.float32)).numpy()
             out[:, h] = sd.min(1) <= self.config.grasp.contact_threshold
         return out
-
-    def _carried_physics(self, composed, hands) -> tuple[int, int, list[int]]:
-        """1 s hold with the world's gravity on ``carried_checks`` evenly spaced carried frames.
-
-        The hold is simulated in the object's frame (hands moved into it, gravity turned into it):
-        frames whose gravity direction and grasping wrists (object frame) are within 1 degree and
-        1 mm of a frame already simulated are the same physical problem and share its reading.
-        """
-        seq = composed.sequence
-        carried = np.flatnonzero(composed.carried)
-        if not len(carried):
-            return 0, 0, []
-        pick = np.unique(np.linspace(0, len(carried) - 1, self.config.carried_checks).round().astype(int))
-        frames = carried[pick]
-        surfaces = self._surfaces(seq, hands, frames)
-        grasping = [HANDS.index(side) for side in seq.provenance["grasping"].split(",")]
-        held, failed, simulated = 0, [], []
-        for k, t in enumerate(frames):
-            R, tr = seq.object_rotation[t], seq.object_transl[t]
-            local = [(surfaces[h][k] - tr) @ R for h in grasping]  # R^T (p - t)
-            gravity = R.T @ np.array([0.0, 0.0, -1.0])
-            anchor = np.concatenate([v[:: max(1, len(v) // 64)] for v in local])
-            reading = next(
-                (
-                    r
-                    for g, a, r in simulated
-                    if g @ gravity > np.cos(np.radians(1.0)) and np.abs(a - anchor).max() < 1e-3
-                ),
-                None,
-            )
-            if reading is None:
-                meshes = [
-                    m for h, v in zip(grasping, local, strict=True) for m in self.source.static(hands[HANDS[h]], v)
-                ]
-                reading = self.source.physics.check(meshes, np.eye(3), np.zeros(3), gravity)
-                simulated.append((gravity, anchor, reading))
-            held += int(reading.hold_stable)
-            if not reading.hold_stable:
-                failed.append(int(t))
-        return held, len(frames), failed
 
     def library_json(self) -> dict:
         return {
@@ -574,6 +558,7 @@ def dataset_card(
         fingers += s.get("fingers", [])
     checked = sum(r.carried_checked for r in ok)
     held = sum(r.carried_held for r in ok)
+    rule = sum(r.rule_passed for r in ok)
     frames = sum(r.frames for r in ok)
     split = splits(config)
     objects_used = sorted({r.object_id for r in ok})
@@ -607,15 +592,53 @@ def dataset_card(
             "accepted_fingers_in_contact": _summary(fingers),
             "contact_ok_share": gates["passed_contact"] / gates["passed_volume"] if gates["passed_volume"] else None,
         },
+        "written_gates": written_gates(config, results),
         "carried_physics": {
             "checked_frames": checked,
             "held_frames": held,
             "hold_share": held / checked if checked else None,
+            "rule_passed_frames": rule,
+            "rule_share": rule / checked if checked else None,
             "failed_frames": {r.sequence_id: r.failed_frames for r in ok if r.failed_frames},
         },
         "moved_without_contact_frames": sum(r.moved_without_contact for r in ok),
         "sequences_list": [asdict(r) for r in results],
     }
+
+
+def written_gates(config: SynthConfig, results: list[SequenceResult]) -> dict:
+    """What the gates read on the composed sequences: thresholds, readings of the written ones, rejections."""
+    ok = [r for r in results if r.ok]
+    reasons: Counter = Counter()
+    for r in results:
+        for reason in r.rejected:
+            kind, _, detail = reason.partition(": ")
+            for failure in detail.split("; ") if kind == "gates" else ["out of reach or unnatural"]:
+                reasons[_gate_name(failure) if kind == "gates" else f"composition {failure}"] += 1
+    return {
+        "thresholds": {
+            "max_depth_mm": config.grasp.max_depth * 1000,
+            "max_volume_cm3": config.grasp.max_volume_cm3,
+            "min_fingers_besides_thumb": config.grasp.min_fingers,
+            "min_rule_share": config.min_rule_share,
+            "min_hold_share": config.min_hold_share,
+            "carried_checks": config.carried_checks,
+            "volume_frames": config.volume_frames,
+        },
+        "compositions": sum(r.attempts for r in results),
+        "rejected": sum(len(r.rejected) for r in results),
+        "rejected_by": dict(sorted(reasons.items())),
+        "written_depth_mm": _summary([r.depth_mm for r in ok]),
+        "written_volume_cm3": _summary([r.volume_cm3 for r in ok]),
+    }
+
+
+def _gate_name(failure: str) -> str:
+    for key, name in (("deep", "depth"), ("penetration", "volume"), ("fingers in contact", "contact"),
+                      ("5-step", "rule"), ("1 s hold", "hold"), ("never lifted", "not lifted")):  # fmt: skip
+        if key in failure:
+            return name
+    return failure
 
 
 def write_card(card: dict, out: Path) -> None:
@@ -624,6 +647,18 @@ def write_card(card: dict, out: Path) -> None:
         tmp = out / f".{name}.tmp"
         tmp.write_text(text)
         os.replace(tmp, out / name)
+
+
+def _written_gates_markdown(w: dict) -> str:
+    t = w["thresholds"]
+    return (
+        f"Every written sequence passed, on its own frames: depth <= {t['max_depth_mm']:g} mm and thumb + "
+        f"{t['min_fingers_besides_thumb']} fingers in contact on every held frame, volume <= "
+        f"{t['max_volume_cm3']:g} cm^3 on {t['volume_frames']} held frames (+ the deepest), the 5-step rule on >= "
+        f"{t['min_rule_share']:.0%} and the 1 s hold on >= {t['min_hold_share']:.0%} of {t['carried_checks']} "
+        f"carried frames. Compositions {w['compositions']}, rejected {w['rejected']}: {w['rejected_by']}. "
+        f"Written depth (mm): {w['written_depth_mm']}; volume (cm^3): {w['written_volume_cm3']}."
+    )
 
 
 def card_markdown(card: dict) -> str:
@@ -650,6 +685,9 @@ def card_markdown(card: dict) -> str:
         f"thumb + 2 fingers {g['passed_contact']}, 5-step rule {g['passed_rule']}, 1 s hold {g['passed_hold']} "
         f"(acceptance {g['acceptance_rate']}).",
         f"Accepted grasps' penetration volume: {vol}.",
+        "",
+        "## Gates on the written frames",
+        _written_gates_markdown(card["written_gates"]),
         "",
         "## Physics of carried frames",
         f"{card['carried_physics']}",

@@ -83,16 +83,22 @@ class ArmIK:
         transl: torch.Tensor,
         iterations: int = 60,
         rotation_weight: float = 0.3,
+        spine: bool = True,
     ) -> IKResult:
         """Wrist ``targets`` (K, 2, 4, 4) for hands ``active`` (K, 2) bool; ``base`` (K, J, 3, 3) warm start.
 
-        Untargeted arms and everything outside the chains keep ``base``'s rotations.
+        Untargeted arms and everything outside the chains keep ``base``'s rotations; with ``spine``
+        False the spine does too (one arm solved while the other must not move).
         """
         base = base.double()
         transl = transl.double()
         targets = targets.double()
         start = roma.rotmat_to_rotvec(base[:, self.variables]) * self.mask
         params = start.clone().requires_grad_(True)
+        if not spine:
+            free = torch.ones(len(self.variables), 1, dtype=torch.float64)
+            free[-2:] = 0.0  # the spine columns (the last two variables)
+            params.register_hook(lambda grad: grad * free)
         weight = active.double()
         elbow_cols = [self.variables.index(e) for e in self.elbows]
         wrist_cols = [self.variables.index(w) for w in self.wrists]

@@ -349,9 +349,18 @@ def _finger_keys(scene: Scene, rng: np.random.Generator, config: MotionConfig) -
 
 
 def _follow_second_hand(
-    scene: Scene, rotations: torch.Tensor, transl: torch.Tensor, objects: np.ndarray, frames: range
+    scene: Scene,
+    rotations: torch.Tensor,
+    transl: torch.Tensor,
+    objects: np.ndarray,
+    frames: range,
+    config: MotionConfig,
 ) -> torch.Tensor:
-    """Solve the second grasping arm per held frame so its wrist keeps its grasp on the moving object."""
+    """Solve the second grasping arm per held frame so its wrist keeps its grasp on the moving object.
+
+    The spine stays as interpolated (it carries the first hand, which the object follows); a frame
+    whose wrist stays off by more than ``config.max_ik_position`` raises ``CompositionError``.
+    """
     second = list(scene.grasps)[1]
     h = HANDS.index(second)
     idx = list(frames)
@@ -360,7 +369,10 @@ def _follow_second_hand(
     targets[:, h] = torch.as_tensor(objects[idx] @ scene.grasps[second].wrist)
     active = torch.zeros(len(idx), 2, dtype=torch.bool)
     active[:, h] = True
-    result = scene.ik.solve(targets, active, base, transl[idx])
+    result = scene.ik.solve(targets, active, base, transl[idx], spine=False)  # the first hand holds the object
+    off = float(np.nanmax(result.position_error))
+    if off > config.max_ik_position:
+        raise CompositionError(f"the {second} wrist cannot follow the carried object: off by {off * 1000:.1f} mm")
     out = rotations.clone()
     arm = list(scene.body.arm_joints(second).chain)
     out[idx[0] : idx[-1] + 1, arm] = result.rotations[:, arm]
@@ -392,7 +404,7 @@ def compose(scene: Scene, rng: np.random.Generator, config: MotionConfig = Motio
     objects[: held.start] = objects[held.start]
     objects[held.stop :] = objects[held.stop - 1]
     if len(scene.grasps) == 2:
-        rotations = _follow_second_hand(scene, rotations, transl_t, objects, held)
+        rotations = _follow_second_hand(scene, rotations, transl_t, objects, held, config)
     angles = _interpolate_angles(key_frames, _finger_keys(scene, rng, config), T)
     fingers = body.fingers_from_angles(torch.as_tensor(angles, dtype=torch.float64))
     rotations = body.set_fingers(rotations, fingers)

@@ -18,7 +18,8 @@ from hypothesis import strategies as st
 from grip.body.hands import file_digest
 from grip.body.smplx_backend import SmplxModelError
 from grip.data.adapters import AdapterError, GenericAdapter, check_sequence_id, get_adapter, sequence_path
-from grip.data.safe_pickle import UnsafePickleError
+from grip.data.adapters.generic import listed_fields
+from grip.data.safe_pickle import PickleDataError, UnsafePickleError, load_npz_arrays
 from grip.data.sequence import SequenceFormatError, read_sequence, validate_sequence, write_sequence
 from tests.adapters.formats import corrupt_file, generic_fields, mutate_value, write_box_ply, write_generic
 
@@ -82,7 +83,7 @@ def test_absolute_mesh_path_and_string_datasets(folder, tmp_path):
     assert seq.object_mesh == str((tmp_path / "elsewhere" / "mesh.ply").resolve()) and seq.body_model == "smplx"
 
 
-def test_listing_names_files_without_opening_them(folder):
+def test_listing_names_files_and_survives_unreadable_ones(folder):
     (folder / "sub").mkdir()
     (folder / "sub" / "b.h5").write_bytes(b"not hdf5")
     (folder / "a.npz").write_bytes(b"not a zip")
@@ -91,9 +92,69 @@ def test_listing_names_files_without_opening_them(folder):
     entries = get_adapter("generic").list_sequences(folder)
     assert [e.id for e in entries] == ["a", "sub/b"]
     assert entries[1].path == folder / "sub" / "b.h5" and entries[1].object_id is None
+    assert entries[0].object_id is None and entries[0].split is None
     (folder / "a.h5").write_bytes(b"")
     with pytest.raises(AdapterError, match="'a' is also"):
         GenericAdapter().list_sequences(folder)
+
+
+def test_listing_reads_object_id_and_split(folder):
+    fields = generic_fields(n_frames=4)
+    write_generic(folder / "a.npz", {**fields, "split": "train"})
+    write_generic(folder / "b.h5", {**fields, "split": "test"})  # strings as root attributes
+    write_generic(folder / "c.npz", {**fields, "split": "holdout"})
+    write_generic(folder / "d.npz", {**fields, "object_id": "../box"})
+    write_generic(folder / "e.npz", {**fields, "object_mesh": "nowhere.ply"})
+    write_generic(folder / "f.npz", {k: v for k, v in fields.items() if k != "object_id"})
+    with h5py.File(folder / "g.h5", "w") as f:  # strings as scalar datasets (bytes)
+        f.create_dataset("object_id", data=b"box")
+        f.create_dataset("object_mesh", data=b"box.ply")
+        f.create_dataset("split", data=b"val")
+    listed = {e.id: (e.object_id, e.split) for e in GenericAdapter().list_sequences(folder)}
+    assert listed == {
+        "a": ("box", "train"),
+        "b": ("box", "test"),
+        "c": ("box", None),  # the full read names the bad split
+        "d": (None, None),
+        "e": (None, None),  # no usable mesh: not shared, so its failure stays its own
+        "f": (None, None),
+        "g": ("box", "val"),
+    }
+    _expect(folder / "c.npz", "split", "'holdout' is not one of")
+
+
+def test_listing_refuses_one_object_id_with_two_meshes(folder, tmp_path):
+    fields = generic_fields(n_frames=4)
+    write_generic(folder / "s1" / "a.npz", {**fields, "object_mesh": "../box.ply"})
+    (folder / "s2").mkdir()
+    (folder / "s2" / "box.ply").write_bytes((folder / "box.ply").read_bytes())  # a byte-identical copy is fine
+    write_generic(folder / "s2" / "b.npz", fields)
+    assert [e.object_id for e in GenericAdapter().list_sequences(folder)] == ["box", "box"]
+    (folder / "s2" / "box.ply").write_bytes((folder / "box.ply").read_bytes() + b"\n")
+    with pytest.raises(AdapterError, match=r"s1/a\.npz with the same object_id 'box'") as err:
+        GenericAdapter().list_sequences(folder)
+    assert err.value.field == "object_mesh" and err.value.path == str(folder / "s2" / "b.npz")
+
+
+def test_split_reaches_the_provenance(folder):
+    path = write_generic(folder / "seq.npz", {**generic_fields(n_frames=4), "split": "validation"})
+    assert _read(path).provenance["split"] == "validation"
+    (entry,) = GenericAdapter().list_sequences(folder)
+    assert GenericAdapter().read(entry).provenance["split"] == "validation"
+    assert "split" not in _read(write_generic(folder / "seq.npz", generic_fields(n_frames=4))).provenance
+    _expect(_bad(folder, split=np.zeros(3)), "split", "must be a non-empty string")
+
+
+def test_npz_member_subset_reads_only_those_members(tmp_path):
+    evil = np.empty((), dtype=object)
+    evil[()] = {"x": 1}
+    path = tmp_path / "a.npz"
+    np.savez(path, object_id="box", big=np.zeros(1000), evil=evil)
+    assert list(load_npz_arrays(path, members=("object_id", "absent"))) == ["object_id"]
+    with pytest.raises(PickleDataError, match="big: member of 8128 bytes exceeds 100"):
+        load_npz_arrays(path, members=("big",), max_member_bytes=100)
+    with pytest.raises(PickleDataError, match="numeric arrays only"):
+        load_npz_arrays(path)
 
 
 # -- one test per bad-input class --------------------------------------------------------------------------------------
@@ -219,7 +280,7 @@ def test_pickled_member_is_refused_without_unpickling(folder, tmp_path):
 
 
 # -- fuzzing -----------------------------------------------------------------------------------------------------------
-_BASE = generic_fields(n_frames=5)
+_BASE = {**generic_fields(n_frames=5), "split": "test"}
 _BASE_ROTVEC = generic_fields(n_frames=5, rotvec=True, optional=False)
 
 
@@ -233,6 +294,8 @@ def _fuzz_once(data, workdir: Path) -> None:
     path = workdir / f"fuzz{suffix}"
     write_generic(path, fields, lenient=True)
     corrupt_file(data, path, flips=suffix == ".npz")  # random bytes in HDF5 can crash libhdf5 itself
+    listed = listed_fields(path)  # never raises: one broken file must not break a dataset's listing
+    assert set(listed) <= {"object_id", "object_mesh", "split"} and all(isinstance(v, str) for v in listed.values())
     try:
         seq = GenericAdapter().read(path)
     except ALLOWED as exc:

@@ -22,12 +22,18 @@ object_transl      (T, 3) float        object translation
 hands_gt           (T, 2, 15, 3), opt  ground-truth fingers, (left, right), thumb..pinky
 contact            (T, 2) bool, opt    hand in contact with the object (0/1 integers accepted)
 phase              (T,) int, opt       index into (rest, approach, grasp, manipulation, release, retreat)
+split              str, optional       ``train``, ``val`` / ``validation`` or ``test`` (provenance ``split``)
 =================  ==================  ============================================================
 
 ``.npz`` files are read member by member without pickle (``allow_pickle=False``
 semantics); strings are 0-d unicode arrays (``np.savez(f, body_model="smplx", ...)``).
 In HDF5 the arrays are datasets at the root and the strings / ``fps`` either root
 attributes or scalar datasets.
+
+``list_sequences`` reads only ``object_id``, ``object_mesh`` and ``split`` of each file,
+so the workflow can share one cleaned mesh per object and select sequences by split;
+a file whose fields cannot be read is still listed (no object id, no split) and fails
+in its own jobs with the reader's error.
 """
 
 from __future__ import annotations
@@ -42,6 +48,7 @@ import numpy as np
 import roma
 import torch
 
+from grip.body.hands import file_digest
 from grip.data.adapters.base import (
     SMPLX_GENDERS,
     Adapter,
@@ -80,7 +87,11 @@ FIELDS = (
     "hands_gt",
     "contact",
     "phase",
+    "split",
 )
+SPLITS = ("train", "val", "validation", "test")
+LISTED_FIELDS = ("object_id", "object_mesh", "split")  # what list_sequences reads of each file
+MAX_LISTED_BYTES = 1 << 16  # a listed string field larger than this is treated as unreadable
 SUFFIXES = (".npz", ".h5", ".hdf5")
 MAX_DATASET_BYTES = 4 << 30  # a dataset declaring more is refused before it is read
 
@@ -92,18 +103,25 @@ class GenericAdapter(Adapter):
     name: ClassVar[str] = "generic"
 
     def list_sequences(self, root: str | Path) -> list[SequenceEntry]:
-        """Every ``.npz`` / ``.h5`` / ``.hdf5`` under ``root``; id = relative path without suffix."""
+        """Every ``.npz`` / ``.h5`` / ``.hdf5`` under ``root``; id = relative path without suffix.
+
+        Each entry carries the file's ``object_id`` and ``split`` where they can be read
+        (else None). ``AdapterError`` for two files with the same id, and for two files
+        whose ``object_id`` is the same but whose ``object_mesh`` files differ.
+        """
         root = Path(root)
-        entries: dict[str, SequenceEntry] = {}
+        paths: dict[str, Path] = {}
         for path in sorted(p for p in root.rglob("*") if p.suffix in SUFFIXES and p.is_file()):
             sequence_id = path.relative_to(root).with_suffix("").as_posix()
             if not is_safe_id(sequence_id):
                 log.warning("generic: skipping %s: its name is not a safe sequence id", path)
                 continue
-            if sequence_id in entries:
-                raise AdapterError(path, "sequence_id", f"{sequence_id!r} is also {entries[sequence_id].path}")
-            entries[sequence_id] = SequenceEntry(sequence_id, path)
-        return [entries[key] for key in sorted(entries)]
+            if sequence_id in paths:
+                raise AdapterError(path, "sequence_id", f"{sequence_id!r} is also {paths[sequence_id]}")
+            paths[sequence_id] = path
+        listed = [_listed_entry(key, paths[key]) for key in sorted(paths)]
+        _check_one_mesh_per_object(listed)
+        return [entry for entry, _ in listed]
 
     def sequence_id_for(self, path: Path) -> str:
         return path.stem
@@ -111,6 +129,100 @@ class GenericAdapter(Adapter):
     def _read(self, path: Path, sequence_id: str) -> Sequence:
         fields = _read_fields(path)
         return sequence_from_fields(fields, path, sequence_id)
+
+
+def _listed_entry(sequence_id: str, path: Path) -> tuple[SequenceEntry, Path | None]:
+    """The entry of one file and its resolved mesh; object id / split None where unreadable or invalid.
+
+    The object id is kept only with an existing mesh file: the workflow cleans an
+    object's mesh from its first sequence, which must therefore name a usable mesh.
+    """
+    fields = listed_fields(path)
+    object_id, split = fields.get("object_id"), fields.get("split")
+    mesh = _listed_mesh(path, fields.get("object_mesh"))
+    if object_id is not None and (not is_safe_id(object_id) or "/" in object_id or mesh is None):
+        object_id = None
+    entry = SequenceEntry(sequence_id, path, object_id=object_id, split=split if split in SPLITS else None)
+    return entry, mesh if object_id is not None else None
+
+
+def listed_fields(path: Path) -> dict[str, str]:
+    """The ``LISTED_FIELDS`` of a file that read as text; never raises (unreadable fields are left out)."""
+    out: dict[str, str] = {}
+    try:
+        if path.suffix == ".npz":
+            raw = {key: _npz_member(path, key) for key in LISTED_FIELDS}
+        else:
+            with h5py.File(path, "r") as f:
+                raw = {key: _hdf5_small_value(f, key) for key in LISTED_FIELDS}
+    except Exception as exc:  # untrusted files: any failure to open leaves the entry without fields
+        log.debug("generic: %s: cannot read its listed fields (%s)", path, exc)
+        return out
+    for key, value in raw.items():
+        try:
+            out[key] = text_value(value, path, key)
+        except AdapterError:
+            continue
+    return out
+
+
+def _npz_member(path: Path, key: str) -> object:
+    """One small member of an ``.npz`` (no pickle), or None when absent, too large or unreadable."""
+    try:
+        return load_npz_arrays(path, members=(key,), max_member_bytes=MAX_LISTED_BYTES).get(key)
+    except PickleDataError:
+        return None
+
+
+def _hdf5_small_value(f: h5py.File, key: str) -> object:
+    """A small root dataset or attribute ``key``, or None when absent, too large or unreadable."""
+    try:
+        if key in f:
+            node = f[key]
+            if isinstance(node, h5py.Dataset) and node.size * node.dtype.itemsize <= MAX_LISTED_BYTES:
+                return node[()]
+            return None
+        return f.attrs.get(key)
+    except Exception:  # a damaged object header or an attribute type h5py cannot read
+        return None
+
+
+def _listed_mesh(path: Path, mesh_field: str | None) -> Path | None:
+    """The resolved ``object_mesh`` of a file when it names an existing file, else None."""
+    if mesh_field is None:
+        return None
+    try:
+        mesh = (path.parent / Path(mesh_field)).resolve()
+        return mesh if mesh.is_file() else None
+    except (OSError, ValueError, RuntimeError):  # NUL bytes, over-long names, symlink loops
+        return None
+
+
+def _check_one_mesh_per_object(listed: list[tuple[SequenceEntry, Path | None]]) -> None:
+    """``AdapterError`` when two files give one ``object_id`` but different mesh files (path and content)."""
+    first: dict[str, tuple[SequenceEntry, Path]] = {}
+    for entry, mesh in listed:
+        if entry.object_id is None or mesh is None:
+            continue
+        if entry.object_id not in first:
+            first[entry.object_id] = (entry, mesh)
+            continue
+        other, other_mesh = first[entry.object_id]
+        if mesh != other_mesh and not _same_content(mesh, other_mesh):
+            raise AdapterError(
+                entry.path,
+                "object_mesh",
+                f"is {str(mesh)!r}, but {other.path} with the same object_id {entry.object_id!r} has "
+                f"{str(other_mesh)!r}; an object_id names one mesh (give the files one mesh, or different ids)",
+            )
+
+
+def _same_content(a: Path, b: Path) -> bool:
+    """True when both files read and hold the same bytes (sha256)."""
+    try:
+        return file_digest(a) == file_digest(b)
+    except OSError:
+        return False
 
 
 def _read_fields(path: Path) -> dict[str, Any]:
@@ -187,6 +299,9 @@ def sequence_from_fields(fields: dict[str, Any], path: Path, sequence_id: str) -
         raise AdapterError(path, "object_id", f"{object_id!r} is not a plain name (letters, digits, '_.+-')")
     mesh_field = text_value(require(fields, "object_mesh", path, "object_mesh"), path, "object_mesh")
     mesh, digest = existing_mesh(path.parent / Path(mesh_field), path, "object_mesh")
+    provenance = {"source_fps": f"{fps:g}"}
+    if "split" in fields:
+        provenance["split"] = _split(fields["split"], path)
     return Sequence(
         sequence_id=sequence_id,
         body_model=body_model,
@@ -204,7 +319,7 @@ def sequence_from_fields(fields: dict[str, Any], path: Path, sequence_id: str) -
         hands_gt=arrays.get("hands_gt"),
         contact=contact,
         phase=phase,
-        provenance={"source_fps": f"{fps:g}"},
+        provenance=provenance,
     )
 
 
@@ -220,6 +335,14 @@ def _contact(value: Any, path: Path) -> np.ndarray:
     if array.ndim != 2 or array.shape[1] != 2 or array.shape[0] < 1:
         raise AdapterError(path, "contact", f"has shape {array.shape}, expected (T, 2)")
     return array
+
+
+def _split(value: Any, path: Path) -> str:
+    """One of ``SPLITS``."""
+    split = text_value(value, path, "split")
+    if split not in SPLITS:
+        raise AdapterError(path, "split", f"{split!r} is not one of {SPLITS}")
+    return split
 
 
 def _phase(value: Any, path: Path) -> np.ndarray:

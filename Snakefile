@@ -27,7 +27,8 @@ include: "workflow/rules/transfer.smk"
 rule all:
     default_target: True
     input:
-        final_outputs(),
+        # an input function: for synth, the sequences its checkpoint really wrote
+        final_outputs,
 
 
 onerror:

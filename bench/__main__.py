@@ -16,6 +16,7 @@ BENCHMARKS = {
     "render": "bench.render",
     "sensors": "bench.sensors",
     "shards": "bench.shards",
+    "startup": "bench.startup",
     "synth": "bench.synth",
 }
 

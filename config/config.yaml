@@ -1,10 +1,11 @@
-# The embedded demo: synthetic sequences (Anny + pybullet_data objects) with flat input hands,
-# upgraded end to end with the shipped default weights. Runs on a fresh machine with no licensed data.
+# The embedded demo: a shipped dataset in the generic input format (data/demo/: six synthetic sequences,
+# Anny + pybullet_data objects, flat input hands, ground-truth hands for the metrics), upgraded end to end
+# with the shipped default weights. Runs on a fresh machine with no licensed data and no generation step.
 dataset: demo
 source:
-  adapter: synth                    # synth | canonical | generic | grab | intercap | mogaze | behave
-  config: config/synth/demo.yaml    # synth only: what to generate
-  root: null                        # the dataset's folder (all other adapters)
+  adapter: generic                  # synth | canonical | generic | grab | intercap | mogaze | behave
+  config: null                      # synth only: what to generate (config/datasets/synth.yaml)
+  root: data/demo                   # the dataset's folder (all adapters but synth)
   only: []                          # restrict to these sequence ids
 body_model:
   name: anny

@@ -199,11 +199,32 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from grip import __version__
+def _add_package_parsers(sub: argparse._SubParsersAction) -> None:
+    """The subcommands registered by their packages' CLI modules (argparse and stdlib imports only)."""
+    from grip.dataset_cli import add_parsers as add_dataset
+    from grip.evaluate.cli import add_parsers as add_evaluate
+    from grip.inference.cli import add_parsers as add_inference  # grip predict, grip train
+    from grip.inference.cli import add_stage_parser as add_stages
+    from grip.synth.cli import add_parser as add_synth
+    from grip.transfer_cli import add_parser as add_transfer
 
+    for add in (add_synth, add_inference, add_evaluate, add_dataset, add_stages, add_transfer):
+        add(sub)
+
+
+class _VersionAction(argparse._VersionAction):
+    """``--version`` that looks the version up only when asked (importlib.metadata is slow to import)."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        from grip import __version__
+
+        self.version = f"grip {__version__}"
+        super().__call__(parser, namespace, values, option_string)
+
+
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="grip", description=__doc__)
-    parser.add_argument("--version", action="version", version=f"grip {__version__}")
+    parser.add_argument("--version", action=_VersionAction)
     sub = parser.add_subparsers(dest="command", required=True, metavar="<stage>")
 
     p = sub.add_parser("demo", help="run the embedded demo (body model, sequence file, hand fast path, figure)")
@@ -280,23 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("validate", help="validate canonical sequence files (schema v1)")
     p.add_argument("files", nargs="+", help="sequence .h5 files")
     p.set_defaults(func=cmd_validate)
-    from grip.dataset_cli import add_parsers as add_dataset
-    from grip.synth.cli import add_parser as add_synth
-
-    add_synth(sub)
-    from grip.inference.cli import add_parsers as add_inference  # grip predict, grip train
-
-    add_inference(sub)
-    from grip.evaluate.cli import add_parsers as add_evaluate
-
-    add_evaluate(sub)
-    add_dataset(sub)
-    from grip.inference.stages import add_parser as add_stages
-
-    add_stages(sub)
-    from grip.transfer import add_parser as add_transfer
-
-    add_transfer(sub)
+    _add_package_parsers(sub)
     return parser
 
 

@@ -6,6 +6,10 @@ reading any motion: for ``source.adapter: synth`` from the synth config's plan, 
 (GRAB, InterCap, generic, ...) from the adapter's file-name listing. Every id is checked
 (``check_sequence_id``), so an id from a config can never lead outside the results folder.
 
+For synth the plan is what ``grip synth`` tries; a sequence none of whose grasps pass the gates is
+not written. The workflow's synth rule is a checkpoint: what runs after it is the sequences synth
+really wrote (``written_synth_entries``), and ``synth_failures`` names the planned ones it did not.
+
 ``prepare_input`` is the pipeline's ingestion of a canonical file: the input hands set to what the
 config asks (flat by default: the hands the dataset is upgraded from), the object mesh pointed at
 the workflow's cleaned mesh, validated, written atomically.
@@ -95,6 +99,52 @@ def _synth_entries(source: dict[str, Any], synth_dir: str) -> list[TableEntry]:
     jobs = plan(load_config(Path(source["config"])))
     return [TableEntry(j.sequence_id, j.object_id, f"{synth_dir}/sequences/{j.split}/{j.sequence_id}.h5", j.split)
             for j in jobs]  # fmt: skip
+
+
+def _synth_card(synth_dir: str | Path) -> dict[str, Any] | None:
+    """``card.json`` of a ``grip synth`` output folder, or None when it has none (synth did not finish)."""
+    import json
+
+    card = Path(synth_dir) / "card.json"
+    if not card.is_file():
+        return None
+    try:
+        data = json.loads(card.read_text())
+    except (OSError, ValueError) as exc:
+        raise DatasetConfigError(f"{card}: cannot be read ({exc})") from exc
+    if not isinstance(data, dict) or not isinstance(data.get("sequences_list", []), list):
+        raise DatasetConfigError(f"{card}: not a grip synth dataset card")
+    return data
+
+
+def written_synth_entries(synth_dir: str | Path) -> list[TableEntry]:
+    """The sequences ``grip synth`` really wrote into ``synth_dir``, in its card's order: the card's
+    ``sequences_list`` entries with ``ok`` whose ``sequences/<split>/<id>.h5`` exists. Ids (and splits, a
+    path part) are checked as in ``sequence_table``; no card (synth did not finish): none."""
+    card = _synth_card(synth_dir)
+    entries = []
+    for result in card.get("sequences_list", []) if card else []:
+        if not result.get("ok"):
+            continue
+        keys = ("sequence_id", "object_id", "split")
+        sequence_id, object_id, split = (check_sequence_id(result.get(k)) for k in keys)
+        source = f"{synth_dir}/sequences/{split}/{sequence_id}.h5"
+        if Path(source).is_file():
+            entries.append(TableEntry(sequence_id, object_id, source, split))
+    return entries
+
+
+def synth_failures(dataset: str, synth_dir: str | Path, planned: list[str], root: str | Path = ".") -> dict:
+    """sequence id -> ``{"stage": "synth", "log", "error"}`` (as ``collect_failures``) for each ``planned`` id
+    synth did not write: the card's error (``failed_sequences``), else the synth log's last error line."""
+    root = Path(root)
+    card = _synth_card(root / synth_dir) or {}
+    written = {e.sequence_id for e in written_synth_entries(root / synth_dir)}
+    log = root / "logs" / "synth" / f"{dataset}.log"
+    errors = card.get("failed_sequences") or {}
+    missing = [s for s in planned if s not in written]
+    fallback = _last_error(log) if missing and not card else "synth wrote no file for it"
+    return {s: {"stage": "synth", "log": str(log), "error": str(errors.get(s) or fallback)} for s in missing}
 
 
 def _canonical_entries(root: Path) -> list[TableEntry]:
@@ -203,8 +253,13 @@ def collect_failures(dataset: str, sequences: dict[str, str], stages: list[str],
                 continue
             key = object_id if "{object}" in pattern else sequence
             log = root / "logs" / rule / dataset / f"{key}.log"
-            lines = [ln for ln in log.read_text(errors="replace").splitlines() if ln.strip()] if log.is_file() else []
-            errors = [ln for ln in lines if "error" in ln.lower()] or lines
-            failures[sequence] = {"stage": rule, "log": str(log), "error": errors[-1] if errors else "no log"}
+            failures[sequence] = {"stage": rule, "log": str(log), "error": _last_error(log)}
             break
     return failures
+
+
+def _last_error(log: Path) -> str:
+    """A log's last line holding "error", else its last line; "no log" without one."""
+    lines = [ln for ln in log.read_text(errors="replace").splitlines() if ln.strip()] if log.is_file() else []
+    errors = [ln for ln in lines if "error" in ln.lower()] or lines
+    return errors[-1] if errors else "no log"

@@ -18,12 +18,9 @@ and runtime.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import hashlib
-import json
 import os
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -148,53 +145,3 @@ def run_transfer(
         "seconds": round(time.perf_counter() - start, 3),
     }
     return json_ready(summary)
-
-
-# -- command line ---------------------------------------------------------------------------------
-
-
-def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "transfer",
-        help="grasp transfer: a sequence's body motion with another object of about the same size",
-        description="Replace a sequence's object by another cleaned mesh (scaled to the same bounding-box "
-        "diagonal, centred where the old one was, on the same rigid motion), generate the hands for it "
-        "(stage-1 sensors, CNet, RNet) and score them without ground truth (penetration, contact ratio, "
-        "physics). Writes the new mesh, the upgraded sequence and a JSON summary.",
-    )
-    p.add_argument("sequence", type=Path, help="canonical sequence file (.h5), e.g. the workflow's prepared input")
-    p.add_argument("--mesh", type=Path, required=True, help="the sequence's own cleaned object mesh")
-    p.add_argument("--object", type=Path, required=True, help="the new object's cleaned mesh (PLY)")
-    p.add_argument("--object-id", required=True, help="the new object's id")
-    p.add_argument("--out", type=Path, required=True, help="output sequence file (.h5)")
-    p.add_argument("--out-mesh", type=Path, default=None, help="the placed mesh (default: --out with .ply)")
-    p.add_argument("--summary", type=Path, default=None, help="JSON summary (default: --out with .json)")
-    p.add_argument("--cnet", type=Path, default=None, help="CNet model file (default: the packaged weights)")
-    p.add_argument("--rnet", type=Path, default=None, help="RNet model file (default: the packaged weights)")
-    p.add_argument("--every", type=int, default=3, help="physics: every N-th contact frame")
-    p.add_argument("--max-frames", type=int, default=40, help="physics: at most this many frames")
-    p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (weights trained for SMPL-X only)")
-    p.set_defaults(func=cmd_transfer)
-
-
-def cmd_transfer(args: argparse.Namespace) -> int:
-    from grip.data.adapters.base import check_sequence_id
-    from grip.inference.predict import Pipeline, body_for_weights, resolve_weights
-
-    try:
-        object_id = check_sequence_id(args.object_id, "--object-id")
-        cnet, rnet = resolve_weights("cnet", args.cnet), resolve_weights("rnet", args.rnet)
-        pipeline = Pipeline.from_files(cnet, rnet, body=body_for_weights(cnet, args.smplx_dir))
-        out_mesh = args.out_mesh or args.out.with_suffix(".ply")
-        summary = run_transfer(args.sequence, args.mesh, args.object, object_id, args.out, out_mesh, pipeline,
-                               args.every, args.max_frames)  # fmt: skip
-    except (ValueError, OSError, RuntimeError) as exc:
-        print(f"grip transfer: error: {exc}", file=sys.stderr)
-        return 2
-    path = args.summary or args.out.with_suffix(".json")
-    partial = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    partial.write_text(json.dumps(summary, indent=1) + "\n")
-    os.replace(partial, path)
-    keys = ("sequence", "from_object", "to_object", "scale", "seconds")
-    print(json.dumps({k: summary[k] for k in keys} | {"physics_rule": summary["physics"]["rule_stable_share"]}))
-    return 0

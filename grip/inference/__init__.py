@@ -3,23 +3,50 @@
 ``DEFAULT_WEIGHTS`` are the model files ``grip predict`` uses when no path is given: released
 weights belong in ``grip/models/weights/``; until they are there, a run without ``--cnet``
 stops with ``MissingWeightsError`` naming the path.
+
+The pipeline's names are imported on first use (PEP 562), so ``grip --help`` and this package's
+command-line parsers load no torch.
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
 
 from grip.paths import PACKAGE_DIR
 
 WEIGHTS_DIR = PACKAGE_DIR / "models" / "weights"
 DEFAULT_WEIGHTS = {kind: WEIGHTS_DIR / f"{kind}.safetensors" for kind in ("cnet", "rnet", "anet")}
 
-from grip.inference.predict import (  # noqa: E402  (after the constants predict.py reads)
-    MissingWeightsError,
-    Pipeline,
-    Prediction,
-    PredictReport,
-    body_for_weights,
-    resolve_weights,
-    upgraded_sequence,
-)
-from grip.inference.streaming import FrameOutput, StreamingPredictor, stream_sequence  # noqa: E402
+_LAZY = dict.fromkeys(("MissingWeightsError", "Pipeline", "Prediction", "PredictReport", "body_for_weights",
+                       "resolve_weights", "upgraded_sequence"), "grip.inference.predict")  # fmt: skip
+_LAZY |= dict.fromkeys(("FrameOutput", "StreamingPredictor", "stream_sequence"), "grip.inference.streaming")
+
+if TYPE_CHECKING:
+    from grip.inference.predict import (
+        MissingWeightsError,
+        Pipeline,
+        Prediction,
+        PredictReport,
+        body_for_weights,
+        resolve_weights,
+        upgraded_sequence,
+    )
+    from grip.inference.streaming import FrameOutput, StreamingPredictor, stream_sequence
+
+
+def __getattr__(name: str) -> Any:
+    """Import a pipeline name from its module on first access."""
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_LAZY[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
+
 
 __all__ = [
     "DEFAULT_WEIGHTS",

@@ -1,4 +1,4 @@
-"""``grip predict``: upgrade sequence files with the hands GRIP generates (CNet, RNet, optional ANet)."""
+"""``grip predict`` and ``grip predict-stage``: upgrade sequence files with GRIP's hands (CNet, RNet, ANet)."""
 
 from __future__ import annotations
 
@@ -29,6 +29,20 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
     add_parser(sub)
     add_train(sub)
+
+
+def add_stage_parser(sub: argparse._SubParsersAction) -> None:
+    """Register ``grip predict-stage anet|cnet|rnet`` (``grip.inference.stages``)."""
+    p = sub.add_parser("predict-stage", help="one pipeline stage, file to file (anet, cnet or rnet): the workflow's")
+    p.add_argument("stage", choices=["anet", "cnet", "rnet"])
+    p.add_argument("sequence", type=Path, help="canonical sequence file (its hands / arms are the stage's input)")
+    p.add_argument("--out", type=Path, required=True, help="output sequence file")
+    p.add_argument("--shards", type=Path, default=None, help="cnet: the sequence's stage-1 sensor shard folder")
+    p.add_argument("--mesh", type=Path, default=None, help="anet, rnet: the cleaned object mesh")
+    for kind in ("anet", "cnet", "rnet"):
+        p.add_argument(f"--{kind}", type=Path, default=None, help=f"{kind.upper()} model file")
+    p.add_argument("--batch", type=int, default=1024)
+    p.set_defaults(func=run_stage)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -91,3 +105,27 @@ def run(args: argparse.Namespace) -> int:
     }
     print(json.dumps(summary, indent=1))
     return 1 if report.failed else 0
+
+
+def run_stage(args: argparse.Namespace) -> int:
+    """``grip predict-stage``: one stage of ``grip.inference.stages``, file to file."""
+    needs = {"cnet": ("shards", "cnet"), "rnet": ("mesh", "rnet"), "anet": ("mesh", "anet")}[args.stage]
+    missing = [f"--{name}" for name in needs if getattr(args, name) is None]
+    if missing:
+        print(f"error: predict-stage {args.stage} needs {' and '.join(missing)}", file=sys.stderr)
+        return 2
+    from grip.data.sequence import SequenceFormatError
+    from grip.inference.stages import run_anet, run_cnet, run_rnet
+
+    try:
+        if args.stage == "cnet":
+            out = run_cnet(args.sequence, args.shards, args.cnet, args.out, args.batch)
+        elif args.stage == "rnet":
+            out = run_rnet(args.sequence, args.mesh, args.rnet, args.out, args.batch)
+        else:
+            out = run_anet(args.sequence, args.mesh, args.anet, args.out)
+    except (SequenceFormatError, ValueError, OSError, KeyError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({"stage": args.stage, "out": str(out)}))
+    return 0

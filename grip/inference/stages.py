@@ -9,6 +9,8 @@ stages whose inputs changed (new CNet weights rerun CNet and what follows, not t
 * ``rnet``: the proximity recomputed exactly on the file's hands (CNet's) and RNet's refinement.
   RNet reads CNet's hands as orthonormal rotations from the file, where the one-shot pipeline
   passes CNet's raw 6D: the two agree to the Gram-Schmidt step (tested).
+
+The command (parser and handler) is in ``grip.inference.cli``, so ``grip --help`` imports none of this.
 """
 
 from __future__ import annotations
@@ -106,42 +108,3 @@ def run_anet(sequence: Path, mesh: Path, anet_path: Path, out: Path) -> Path:
     fingers = body.get_fingers(rot).float()
     prediction = Prediction(seq.sequence_id, fingers, fingers, denoised, None, tuple(arm_joints), {})
     return _write(seq, sequence, prediction, body, _provenance("anet", anet_path, sequence), out)
-
-
-def add_parser(sub) -> None:
-    """Register ``grip predict-stage anet|cnet|rnet``."""
-    p = sub.add_parser("predict-stage", help="one pipeline stage, file to file (anet, cnet or rnet): the workflow's")
-    p.add_argument("stage", choices=["anet", "cnet", "rnet"])
-    p.add_argument("sequence", type=Path, help="canonical sequence file (its hands / arms are the stage's input)")
-    p.add_argument("--out", type=Path, required=True, help="output sequence file")
-    p.add_argument("--shards", type=Path, default=None, help="cnet: the sequence's stage-1 sensor shard folder")
-    p.add_argument("--mesh", type=Path, default=None, help="anet, rnet: the cleaned object mesh")
-    for kind in ("anet", "cnet", "rnet"):
-        p.add_argument(f"--{kind}", type=Path, default=None, help=f"{kind.upper()} model file")
-    p.add_argument("--batch", type=int, default=1024)
-    p.set_defaults(func=_cli)
-
-
-def _cli(args) -> int:
-    import json
-    import sys
-
-    from grip.data.sequence import SequenceFormatError
-
-    needs = {"cnet": ("shards", "cnet"), "rnet": ("mesh", "rnet"), "anet": ("mesh", "anet")}[args.stage]
-    missing = [f"--{name}" for name in needs if getattr(args, name) is None]
-    if missing:
-        print(f"error: predict-stage {args.stage} needs {' and '.join(missing)}", file=sys.stderr)
-        return 2
-    try:
-        if args.stage == "cnet":
-            out = run_cnet(args.sequence, args.shards, args.cnet, args.out, args.batch)
-        elif args.stage == "rnet":
-            out = run_rnet(args.sequence, args.mesh, args.rnet, args.out, args.batch)
-        else:
-            out = run_anet(args.sequence, args.mesh, args.anet, args.out)
-    except (SequenceFormatError, ValueError, OSError, KeyError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(json.dumps({"stage": args.stage, "out": str(out)}))
-    return 0

@@ -1,5 +1,6 @@
 # Shared workflow pieces: config validation, the sequence table, wildcard constraints, input functions.
 import grip
+from functools import lru_cache
 from grip.dataset import sequence_table
 from grip.dataset import weight_paths
 from types import SimpleNamespace
@@ -18,12 +19,14 @@ def resolve_path(path):
 
 
 config["source"]["config"] = resolve_path(config["source"].get("config"))
+config["source"]["root"] = resolve_path(config["source"].get("root"))
 GRIP_VERSION = grip.__version__
 DATASET = config["dataset"]
 ADAPTER = config["source"]["adapter"]
+SYNTH_DIR = f"results/{DATASET}/synth"
 CONDA_ENV = "../../envs/grip.yaml"
-SEQUENCES = sequence_table(config)
-OBJECTS = sorted({entry.object_id for entry in SEQUENCES.values()})
+# The parse-time table; for synth, its plan: what runs is table() (input functions only).
+PLANNED = sequence_table(config)
 WEIGHTS = weight_paths(config["weights"])
 
 
@@ -33,9 +36,46 @@ wildcard_constraints:
     sequence=r"[A-Za-z0-9][A-Za-z0-9_.+-]*(/[A-Za-z0-9][A-Za-z0-9_.+-]*)*",
 
 
+def table():
+    """sequence id -> TableEntry of the sequences the workflow runs, for input functions (and params): the
+    parse-time table, or for synth the planned sequences synth really wrote (after its checkpoint)."""
+    if ADAPTER != "synth":
+        return PLANNED
+    return written_table(checkpoints.synth.get(dataset=DATASET).output[0])
+
+
+def written_table(synth_dir):
+    """The planned sequences found written in the synth folder (none before synth finished), in plan order."""
+    from pathlib import Path
+
+    card = Path(synth_dir) / "card.json"
+    return _written_table(str(synth_dir), card.stat().st_mtime_ns if card.is_file() else None)
+
+
+@lru_cache
+def _written_table(synth_dir, card_mtime):
+    from grip.dataset import written_synth_entries
+
+    written = {e.sequence_id: e for e in written_synth_entries(synth_dir)}
+    return {s: written[s] for s in PLANNED if s in written}
+
+
+def table_entry(wildcards):
+    """The table's entry of ``wildcards.sequence``; a clear error for a sequence it does not have."""
+    entries = table()
+    if wildcards.sequence not in entries:
+        why = " (synth did not write it: see its card.json)" if wildcards.sequence in PLANNED else ""
+        raise ValueError(f"sequence {wildcards.sequence!r} is not in dataset {DATASET!r}{why}")
+    return entries[wildcards.sequence]
+
+
+def objects():
+    return sorted({entry.object_id for entry in table().values()})
+
+
 def results(stage, pattern):
-    """results/<dataset>/<stage>/<pattern> for every sequence."""
-    return [f"results/{DATASET}/{stage}/{s}{pattern}" for s in SEQUENCES]
+    """results/<dataset>/<stage>/<pattern> for every sequence (in input functions: table())."""
+    return [f"results/{DATASET}/{stage}/{s}{pattern}" for s in table()]
 
 
 def raw_sequence(wildcards):
@@ -43,20 +83,23 @@ def raw_sequence(wildcards):
     if ADAPTER == "synth":
         return f"results/{wildcards.dataset}/synth"
     if ADAPTER == "canonical":
-        return SEQUENCES[wildcards.sequence].source
+        return table_entry(wildcards).source
     return f"results/{wildcards.dataset}/raw/{wildcards.sequence}.h5"
 
 
 def raw_sequence_file(wildcards):
     """Like ``raw_sequence`` but the file itself (inside the synth folder for synth)."""
     if ADAPTER == "synth":
-        return SEQUENCES[wildcards.sequence].source
+        return table_entry(wildcards).source
     return raw_sequence(wildcards)
 
 
 def first_of_object(wildcards):
     """A sequence showing ``wildcards.object``: its raw file names the object's mesh."""
-    return next(s for s, e in SEQUENCES.items() if e.object_id == wildcards.object)
+    found = [s for s, e in table().items() if e.object_id == wildcards.object]
+    if not found:
+        raise ValueError(f"object {wildcards.object!r}: no sequence of dataset {DATASET!r} shows it")
+    return found[0]
 
 
 def object_raw(wildcards):
@@ -71,7 +114,7 @@ def object_raw_file(wildcards):
 
 def mesh_of(wildcards):
     """The cleaned mesh of a sequence's object."""
-    return f"results/{wildcards.dataset}/meshes/{SEQUENCES[wildcards.sequence].object_id}.ply"
+    return f"results/{wildcards.dataset}/meshes/{table_entry(wildcards).object_id}.ply"
 
 
 def mesh_setting(name):
@@ -85,7 +128,8 @@ def hands_input(wildcards):
     return f"results/{wildcards.dataset}/{stage}/{wildcards.sequence}.h5"
 
 
-def final_outputs():
+def final_outputs(wildcards):
+    """The default target's input function: every sequence's outputs and the report."""
     return [
         *results("hands", ".h5"),
         *results("physics", ".json"),
@@ -116,33 +160,51 @@ def write_failures():
     path = f"results/{DATASET}/report/failures.json"
     os.makedirs(os.path.dirname(path), exist_ok=True)
     partial = f"{path}.tmp"
+    failures = {}
+    entries = PLANNED
+    if ADAPTER == "synth":  # no checkpoint here: read what the synth folder holds (nothing if synth failed)
+        from grip.dataset import synth_failures
+
+        entries = written_table(SYNTH_DIR)
+        failures = synth_failures(DATASET, SYNTH_DIR, list(PLANNED))
+    object_of = {s: e.object_id for s, e in entries.items()}
     with open(partial, "w") as handle:
-        objects = {s: e.object_id for s, e in SEQUENCES.items()}
-        json.dump(collect_failures(DATASET, objects, STAGES), handle, indent=1)
+        json.dump(failures | collect_failures(DATASET, object_of, STAGES), handle, indent=1)
     os.replace(partial, path)
     return path
+
+
+def synth_folder(wildcards):
+    """For synth, its folder: the report lists its card's failed_sequences (planned, not written); else none."""
+    return f"results/{wildcards.dataset}/synth" if ADAPTER == "synth" else []
 
 
 # -- splits: training (train + validation) and evaluation (test) sequences ---------------------------
 VALIDATION_SPLITS = ("val", "validation")
 
 
-def _split_table():
-    """sequence id -> split: the train.split_file's when given (ids it does not list have none), else the table's."""
+def _split_file():
+    """sequence id -> split from train.split_file (checked at parse time against the planned table), or None."""
     from grip.dataset import read_split_file
 
     split_file = resolve_path(config["train"].get("split_file"))
-    if split_file:
-        return read_split_file(split_file, SEQUENCES)
-    return {s: e.split for s, e in SEQUENCES.items()}
+    return read_split_file(split_file, PLANNED) if split_file else None
 
 
-SPLITS = _split_table()
+SPLIT_FILE = _split_file()
+
+
+def splits():
+    """sequence id -> split of table()'s sequences: the train.split_file's when given (ids it does not list have
+    none), else the table's."""
+    if SPLIT_FILE is not None:
+        return {s: SPLIT_FILE.get(s) for s in table()}
+    return {s: e.split for s, e in table().items()}
 
 
 def split_sequences(*names):
     """Sequence ids whose split is one of ``names``, in table order."""
-    return [s for s in SEQUENCES if SPLITS.get(s) in names]
+    return [s for s, split in splits().items() if split in names]
 
 
 def train_sequences():
@@ -219,7 +281,7 @@ def evaluate_inputs(wildcards):
         )
     return {
         "sequences": [f"results/{DATASET}/input/{s}.h5" for s in tests],
-        "meshes": sorted({f"results/{DATASET}/meshes/{SEQUENCES[s].object_id}.ply" for s in tests}),
+        "meshes": sorted({f"results/{DATASET}/meshes/{table()[s].object_id}.ply" for s in tests}),
         "train_sensors": sensors_of(split_sequences("train")),
         "cnet": evaluated_weights("cnet"),
         "rnet": evaluated_weights("rnet"),
@@ -248,10 +310,12 @@ def transfer_outputs(wildcards):
     """An input function (checked only when `transfer` is asked for): the summaries of transfer.pairs;
     ValueError for a pair naming a sequence or object not in the dataset."""
     outputs = []
+    entries, known_objects = table(), objects()
     for pair in config["transfer"]["pairs"]:
-        if pair["sequence"] not in SEQUENCES:
-            raise ValueError(f"transfer.pairs: sequence {pair['sequence']!r} is not in dataset {DATASET!r}")
-        if pair["object"] not in OBJECTS:
+        if pair["sequence"] not in entries:
+            why = " (synth did not write it: see its card.json)" if pair["sequence"] in PLANNED else ""
+            raise ValueError(f"transfer.pairs: sequence {pair['sequence']!r} is not in dataset {DATASET!r}{why}")
+        if pair["object"] not in known_objects:
             raise ValueError(f"transfer.pairs: object {pair['object']!r} is not an object of dataset {DATASET!r}")
         outputs.append(f"results/{DATASET}/transfer/{pair['sequence']}/{pair['object']}.json")
     return outputs

@@ -1,11 +1,13 @@
 # The dataset report: summary table, metric distributions, per-object bars, physics pass rates, heatmaps.
+# For synth, its failures also list the planned sequences synth did not write (its card's failed_sequences).
 
 
 rule report:
     input:
-        metrics=results("metrics", ".json"),
-        physics=results("physics", ".json"),
-        previews=results("previews", ".mp4"),
+        metrics=lambda wildcards: results("metrics", ".json"),
+        physics=lambda wildcards: results("physics", ".json"),
+        previews=lambda wildcards: results("previews", ".mp4"),
+        synth=synth_folder,
     output:
         html="results/{dataset}/report/summary.html",
         md="results/{dataset}/report/summary.md",
@@ -35,6 +37,7 @@ rule report:
         grip_version=GRIP_VERSION,
         results=lambda wildcards: f"results/{wildcards.dataset}",
         outdir=subpath(output.html, parent=True),
+        failures=lambda wildcards, input: f"--failures {input.synth}/card.json" if input.synth else "",
     threads: 1
     resources:
         mem_mb=3000,
@@ -42,4 +45,5 @@ rule report:
     conda:
         CONDA_ENV
     shell:
-        "grip report --results {params.results} --dataset {wildcards.dataset} --out {params.outdir} > {log} 2>&1"
+        "grip report --results {params.results} --dataset {wildcards.dataset} --out {params.outdir} {params.failures}"
+        " > {log} 2>&1"

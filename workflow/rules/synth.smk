@@ -1,7 +1,9 @@
 # Synthetic data: the embedded demo's source, and the default weights' training set.
+# A checkpoint: a planned sequence none of whose grasps pass the gates is not written (card.json names
+# it under failed_sequences), so what runs after synth is re-planned from what it wrote (table()).
 
 
-rule synth:
+checkpoint synth:
     input:
         config=config["source"].get("config") or [],
     output:

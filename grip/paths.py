@@ -8,18 +8,17 @@ from pathlib import Path
 PACKAGE_DIR = Path(__file__).resolve().parent
 
 
-def repo_root() -> Path | None:
-    """The source checkout holding this package, or None for an installed wheel."""
-    root = PACKAGE_DIR.parent
-    return root if (root / "pyproject.toml").is_file() else None
-
-
 def cache_dir() -> Path:
-    """``GRIP_CACHE_DIR``, else ``<repo>/.cache`` in a checkout, else ``~/.cache/grip``."""
+    """``GRIP_CACHE_DIR``, else ``$XDG_CACHE_HOME/grip`` (default ``~/.cache/grip``): one per machine and user.
+
+    Every entry is keyed by what it was built from (Anny's data by its version and inputs' hashes, warp
+    kernels by their source hash, V-HACD and distance grids by the mesh's bytes and settings), so checkouts
+    and clones on one machine share it and a new clone pays no first-run builds.
+    """
     if os.environ.get("GRIP_CACHE_DIR"):
         return Path(os.environ["GRIP_CACHE_DIR"])
-    root = repo_root()
-    return root / ".cache" if root is not None else Path.home() / ".cache" / "grip"
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "grip"
 
 
 def configure_model_caches() -> None:

@@ -84,14 +84,20 @@ def _run(code: str, env: dict) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
 
 
-def test_cache_dirs_default_under_the_repo_and_follow_the_environment(tmp_path):
+def test_cache_dirs_default_to_the_users_cache_and_follow_the_environment(tmp_path):
+    """One cache per machine and user (XDG_CACHE_HOME, else ~/.cache), so a new clone reuses its builds."""
     code = (
         "from grip.paths import configure_model_caches; import os; configure_model_caches(); "
         "print(os.environ['ANNY_CACHE_DIR']); print(os.environ['WARP_CACHE_PATH'])"
     )
-    env = {k: v for k, v in os.environ.items() if k not in ("ANNY_CACHE_DIR", "WARP_CACHE_PATH", "GRIP_CACHE_DIR")}
+    unset = ("ANNY_CACHE_DIR", "WARP_CACHE_PATH", "GRIP_CACHE_DIR", "XDG_CACHE_HOME")
+    env = {k: v for k, v in os.environ.items() if k not in unset}
     lines = _run(code, env).stdout.split()
-    assert lines == [str(REPO / ".cache" / "anny"), str(REPO / ".cache" / "warp")]
+    home = Path(env["HOME"]) / ".cache" / "grip"
+    assert lines == [str(home / "anny"), str(home / "warp")]
+    env["XDG_CACHE_HOME"] = str(tmp_path / "x")
+    xdg = tmp_path / "x" / "grip"
+    assert _run(code, env).stdout.split() == [str(xdg / "anny"), str(xdg / "warp")]
     env["ANNY_CACHE_DIR"] = str(tmp_path / "a")
     env["GRIP_CACHE_DIR"] = str(tmp_path / "g")
     lines = _run(code, env).stdout.split()

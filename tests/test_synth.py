@@ -174,6 +174,7 @@ def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
+@pytest.mark.slow  # regenerates the tiny dataset on 2 workers (about 70 s)
 def test_same_seed_same_bytes_whatever_the_workers(tiny, tmp_path):
     out, _ = tiny
     generate(dataclasses.replace(TINY, workers=2), tmp_path, progress=False)

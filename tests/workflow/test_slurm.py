@@ -13,6 +13,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from tests.cluster.slurm import LocalSlurm, squeue_jobs
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -62,6 +64,7 @@ def submitted_job_ids(output: str) -> list[str]:
     return SUBMITTED.findall(output)
 
 
+@pytest.mark.slow  # 200 s: a real single-node SLURM (the dry-run grouping tests stay in the default suite)
 def test_workflow_runs_as_slurm_jobs_then_has_nothing_to_do(tmp_path):
     with LocalSlurm() as cluster:
         sequence, obj = write_canonical_dataset(tmp_path / "data")

@@ -17,6 +17,8 @@ from grip.models import load_model
 from grip.sensors import SensorConfig
 from tests.workflow.test_workflow import ROOT, planned, snakemake, write_sequence_file
 
+pytestmark = pytest.mark.slow  # about 3 min: the train and evaluate targets run for real
+
 TINY_CNET = {"model": {"encoder_widths": [32], "latent": 16, "decoder_width": 32, "decoder_blocks": 1}}
 TINY = {
     "cnet": TINY_CNET,

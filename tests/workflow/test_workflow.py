@@ -102,16 +102,30 @@ def test_the_whole_dag_runs_and_a_second_run_has_nothing_to_do(project):
 
 
 def test_new_cnet_weights_rerun_the_hands_and_what_follows_only(project, anny):
+    """The plan after a model update (the weights are put back after it; the slow variant runs it)."""
     config = yaml.safe_load((project / "config.yaml").read_text())
-    shutil.copy(write_weights(project / "weights_new", anny, seed=1)["cnet"], config["weights"]["cnet"])
-    jobs = planned(project)
+    weights = Path(config["weights"]["cnet"])
+    kept = weights.read_bytes()
+    shutil.copy(write_weights(project / "weights_new", anny, seed=1)["cnet"], weights)
+    try:
+        jobs = planned(project)
+    finally:
+        weights.write_bytes(kept)
     for rule in ("predict_hands", "refine_hands", "check_physics", "compute_metrics", "render_preview", "export"):
         assert jobs.get(rule) == 2, jobs
     assert not {"ingest", "clean_mesh", "sensors"} & set(jobs), jobs
+
+
+@pytest.mark.slow
+def test_new_cnet_weights_rerun_then_nothing_is_left_to_do(project, anny):
+    config = yaml.safe_load((project / "config.yaml").read_text())
+    shutil.copy(write_weights(project / "weights_new", anny, seed=1)["cnet"], config["weights"]["cnet"])
+    assert planned(project).get("predict_hands") == 2
     assert snakemake(project).returncode == 0
     assert planned(project) == {}
 
 
+@pytest.mark.slow
 def test_a_mesh_setting_reruns_that_object_and_its_sequences_only(project):
     config = yaml.safe_load((project / "config.yaml").read_text())
     config["meshes"]["objects"] = {"box_large": {"scale": 0.9}}
@@ -123,6 +137,7 @@ def test_a_mesh_setting_reruns_that_object_and_its_sequences_only(project):
     assert snakemake(project).returncode == 0
 
 
+@pytest.mark.slow
 def test_adding_a_sequence_runs_only_its_jobs(project, anny):
     write_sequence_file(project / "data", anny, "c", "box_small", 1.0, n_frames=20)
     jobs = planned(project)
@@ -139,7 +154,7 @@ def test_a_corrupt_input_fails_alone_and_the_report_lists_it(project):
     assert out.returncode != 0
     results = project / "results" / "wt"
     assert not (results / "hands" / "d.h5").exists()
-    for name in ("a", "b", "c"):
+    for name in sorted(p.stem for p in (project / "data").glob("*.h5") if p.stem != "d"):  # a, b (+ c)
         assert (results / "hands" / f"{name}.h5").is_file()
     failures = json.loads((results / "report" / "failures.json").read_text())
     assert list(failures) == ["d"] and failures["d"]["stage"] == "clean_mesh"

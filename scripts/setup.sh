@@ -28,6 +28,11 @@ if [[ ! -f "$stamp" ]]; then
   .venv/bin/python -m pip install -q --upgrade pip
   .venv/bin/python -m pip install -q -r envs/requirements.txt -c envs/constraints.txt
   .venv/bin/python -m pip install -q --no-deps --no-build-isolation -e .
+  # Build Anny's model cache and warp's kernels once, here, into the machine's cache (~/.cache/grip):
+  # about 50 s on a new machine, a few seconds on one that has it. Otherwise the first workflow run's
+  # parallel jobs would each build it at the same time.
+  echo "[setup] building the body model's cache (about a minute on a new machine)"
+  .venv/bin/grip body-info > /dev/null
   rm -f .venv/.grip-deps-*
   touch "$stamp"
 fi

@@ -184,6 +184,7 @@ def test_same_seed_same_bytes_whatever_the_workers(tiny, tmp_path):
         assert a.read_bytes() == b.read_bytes(), a.name
 
 
+@pytest.mark.slow  # reruns one object group (about 30 s)
 def test_a_stopped_run_resumes_after_its_finished_objects(tiny, tmp_path, monkeypatch):
     out, card = tiny
     shutil.copytree(out, tmp_path / "run")

@@ -144,6 +144,7 @@ def test_the_written_sequences_run_and_failures_json_names_the_one_synth_did_not
     assert failed.sequence_id in (results / "report" / "summary.html").read_text()
 
 
+@pytest.mark.slow  # documents a Snakemake bug (15 s)
 @pytest.mark.xfail(
     strict=True,
     reason="Snakemake 9.27: a checkpoint finished before the run makes the DAG update at start, so the groups are "

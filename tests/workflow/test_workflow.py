@@ -105,12 +105,13 @@ def test_new_cnet_weights_rerun_the_hands_and_what_follows_only(project, anny):
     """The plan after a model update (the weights are put back after it; the slow variant runs it)."""
     config = yaml.safe_load((project / "config.yaml").read_text())
     weights = Path(config["weights"]["cnet"])
-    kept = weights.read_bytes()
+    kept, stat = weights.read_bytes(), weights.stat()
     shutil.copy(write_weights(project / "weights_new", anny, seed=1)["cnet"], weights)
     try:
         jobs = planned(project)
-    finally:
+    finally:  # the same bytes and times: nothing to rerun for the next tests
         weights.write_bytes(kept)
+        os.utime(weights, ns=(stat.st_atime_ns, stat.st_mtime_ns))
     for rule in ("predict_hands", "refine_hands", "check_physics", "compute_metrics", "render_preview", "export"):
         assert jobs.get(rule) == 2, jobs
     assert not {"ingest", "clean_mesh", "sensors"} & set(jobs), jobs

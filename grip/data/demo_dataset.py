@@ -29,27 +29,11 @@ import numpy as np
 
 from grip.body.hands import file_digest
 from grip.data.adapters.base import is_safe_id, sequence_path
-from grip.data.adapters.generic import SPLITS
+from grip.data.adapters.generic import FIELDS, SPLITS
 from grip.data.sequence import Sequence, read_sequence
 
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # the earliest date a zip entry can hold
-FIELD_ORDER = (
-    "body_model",
-    "gender",
-    "shape",
-    "fps",
-    "root_orient",
-    "root_transl",
-    "pose",
-    "object_id",
-    "object_mesh",
-    "object_rotation",
-    "object_transl",
-    "hands_gt",
-    "contact",
-    "phase",
-    "split",
-)
+FIELD_ORDER = tuple(f for f in FIELDS if f != "object_rotvec")  # rotations as matrices
 
 
 def write_generic_dataset(synth_dir: Path, out: Path, made_with: str) -> list[Path]:

@@ -6,8 +6,9 @@ The names are imported on first use (PEP 562), so the evaluation commands' ``--h
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from grip.lazy import lazy_names
 
 _LAZY = dict.fromkeys(("HandEvaluator", "HandPosing", "PosedHands", "SequenceMetrics", "SequencePhysics",
                        "check_sequence_physics", "select_frames"), "grip.evaluate.sequence")  # fmt: skip
@@ -24,17 +25,7 @@ if TYPE_CHECKING:
     )
 
 
-def __getattr__(name: str) -> Any:
-    """Import an evaluation name from ``grip.evaluate.sequence`` on first access."""
-    if name not in _LAZY:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(_LAZY[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_LAZY})
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())
 
 
 __all__ = [

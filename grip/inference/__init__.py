@@ -10,9 +10,9 @@ command-line parsers load no torch.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from grip.lazy import lazy_names
 from grip.paths import PACKAGE_DIR
 
 WEIGHTS_DIR = PACKAGE_DIR / "models" / "weights"
@@ -35,17 +35,7 @@ if TYPE_CHECKING:
     from grip.inference.streaming import FrameOutput, StreamingPredictor, stream_sequence
 
 
-def __getattr__(name: str) -> Any:
-    """Import a pipeline name from its module on first access."""
-    if name not in _LAZY:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(_LAZY[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_LAZY})
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())
 
 
 __all__ = [

@@ -59,7 +59,6 @@ class GateReading:
     depth_mm: float = 0.0
     volume_cm3: float = 0.0
     min_fingers: int = 5  # fewest fingers in contact (thumb included) on a held frame, over grasping hands
-    thumb_share: float = 1.0
     carried_checked: int = 0
     rule_passed: int = 0
     carried_held: int = 0
@@ -69,10 +68,6 @@ class GateReading:
     @property
     def ok(self) -> bool:
         return not self.failures
-
-    @property
-    def hold_share(self) -> float | None:
-        return self.carried_held / self.carried_checked if self.carried_checked else None
 
 
 def hand_surfaces(seq: Sequence, body, poser, frames: np.ndarray | None = None) -> list[np.ndarray]:
@@ -154,8 +149,11 @@ class SequenceGates:
             return reading
         surfaces = hand_surfaces(seq, hands["left"].body, hands["left"].poser, held)
         R, t = seq.object_rotation[held], seq.object_transl[held]
-        thumbs = []
-        for h in grasping_hands(seq, held):
+        grasping = grasping_hands(seq, held)
+        if not grasping:
+            reading.failures.append("no hand is in contact on most held frames")
+            return reading
+        for h in grasping:
             local = to_object_frame(surfaces[h], R, t)
             sd = self.source.distance.signed_distance(torch.as_tensor(local, dtype=torch.float32)).double().numpy()
             depth = np.maximum(0.0, -sd.min(1))  # (H,)
@@ -163,7 +161,6 @@ class SequenceGates:
             pads = np.stack(
                 [np.abs(sd[:, p]).min(1) <= self.grasp.contact_threshold for p in hands[HANDS[h]].groups.pads], 1
             )
-            thumbs.append(pads[:, 0])
             reading.min_fingers = min(reading.min_fingers, int(pads.sum(1).min()))
             others_ok = pads[:, 1:].sum(1) >= self.grasp.min_fingers
             if not (pads[:, 0] & others_ok).all():
@@ -176,10 +173,6 @@ class SequenceGates:
             for k in checked:
                 volume = intersection_volume(solid(local[k], faces, f"{HANDS[h]} hand"), self.source.solid)
                 reading.volume_cm3 = max(reading.volume_cm3, float(volume))
-        if not thumbs:
-            reading.failures.append("no hand is in contact on most held frames")
-            return reading
-        reading.thumb_share = float(np.concatenate(thumbs).mean())
         if reading.depth_mm > self.grasp.max_depth * 1000:
             reading.failures.append(
                 f"a held frame {reading.depth_mm:.2f} mm deep (gate {self.grasp.max_depth * 1000:g})"

@@ -49,9 +49,9 @@ from grip.demo import make_demo_sequence
 from grip.geometry.rotations import geodesic_angle
 from grip.inference import DEFAULT_WEIGHTS, Pipeline, Prediction, StreamingPredictor, stream_sequence
 from grip.inference.predict import cnet_hands
+from grip.mesh.cleaned import distance_for_mesh
 from grip.models import ANet, ANetConfig, CNet, CNetConfig, InputSpec, RNet, RNetConfig
 from grip.sensors import SensorConfig
-from grip.sensors.precompute import distance_for_mesh
 
 
 def tiled(seq: Sequence, frames: int) -> Sequence:

@@ -33,7 +33,8 @@ def bench_object(folder: Path, faces: int = 5000):
     import pybullet_data
     import trimesh
 
-    from grip.mesh.clean import CleanConfig, clean_mesh, load_clean_mesh
+    from grip.mesh.clean import CleanConfig, clean_mesh
+    from grip.mesh.cleaned import load_clean_mesh
 
     src = Path(pybullet_data.getDataPath()) / "duck.obj"
     first = clean_mesh(src, folder / "duck.ply", config=CleanConfig(scale=0.1))

@@ -74,7 +74,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_clean_mesh(args: argparse.Namespace) -> int:
     from grip.data.sequence import SequenceFormatError
-    from grip.mesh.clean import CleanConfig, MeshError, clean_mesh
+    from grip.mesh.clean import CleanConfig, clean_mesh
+    from grip.mesh.cleaned import MeshError
 
     config = CleanConfig(scale=args.scale, units=args.units, face_budget=args.face_budget,
                          max_hole_edges=args.max_hole_edges, merge_parts=not args.no_merge)  # fmt: skip
@@ -131,10 +132,10 @@ def cmd_render(args: argparse.Namespace) -> int:
     try:
         seq = read_sequence(args.sequence)
         body = load_body_model(seq.body_model, model_dir=args.smplx_dir, gender=seq.gender)
-        rotations = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=body.dtype))
+        rotations = seq.joint_rotations(body.dtype)
         if args.upgraded:
             upgraded = read_sequence(args.upgraded)
-            output = axis_angle_to_matrix(torch.as_tensor(upgraded.joint_rotvec(), dtype=body.dtype))
+            output = upgraded.joint_rotations(body.dtype)
             label = "upgraded hands"
         elif seq.hands_gt is not None:
             gt = axis_angle_to_matrix(torch.as_tensor(seq.hands_gt, dtype=body.dtype))

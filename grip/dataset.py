@@ -26,8 +26,8 @@ import h5py
 
 from grip.data.adapters.base import check_sequence_id
 from grip.data.sequence import SequenceFormatError, read_sequence, write_sequence
+from grip.paths import DEFAULT_WEIGHTS
 
-WEIGHTS_DIR = Path(__file__).resolve().parent / "models" / "weights"
 NETWORKS = ("cnet", "rnet", "anet")
 ADAPTERS = ("synth", "canonical", "generic", "grab", "intercap", "mogaze", "behave")
 
@@ -183,7 +183,7 @@ def prepare_input(src: str | Path, out: str | Path, mesh: str | Path, input_hand
                   smplx_dir: str | None = None) -> Path:  # fmt: skip
     """Write ``src`` (canonical) to ``out`` with ``input_hands`` fingers and ``mesh`` as its object mesh."""
     from grip.body import load_body_model
-    from grip.body.hands import file_digest
+    from grip.files import sha256_file
     from grip.synth.noise import with_input_hands
 
     seq = read_sequence(src)
@@ -194,8 +194,8 @@ def prepare_input(src: str | Path, out: str | Path, mesh: str | Path, input_hand
     if not mesh.is_file():
         raise SequenceFormatError(mesh, "object/mesh", "the cleaned object mesh does not exist")
     seq.object_mesh = os.path.relpath(mesh.resolve(), Path(out).resolve().parent)
-    seq.object_mesh_sha256 = file_digest(mesh)
-    seq.provenance = seq.provenance | {"source_file": str(src), "source_sha256": file_digest(Path(src))}
+    seq.object_mesh_sha256 = sha256_file(mesh, chars=16)
+    seq.provenance = seq.provenance | {"source_file": str(src), "source_sha256": sha256_file(Path(src), chars=16)}
     return write_sequence(seq, out)
 
 
@@ -233,7 +233,7 @@ def read_split_file(path: str | Path, table: dict[str, TableEntry]) -> dict[str,
 
 def weight_paths(weights: dict[str, str | None]) -> dict[str, str]:
     """Network name -> weights file: the config's, else the shipped default (``grip/models/weights/``)."""
-    return {name: str(weights.get(name) or WEIGHTS_DIR / f"{name}.safetensors") for name in NETWORKS}
+    return {name: str(weights.get(name) or DEFAULT_WEIGHTS[name]) for name in NETWORKS}
 
 
 def collect_failures(dataset: str, sequences: dict[str, str], stages: list[str], root: str | Path = ".") -> dict:

@@ -125,9 +125,9 @@ def run_demo(out_dir: str | Path) -> dict:
     box = trimesh.creation.box(extents=2 * BOX_HALF)
     box.export(out / "box.ply")
     seq, flat, gt = make_demo_sequence(body)
-    from grip.body.hands import file_digest
+    from grip.files import sha256_file
 
-    seq.object_mesh_sha256 = file_digest(out / "box.ply")
+    seq.object_mesh_sha256 = sha256_file(out / "box.ply", chars=16)
     path = write_sequence(seq, out / "sequence.h5")
     back = read_sequence(path)
 

@@ -28,3 +28,7 @@ def configure_model_caches() -> None:
     """
     os.environ.setdefault("ANNY_CACHE_DIR", str(cache_dir() / "anny"))
     os.environ.setdefault("WARP_CACHE_PATH", str(cache_dir() / "warp"))
+
+
+WEIGHTS_DIR = PACKAGE_DIR / "models" / "weights"  # the shipped model files
+DEFAULT_WEIGHTS = {kind: WEIGHTS_DIR / f"{kind}.safetensors" for kind in ("cnet", "rnet", "anet")}

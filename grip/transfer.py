@@ -29,7 +29,7 @@ import numpy as np
 import trimesh
 
 from grip.data.sequence import Sequence, read_sequence, write_sequence
-from grip.mesh.clean import load_clean_mesh
+from grip.mesh.cleaned import load_clean_mesh
 
 
 def size_of(mesh: trimesh.Trimesh) -> float:
@@ -108,7 +108,7 @@ def run_transfer(
     (``grip.inference.Pipeline``), score them; write the mesh and the sequence; return the summary."""
     from grip.evaluate.sequence import HandEvaluator, check_sequence_physics, json_ready
     from grip.inference.predict import upgraded_sequence
-    from grip.sensors.precompute import distance_for_mesh
+    from grip.mesh.cleaned import distance_for_mesh
 
     start = time.perf_counter()
     out_sequence, out_mesh = Path(out_sequence), Path(out_mesh)

@@ -37,7 +37,7 @@ def test_errors_are_zero_on_the_truth_and_exact_for_a_turned_elbow(anny, seq):
     assert turned["elbow_deg"] == pytest.approx(np.degrees(angle) / 2, rel=1e-6)  # one of the two elbows
     # the turn is about the z axis of the frame the elbow's rotation acts in: the wrist moves by the chord
     # 2 sin(angle / 2) times the part of elbow -> wrist (in that frame) off the axis, on one of the two arms
-    rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=anny.dtype))
+    rot = seq.joint_rotations(anny.dtype)
     frames = anny.rig(torch.as_tensor(seq.shape, dtype=anny.dtype)).forward(
         rot, torch.as_tensor(seq.root_transl, dtype=anny.dtype)
     )

@@ -42,9 +42,8 @@ def _finger_rotations(body, seq) -> np.ndarray:
     """(T, 2, 15, 3, 3) the input fingers of ``seq`` (its ``pose``)."""
     import torch
 
-    from grip.geometry.rotations import axis_angle_to_matrix
 
-    rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=torch.float64))
+    rot = seq.joint_rotations(torch.float64)
     return body.get_fingers(rot).double().numpy()
 
 

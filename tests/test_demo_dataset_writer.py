@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from grip.body.hands import file_digest
 from grip.data.adapters import GenericAdapter
 from grip.data.demo_dataset import write_generic_dataset
 from grip.data.safe_pickle import load_npz_arrays
 from grip.data.sequence import Sequence, read_sequence, write_sequence
+from grip.files import sha256_file
 from tests.adapters.formats import write_box_ply
 from tests.test_sequence import make_sequence
 
@@ -27,7 +27,7 @@ def _synth_sequence(synth: Path, seq: Sequence, split: str | None) -> Path:
     seq = dataclasses.replace(
         seq,
         object_mesh=f"../../meshes/{mesh.name}",
-        object_mesh_sha256=file_digest(mesh),
+        object_mesh_sha256=sha256_file(mesh, chars=16),
         provenance={"created_utc": "not recorded", "input_hands": "flat", "grasping": "left,right"}
         | ({} if split is None else {"split": split}),
     )

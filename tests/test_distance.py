@@ -115,7 +115,8 @@ def test_real_mesh_against_the_exact_reference(tmp_path, record_property):
     """pybullet_data's duck (cleaned, 16 cm, 4,212 faces): <= 0.1 mm within 2 cm, right sign inside."""
     import pybullet_data
 
-    from grip.mesh.clean import CleanConfig, clean_mesh, load_clean_mesh
+    from grip.mesh.clean import CleanConfig, clean_mesh
+    from grip.mesh.cleaned import load_clean_mesh
 
     clean_mesh(f"{pybullet_data.getDataPath()}/duck.obj", tmp_path / "duck.ply", config=CleanConfig(scale=0.1))
     mesh = load_clean_mesh(tmp_path / "duck.ply")

@@ -27,10 +27,11 @@ from grip.evaluate.baselines import NearestNeighbour, ground_truth, template_han
 from grip.evaluate.sequence import HandPosing, select_frames
 from grip.evaluate.tables import EvalItem, EvaluationConfig, run_evaluation
 from grip.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
-from grip.mesh.clean import clean_mesh, load_clean_mesh
+from grip.mesh.clean import clean_mesh
+from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
 from grip.physics import free_fall_displacement
 from grip.sensors import SensorConfig
-from grip.sensors.precompute import distance_for_mesh, precompute_shards
+from grip.sensors.precompute import precompute_shards
 from grip.synth.noise import with_input_hands
 
 PERMUTATION = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # object z = the box's old x (volar)

@@ -14,13 +14,14 @@ from torch import nn
 from grip.cli import main
 from grip.data.sequence import read_sequence, write_sequence
 from grip.demo import BOX_HALF, make_demo_sequence
+from grip.files import sha256_file
 from grip.geometry.rotations import axis_angle_to_6d, axis_angle_to_matrix, geodesic_angle, sixd_to_matrix
 from grip.inference import DEFAULT_WEIGHTS, MissingWeightsError, Pipeline, StreamingPredictor, resolve_weights
-from grip.inference.predict import sha256_file
 from grip.mesh.clean import clean_mesh
+from grip.mesh.cleaned import distance_for_mesh
 from grip.models import ANet, ANetConfig, CNet, CNetConfig, InputSpec, RNet, RNetConfig
 from grip.sensors import SensorConfig, compute_sensors
-from grip.sensors.precompute import distance_for_mesh, precompute_shards
+from grip.sensors.precompute import precompute_shards
 from grip.train.cli import resolve_splits
 from grip.train.data import cnet_features, cnet_inputs, rnet_inputs, sequence_windows
 
@@ -171,7 +172,7 @@ def test_windowed_anet_is_the_mean_of_its_windows_estimates(data, anny):
     anet, seq = models["anet"], read_sequence(data / "demo.h5")
     pipeline = Pipeline(anny, models["cnet"], anet=anet, sensor_config=SENSOR)
     sensors = compute_sensors(anny, seq, distance_for_mesh(data / "box.ply"), SENSOR, ambient=False)
-    arms = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec()[:, list(pipeline.spec.arm_joints)])).float()
+    arms = seq.joint_rotations(joints=list(pipeline.spec.arm_joints)).float()
     velocity = object_velocity(seq.object_transl, seq.fps)
     cues = (seq.shape, sensors.proximity, sensors.future, velocity)
     window, last = anet.config.n_frames, N_FRAMES - 1

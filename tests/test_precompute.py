@@ -11,8 +11,9 @@ from grip.data.shards import iter_sequence, list_sequences
 from grip.demo import BOX_HALF, make_demo_sequence
 from grip.geometry.rotations import axis_angle_to_matrix
 from grip.mesh.clean import clean_mesh
+from grip.mesh.cleaned import distance_for_mesh
 from grip.sensors import SensorConfig, compute_sensors
-from grip.sensors.precompute import distance_for_mesh, precompute_shards
+from grip.sensors.precompute import precompute_shards
 
 
 def test_shards_hold_the_in_memory_features_and_bad_files_are_skipped(tmp_path, anny, monkeypatch):

@@ -58,7 +58,7 @@ def test_proximity_matches_the_analytic_box_distance(anny, demo, box_distance):
     config = SensorConfig(hand_input="sequence")
     features = compute_sensors(anny, demo, box_distance, config)
     rig = SensorRig(anny, torch.as_tensor(demo.shape), config)
-    rot = axis_angle_to_matrix(torch.as_tensor(demo.joint_rotvec()))
+    rot = demo.joint_rotations()
     ambient, samples = rig.hand_points(rot, torch.as_tensor(demo.root_transl))
     local = np.einsum("tji,thvj->thvi", demo.object_rotation, samples.numpy() - demo.object_transl[:, None, None])
     truth = box_signed_distance(local, BOX_HALF)
@@ -116,7 +116,7 @@ def test_stage_two_uses_the_same_function_with_given_hands(anny, demo, box_dista
     with_gt = dataclasses.replace(
         demo,
         pose=matrix_to_axis_angle(
-            anny.set_fingers(axis_angle_to_matrix(torch.as_tensor(demo.joint_rotvec())), gt)
+            anny.set_fingers(demo.joint_rotations(), gt)
         ).numpy()[:, 1:],
     )
     from_file = compute_sensors(anny, with_gt, box_distance, SensorConfig(hand_input="sequence"))

@@ -14,7 +14,7 @@ import torch
 from grip.data.sequence import PHASES, read_sequence
 from grip.geometry.distance import exact_signed_distance
 from grip.geometry.rotations import axis_angle_to_matrix
-from grip.mesh.clean import load_clean_mesh
+from grip.mesh.cleaned import load_clean_mesh
 from grip.metrics.penetration import intersection_volume, solid
 from grip.synth import engine
 from grip.synth.cli import load_config
@@ -48,7 +48,7 @@ def _sequences(out):
 
 def _world_hands(body, seq):
     """Both hands' closed surfaces (T, V + 1, 3) from the file's ground-truth fingers."""
-    rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=torch.float64))
+    rot = seq.joint_rotations(torch.float64)
     rot = body.set_fingers(rot, axis_angle_to_matrix(torch.as_tensor(seq.hands_gt, dtype=torch.float64)))
     poser = body.hand_poser(torch.as_tensor(seq.shape, dtype=torch.float64))
     with torch.no_grad():

@@ -16,12 +16,13 @@ from grip.data.shards import iter_sequence, read_index
 from grip.demo import BOX_HALF, make_demo_sequence
 from grip.geometry.rotations import geodesic_angle, sixd_to_matrix
 from grip.mesh.clean import clean_mesh
+from grip.mesh.cleaned import distance_for_mesh
 from grip.models import CNet, CNetConfig, InputSpec, LossConfig, RNetConfig, SpecMismatchError, load_model
 from grip.models.config import ANetConfig
 from grip.models.handfk import CanonicalHand
 from grip.models.losses import anet_loss, cnet_loss
 from grip.sensors import SensorConfig, compute_sensors
-from grip.sensors.precompute import distance_for_mesh, precompute_shards
+from grip.sensors.precompute import precompute_shards
 from grip.train import TrainConfig, rnet_inputs_from_cnet, sensor_config_from_shards, train_anet, train_cnet, train_rnet
 from grip.train.data import (
     anet_batch,

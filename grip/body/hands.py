@@ -7,7 +7,6 @@ weights, so the same code builds the assets of any backend.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
@@ -231,12 +230,3 @@ def load_assets(path: Path, model_id: str, n_vertices: int) -> dict[str, dict[st
             f"{doc.get('n_vertices')} vertices, expected {model_id!r} v{ASSET_VERSION} with {n_vertices}"
         )
     return {side: {k: np.asarray(v, dtype=np.int64) for k, v in a.items()} for side, a in doc["hands"].items()}
-
-
-def file_digest(path: Path) -> str:
-    """sha256 of a file, hex (first 16 characters)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()[:16]

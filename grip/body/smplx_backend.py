@@ -27,6 +27,7 @@ import torch
 from grip.body import hands as hand_assets
 from grip.body.base import HANDS, ArmJoints, BodyModel, BodyOutput, HandSpec
 from grip.body.kinematics import Rig, SkinnedPoints
+from grip.files import sha256_file
 from grip.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle, rigid
 from grip.paths import cache_dir
 
@@ -175,7 +176,7 @@ class SmplxBody(BodyModel):
                 use_face_contour=False,
                 dtype=dtype,
             )
-        self.digest = hand_assets.file_digest(self.path)
+        self.digest = sha256_file(self.path, chars=16)
         self.model_id = f"smplx-{gender}-{self.digest}"
         self.v_template = torch.as_tensor(arrays["v_template"], dtype=torch.float64)
         self.shapedirs = torch.as_tensor(arrays["shapedirs"][..., : self.num_betas], dtype=torch.float64)

@@ -27,10 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from grip.body.hands import file_digest
 from grip.data.adapters.base import is_safe_id, sequence_path
 from grip.data.adapters.generic import FIELDS, SPLITS
 from grip.data.sequence import Sequence, read_sequence
+from grip.files import sha256_file
 
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # the earliest date a zip entry can hold
 FIELD_ORDER = tuple(f for f in FIELDS if f != "object_rotvec")  # rotations as matrices
@@ -90,10 +90,10 @@ def _copy_meshes(sequences: list[tuple[Sequence, Path]], folder: Path) -> dict[s
         source = (path.parent / seq.object_mesh).resolve()
         if not source.is_file():
             raise ValueError(f"{path}: field 'object/mesh': {str(source)!r} does not exist")
-        if file_digest(source) != seq.object_mesh_sha256:
+        if sha256_file(source, chars=16) != seq.object_mesh_sha256:
             raise ValueError(f"{path}: field 'object/mesh_sha256': does not match {source}")
         if seq.object_id in copied:
-            if file_digest(copied[seq.object_id]) != seq.object_mesh_sha256:
+            if sha256_file(copied[seq.object_id], chars=16) != seq.object_mesh_sha256:
                 raise ValueError(f"{path}: field 'object/id': {seq.object_id!r} has another mesh in another sequence")
             continue
         target = folder / f"{seq.object_id}{source.suffix}"

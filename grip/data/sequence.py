@@ -20,8 +20,10 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+import torch
 
 import grip
+from grip.geometry.rotations import axis_angle_to_matrix
 
 SCHEMA = "grip.sequence"
 SCHEMA_VERSION = 1
@@ -88,6 +90,12 @@ class Sequence:
     def joint_rotvec(self) -> np.ndarray:
         """(T, J, 3) axis-angles with the root at index 0."""
         return np.concatenate([self.root_orient[:, None], self.pose], axis=1)
+
+    def joint_rotations(self, dtype: torch.dtype | None = None, joints: list[int] | None = None) -> torch.Tensor:
+        """(T, J, 3, 3) rotation matrices of ``joint_rotvec()`` (only ``joints`` when given), computed in
+        ``dtype`` (default: the arrays' own)."""
+        rotvec = self.joint_rotvec() if joints is None else self.joint_rotvec()[:, joints]
+        return axis_angle_to_matrix(torch.as_tensor(rotvec, dtype=dtype))
 
 
 # field name -> (trailing shape, None entries are free; kind)

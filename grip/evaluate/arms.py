@@ -34,7 +34,7 @@ ArmRefiner = Callable[[Sequence, MeshDistance], Sequence]
 
 def _wrists(body: BodyModel, seq: Sequence) -> torch.Tensor:
     """(T, 2, 3) wrist positions (left, right) by forward kinematics."""
-    rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=body.dtype))
+    rot = seq.joint_rotations(body.dtype)
     rig = body.rig(torch.as_tensor(seq.shape, dtype=body.dtype))
     frames = rig.forward(rot, torch.as_tensor(seq.root_transl, dtype=body.dtype))
     return frames[:, [body.arm_joints(side).wrist for side in HANDS], :3, 3]
@@ -51,8 +51,8 @@ def arm_errors(
     errors: dict[str, float] = {}
     for name, joint in (("shoulder_deg", "shoulder"), ("elbow_deg", "elbow")):
         index = [getattr(body.arm_joints(side), joint) for side in HANDS]
-        a = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec()[:, index]))
-        b = axis_angle_to_matrix(torch.as_tensor(truth.joint_rotvec()[:, index]))
+        a = seq.joint_rotations(joints=index)
+        b = truth.joint_rotations(joints=index)
         errors[name] = float(torch.rad2deg(geodesic_angle(a, b)).mean())
     truth_wrists = _wrists(body, truth) if truth_wrists is None else truth_wrists
     wrist = (_wrists(body, seq) - truth_wrists).norm(dim=-1).mean()

@@ -115,8 +115,7 @@ def _inputs(sequence: Path, mesh: Path, smplx_dir: str | None):
     """(sequence, body model, cleaned mesh, distance structure)."""
     from grip.body import load_body_model
     from grip.data.sequence import read_sequence
-    from grip.mesh.clean import load_clean_mesh
-    from grip.sensors.precompute import distance_for_mesh
+    from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
 
     seq = read_sequence(sequence)
     body = load_body_model(seq.body_model, model_dir=smplx_dir, gender=seq.gender)

@@ -27,7 +27,6 @@ from grip.body.base import HANDS, BodyModel
 from grip.data.sequence import Sequence
 from grip.evaluate.sequence import HandPosing, signed_distances
 from grip.geometry.distance import MeshDistance
-from grip.geometry.rotations import axis_angle_to_matrix
 from grip.synth.grasp import GraspConfig, optimise
 from grip.synth.hand import GraspHand
 from grip.synth.sdf import GridSDF
@@ -93,7 +92,7 @@ class GraspFitter:
         return fingers
 
     def _wrist_frames(self, posing: HandPosing, seq: Sequence) -> np.ndarray:
-        rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=torch.float64)).to(self.body.dtype)
+        rot = seq.joint_rotations(torch.float64).to(self.body.dtype)
         transl = torch.as_tensor(seq.root_transl, dtype=self.body.dtype)
         with torch.no_grad():
             return posing.poser.pose(rot, transl).wrist_frames.double().numpy()

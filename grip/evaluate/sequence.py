@@ -85,7 +85,7 @@ class PosedHands:
 def sequence_fingers(seq: Sequence, body: BodyModel) -> np.ndarray:
     """(T, 2, 15, 3, 3) the finger rotations in ``seq.pose`` (the hands being evaluated)."""
     check_body(seq, body)
-    rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=torch.float64))
+    rot = seq.joint_rotations(torch.float64)
     return body.get_fingers(rot).numpy()
 
 
@@ -115,7 +115,7 @@ class HandPosing:
     def __call__(self, seq: Sequence, fingers: np.ndarray | None = None) -> PosedHands:
         """The hands of ``seq``'s body with ``fingers`` (T, 2, 15, 3, 3) (default: those in ``seq.pose``)."""
         check_body(seq, self.body)
-        rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=torch.float64))
+        rot = seq.joint_rotations(torch.float64)
         if fingers is not None:
             fingers = torch.tensor(np.asarray(fingers), dtype=torch.float64)  # a copy: the input may be read-only
             if fingers.shape != (seq.n_frames, 2, 15, 3, 3):

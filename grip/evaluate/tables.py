@@ -126,7 +126,7 @@ def mesh_in(mesh_dir: Path, seq: Sequence) -> Path:
 def load_test_items(paths: list[Path], mesh_dir: Path) -> list[EvalItem]:
     """Read the test sequences and their meshes' (cached) distance structures; ValueError if there are none."""
     from grip.data.sequence import read_sequence
-    from grip.sensors.precompute import distance_for_mesh
+    from grip.mesh.cleaned import distance_for_mesh
 
     if not paths:
         raise ValueError("no test sequences")
@@ -189,7 +189,7 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
 
 def _evaluator(body: BodyModel, item: EvalItem, config: EvaluationConfig) -> tuple[HandEvaluator, Any]:
     """The sequence's evaluator (ground truth from itself) and its cleaned mesh."""
-    from grip.mesh.clean import load_clean_mesh
+    from grip.mesh.cleaned import load_clean_mesh
 
     if item.seq.hands_gt is None:
         raise ValueError(f"sequence {item.seq.sequence_id}: the tables need ground-truth hands (hands_gt)")

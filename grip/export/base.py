@@ -12,7 +12,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from collections.abc import Callable
@@ -25,6 +24,7 @@ import numpy as np
 
 import grip
 from grip.data.sequence import SCHEMA, Sequence
+from grip.files import sha256_file
 
 NETWORKS = ("cnet", "rnet", "anet")
 MAX_SOURCE_HOPS = 8
@@ -32,15 +32,6 @@ MAX_SOURCE_HOPS = 8
 
 class ExportError(ValueError):
     """An export cannot be written (names the file and what is wrong)."""
-
-
-def sha256_file(path: Path) -> str:
-    """Full sha256 (hex) of a file."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def source_digest(source: Path | None) -> str:

@@ -13,10 +13,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from grip.lazy import lazy_names
-from grip.paths import PACKAGE_DIR
-
-WEIGHTS_DIR = PACKAGE_DIR / "models" / "weights"
-DEFAULT_WEIGHTS = {kind: WEIGHTS_DIR / f"{kind}.safetensors" for kind in ("cnet", "rnet", "anet")}
+from grip.paths import DEFAULT_WEIGHTS, WEIGHTS_DIR
 
 _LAZY = dict.fromkeys(("MissingWeightsError", "Pipeline", "Prediction", "PredictReport", "body_for_weights",
                        "resolve_weights", "upgraded_sequence"), "grip.inference.predict")  # fmt: skip

@@ -48,24 +48,24 @@ from tqdm import tqdm
 import grip
 from grip.body import load_body_model
 from grip.body.base import BodyModel
-from grip.body.hands import file_digest
 from grip.data.sequence import Sequence, read_sequence, write_sequence
+from grip.files import sha256_file
 from grip.geometry.distance import MeshDistance
 from grip.geometry.rotations import (
     axis_angle_to_6d,
-    axis_angle_to_matrix,
     matrix_to_6d,
     matrix_to_axis_angle,
     project_to_rotation,
     sixd_to_matrix,
 )
-from grip.inference import DEFAULT_WEIGHTS
+from grip.mesh.cleaned import distance_for_mesh
 from grip.models import ANet, CNet, ModelFileError, RNet, load_model, read_header
 from grip.models.blocks import flatten_inputs
 from grip.models.cnet import AMBIENT_FEATURE
 from grip.models.config import InputSpec, check_equal, to_json
+from grip.paths import DEFAULT_WEIGHTS
 from grip.sensors.features import SensorConfig, SensorRig, compute_sensors
-from grip.sensors.precompute import distance_for_mesh, resolve_mesh
+from grip.sensors.precompute import resolve_mesh
 from grip.train.data import cnet_features, cnet_inputs, rnet_inputs, sequence_windows
 from grip.train.trainer import resolve_device
 
@@ -309,15 +309,6 @@ def refine(
 # -- hashes and model files ---------------------------------------------------------------------------
 
 
-def sha256_file(path: str | Path) -> str:
-    """Full sha256 (hex) of a file."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def state_digest(model: nn.Module) -> str:
     """``"state:"`` + sha256 of a network's config and weights, for one not loaded from a file."""
     digest = hashlib.sha256(json.dumps(to_json(model.config), sort_keys=True).encode())
@@ -462,7 +453,7 @@ class Pipeline:
     def denoise(self, seq: Sequence, distance: MeshDistance, rig: SensorRig) -> torch.Tensor:
         """ANet's arms (T, K, 3, 3), from the input arms and their stage-1 sensors."""
         sensors = compute_sensors(self.body, seq, distance, self.sensor_config, rig=rig, ambient=False)
-        arms = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec()[:, list(self.spec.arm_joints)])).float()
+        arms = seq.joint_rotations(joints=list(self.spec.arm_joints)).float()
         velocity = object_velocity(seq.object_transl, seq.fps)
         with torch_threads(self.step_threads):
             return denoise_arms(self.anet, arms, seq.shape, sensors.proximity, sensors.future, velocity)
@@ -588,7 +579,7 @@ class Pipeline:
         relative = os.path.relpath(mesh_path.resolve(), target.parent.resolve())
         upgraded = upgraded_sequence(seq, prediction, self.body, self.provenance(path), relative)
         if mesh is not None:
-            upgraded.object_mesh_sha256 = file_digest(mesh_path)
+            upgraded.object_mesh_sha256 = sha256_file(mesh_path, chars=16)
         write_sequence(upgraded, target)
         return prediction
 

@@ -19,11 +19,10 @@ import os
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from grip.data.sequence import read_sequence, write_sequence
 from grip.data.shards import iter_sequence
-from grip.geometry.rotations import axis_angle_to_matrix, matrix_to_6d, sixd_to_matrix
+from grip.geometry.rotations import matrix_to_6d, sixd_to_matrix
 from grip.inference.predict import (
     Pipeline,
     Prediction,
@@ -36,9 +35,9 @@ from grip.inference.predict import (
     sha256_file,
     upgraded_sequence,
 )
+from grip.mesh.cleaned import distance_for_mesh
 from grip.models import load_model
 from grip.sensors.features import compute_sensors
-from grip.sensors.precompute import distance_for_mesh
 from grip.train.data import cnet_features, cnet_inputs, sensor_config_from_shards, sequence_windows
 
 
@@ -81,7 +80,7 @@ def run_rnet(sequence: Path, mesh: Path, rnet_path: Path, out: Path, batch_size:
     sensor = sensor_config_of(rnet_path)
     rnet = load_model(rnet_path, body, sensor, kind="rnet")
     seq = read_sequence(sequence)
-    rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=body.dtype))
+    rot = seq.joint_rotations(body.dtype)
     fingers = body.get_fingers(rot)  # (T, 2, 15, 3, 3): CNet's hands
     distance = distance_for_mesh(mesh)
     proximity = compute_sensors(body, seq, distance, sensor, fingers=fingers, ambient=False).proximity
@@ -101,10 +100,10 @@ def run_anet(sequence: Path, mesh: Path, anet_path: Path, out: Path) -> Path:
     distance = distance_for_mesh(mesh)
     sensors = compute_sensors(body, seq, distance, sensor, ambient=False)
     arm_joints = list(anet.spec.arm_joints)
-    arms = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec()[:, arm_joints])).float()
+    arms = seq.joint_rotations(joints=arm_joints).float()
     velocity = object_velocity(seq.object_transl, seq.fps)
     denoised = denoise_arms(anet, arms, seq.shape, sensors.proximity, sensors.future, velocity)
-    rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=body.dtype))
+    rot = seq.joint_rotations(body.dtype)
     fingers = body.get_fingers(rot).float()
     prediction = Prediction(seq.sequence_id, fingers, fingers, denoised, None, tuple(arm_joints), {})
     return _write(seq, sequence, prediction, body, _provenance("anet", anet_path, sequence), out)

@@ -28,6 +28,8 @@ import pymeshlab
 import scipy.spatial
 import trimesh
 
+from grip.mesh.cleaned import MeshError
+
 log = logging.getLogger(__name__)
 
 UNITS_TO_METRES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
@@ -40,14 +42,6 @@ BRIDGE_MIN_PIECE_FRACTION = 1e-6  # pieces smaller than this fraction of diagona
 MAX_BRIDGE_ROUNDS = 5
 MAX_BRIDGE_PIECES = 100  # beyond this many separate pieces the pairwise gap search is skipped
 SLIVER_VOLUME_FRACTION = 1e-12  # union pieces below this fraction of diagonal^3 are numerical slivers: dropped
-
-
-class MeshError(ValueError):
-    """A mesh file cannot be cleaned (missing, unreadable, empty, no faces); the message names the file."""
-
-    def __init__(self, path: str | Path, problem: str) -> None:
-        self.path, self.problem = str(path), problem
-        super().__init__(f"{path}: {problem}")
 
 
 @dataclass(frozen=True)
@@ -116,20 +110,6 @@ def _process(
     if config.face_budget is not None:
         repairs["faces_removed_by_decimation"], broke = _decimate(ms, config.face_budget, warnings)
     return ms, repairs, broke
-
-
-def load_clean_mesh(path: str | Path) -> trimesh.Trimesh:
-    """Read a cleaned PLY back exactly as written (``process=False``: no merging or reordering)."""
-    path = Path(path)
-    if not path.is_file():
-        raise MeshError(path, "file does not exist")
-    try:
-        mesh = trimesh.load(path, file_type="ply", process=False, force="mesh")
-    except Exception as exc:
-        raise MeshError(path, f"unreadable PLY ({exc})") from exc
-    if len(mesh.faces) == 0:
-        raise MeshError(path, "mesh has no faces")
-    return mesh
 
 
 def _check_config(config: CleanConfig) -> None:

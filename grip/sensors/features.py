@@ -25,7 +25,6 @@ import torch
 from grip.body.base import BodyModel
 from grip.data.sequence import Sequence
 from grip.geometry.distance import MeshDistance
-from grip.geometry.rotations import axis_angle_to_matrix
 from grip.sensors.hemisphere import hemisphere_points, palm_axes_in_wrist_frame
 
 HAND_INPUTS = ("flat", "mean", "sequence")
@@ -96,7 +95,7 @@ def sequence_rotations(body: BodyModel, seq: Sequence, config: SensorConfig,
     if seq.n_joints != body.n_joints:
         raise ValueError(f"sequence {seq.sequence_id} has {seq.n_joints} joints, body model {body.name} has "
                          f"{body.n_joints}")  # fmt: skip
-    rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=body.dtype))
+    rot = seq.joint_rotations(body.dtype)
     if fingers is None and config.hand_input != "sequence":
         template = body.flat_hand() if config.hand_input == "flat" else body.mean_hand()
         fingers = template.to(body.dtype).expand(seq.n_frames, 2, 15, 3, 3)

@@ -9,7 +9,6 @@ per cleaned mesh and cached under ``cache_dir()/grip/distance`` by mesh hash.
 
 from __future__ import annotations
 
-import hashlib
 import logging
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -19,11 +18,11 @@ import torch
 from tqdm import tqdm
 
 from grip.body import BodyModel, load_body_model
-from grip.body.hands import file_digest
 from grip.data.sequence import Sequence, SequenceFormatError, read_sequence, read_sequence_id
-from grip.geometry.distance import DistanceGridConfig, MeshDistance
+from grip.files import sha256_file
+from grip.geometry.distance import MeshDistance
 from grip.geometry.rotations import axis_angle_to_6d, axis_angle_to_matrix
-from grip.paths import cache_dir
+from grip.mesh.cleaned import distance_for_mesh
 from grip.sensors.features import SensorConfig, SensorRig, compute_sensors
 
 log = logging.getLogger(__name__)
@@ -46,22 +45,6 @@ def resolve_mesh(seq: Sequence, seq_path: Path, override: Path | None = None) ->
     if not mesh.is_file():
         raise SequenceFormatError(seq_path, "object/mesh", f"mesh file {mesh} does not exist")
     return mesh
-
-
-def distance_for_mesh(mesh_path: Path, grid: DistanceGridConfig | None = None) -> MeshDistance:
-    """The cached distance structure of a cleaned mesh (built on first use)."""
-    from grip.mesh.clean import load_clean_mesh
-
-    grid = grid or DistanceGridConfig()
-    key = hashlib.sha256(f"{file_digest(mesh_path)}{sorted(asdict(grid).items())}".encode()).hexdigest()[:20]
-    cached = cache_dir() / "grip" / "distance" / f"{key}.npz"
-    if cached.is_file():
-        return MeshDistance.load(cached)
-    mesh = load_clean_mesh(mesh_path)
-    distance = MeshDistance.build(mesh.vertices, mesh.faces, grid, watertight=bool(mesh.is_watertight))
-    cached.parent.mkdir(parents=True, exist_ok=True)
-    distance.save(cached)
-    return distance
 
 
 def sequence_features(body: BodyModel, seq: Sequence, distance: MeshDistance, config: SensorConfig,
@@ -138,8 +121,14 @@ def precompute_shards(sequence_paths: list[Path], out_dir: Path, config: SensorC
                 report.failed[str(path)] = str(exc)
                 log.error("sensors: %s", exc)
                 continue
-            attrs = {"source": str(path), "input_sha256": file_digest(path), "mesh": str(mesh),
-                     "mesh_sha256": file_digest(mesh), "object_id": seq.object_id, "fps": str(seq.fps)}  # fmt: skip
+            attrs = {
+                "source": str(path),
+                "input_sha256": sha256_file(path, chars=16),
+                "mesh": str(mesh),
+                "mesh_sha256": sha256_file(mesh, chars=16),
+                "object_id": seq.object_id,
+                "fps": str(seq.fps),
+            }
             writer.add(seq.sequence_id, features, attrs)
             report.done.append(seq.sequence_id)
         shards = writer.close()

@@ -263,8 +263,7 @@ class ObjectWorker:
     """Generates every job of one object."""
 
     def __init__(self, object_id: str, config: SynthConfig, out: Path) -> None:
-        from grip.mesh.clean import load_clean_mesh
-        from grip.sensors.precompute import distance_for_mesh
+        from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
         from grip.synth.gates import SequenceGates
         from grip.synth.library import GraspSource
         from grip.synth.objects import prepare_mesh
@@ -296,7 +295,7 @@ class ObjectWorker:
         library (new candidates once the library's are spent), or, when only a tilted carry's physics
         failed, the same grasp carried level. After ``max_attempts`` the job fails with the reasons.
         """
-        from grip.body.hands import file_digest
+        from grip.files import sha256_file
         from grip.synth.motion import CompositionError, Scene, compose
 
         start = time.perf_counter()
@@ -322,7 +321,7 @@ class ObjectWorker:
                 grasps,
                 job.object_id,
                 f"../../meshes/{self.ply.name}",
-                file_digest(self.ply),
+                sha256_file(self.ply, chars=16),
                 np.asarray(self.mesh.vertices),
                 across=across,
                 input_hands=self.config.input_hands,

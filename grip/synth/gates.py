@@ -78,7 +78,7 @@ def hand_surfaces(seq: Sequence, body, poser, frames: np.ndarray | None = None) 
     """
     from grip.geometry.rotations import axis_angle_to_matrix
 
-    rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=body.dtype))
+    rot = seq.joint_rotations(body.dtype)
     fingers = axis_angle_to_matrix(torch.as_tensor(seq.hands_gt, dtype=body.dtype))
     transl = torch.as_tensor(seq.root_transl, dtype=body.dtype)
     if frames is not None:
@@ -234,8 +234,7 @@ def check_sequence(
 ) -> GateReading:
     """The gates on any synthetic sequence (Anny, ground-truth hands, contact and phase labels) and its mesh."""
     from grip.body import load_body_model
-    from grip.mesh.clean import load_clean_mesh
-    from grip.sensors.precompute import distance_for_mesh
+    from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
     from grip.synth.grasp import GraspConfig
     from grip.synth.hand import GraspHand
     from grip.synth.library import GraspSource

@@ -76,7 +76,7 @@ def add_hand_translation_noise(
     seq: Sequence, body: BodyModel, std: float, rng: np.random.Generator, per_frame: bool = False
 ) -> Sequence:
     """A copy whose wrists are displaced by about ``std`` m (Gaussian), via a shoulder rotation."""
-    rot = axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec(), dtype=body.dtype))
+    rot = seq.joint_rotations(body.dtype)
     frames = body.rig(torch.as_tensor(seq.shape, dtype=body.dtype)).forward(
         rot, torch.as_tensor(seq.root_transl, dtype=body.dtype)
     )

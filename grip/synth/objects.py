@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from grip.mesh.clean import CleanConfig, MeshError, clean_mesh
+from grip.mesh.clean import CleanConfig, clean_mesh
+from grip.mesh.cleaned import MeshError
 
 SPLITS = ("train", "validation", "test")
 NAMED_SMALL = {  # id: (path, largest side in metres)

@@ -179,7 +179,7 @@ def load_configs(args: argparse.Namespace, model_cls: type) -> tuple[Any, Any]:
 
 def rnet_inputs_folder(args: argparse.Namespace, body, ids: list[str]) -> Path:
     """RNet's input folder: made from ``--cnet`` unless a folder made from the same CNet file and shards exists."""
-    from grip.inference.predict import sha256_file
+    from grip.files import sha256_file
     from grip.models import load_model
     from grip.train import rnet_inputs_from_cnet, sensor_config_from_shards
 

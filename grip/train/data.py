@@ -164,8 +164,8 @@ def rnet_inputs_from_cnet(
 
     Returns the written RNet sequence ids.
     """
-    from grip.body.hands import file_digest
-    from grip.sensors.precompute import distance_for_mesh
+    from grip.files import sha256_file
+    from grip.mesh.cleaned import distance_for_mesh
 
     sensor = sensor_config_from_shards(shard_dir)
     spec = InputSpec.from_body(body, sensor)
@@ -186,7 +186,7 @@ def rnet_inputs_from_cnet(
         for sid in tqdm(sequences, desc="rnet inputs", unit="seq", disable=not progress):
             attrs = index["sequences"][sid]["attrs"]
             features = iter_sequence(shard_dir, sid, cnet_features(cnet.config))
-            if file_digest(Path(attrs["source"])) != attrs["input_sha256"]:
+            if sha256_file(Path(attrs["source"]), chars=16) != attrs["input_sha256"]:
                 raise ValueError(f"{attrs['source']}: the sequence file changed since the shards were computed")
             seq = read_sequence(attrs["source"])
             distance = distance_for_mesh(Path(attrs["mesh"]))

@@ -15,12 +15,12 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from grip.body.hands import file_digest
 from grip.body.smplx_backend import SmplxModelError
 from grip.data.adapters import AdapterError, GenericAdapter, check_sequence_id, get_adapter, sequence_path
 from grip.data.adapters.generic import listed_fields
 from grip.data.safe_pickle import PickleDataError, UnsafePickleError, load_npz_arrays
 from grip.data.sequence import SequenceFormatError, read_sequence, validate_sequence, write_sequence
+from grip.files import sha256_file
 from tests.adapters.formats import corrupt_file, generic_fields, mutate_value, write_box_ply, write_generic
 
 ALLOWED = (AdapterError, SequenceFormatError, SmplxModelError, UnsafePickleError)
@@ -52,7 +52,7 @@ def test_round_trip_keeps_every_field(folder, suffix, rotvec, tmp_path):
         expected = fields["object_rotation"]
     assert np.allclose(seq.object_rotation, expected, atol=1e-12)
     assert seq.object_mesh == str((folder / "box.ply").resolve())
-    assert seq.object_mesh_sha256 == file_digest(folder / "box.ply")
+    assert seq.object_mesh_sha256 == sha256_file(folder / "box.ply", chars=16)
     assert seq.provenance["adapter"] == "generic" and seq.provenance["source_file"] == str(path)
     back = read_sequence(write_sequence(seq, tmp_path / "out" / "seq.h5"))
     for name in ("shape", "root_orient", "root_transl", "pose", "object_rotation", "object_transl", "hands_gt"):

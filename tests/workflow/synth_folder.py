@@ -10,9 +10,9 @@ from pathlib import Path
 
 import trimesh
 
-from grip.body.hands import file_digest
 from grip.data.sequence import write_sequence
 from grip.demo import BOX_HALF, make_demo_sequence
+from grip.files import sha256_file
 from grip.synth.cli import load_config
 from grip.synth.engine import plan
 
@@ -38,7 +38,7 @@ def write_synth_folder(folder: Path, synth_config: Path, body, failed: dict[str,
         trimesh.creation.box(extents=2 * BOX_HALF).export(mesh)
         seq, _, _ = make_demo_sequence(body, n_frames=n_frames)
         seq.sequence_id, seq.object_id = job.sequence_id, job.object_id
-        seq.object_mesh, seq.object_mesh_sha256 = f"../../meshes/{mesh.name}", file_digest(mesh)
+        seq.object_mesh, seq.object_mesh_sha256 = f"../../meshes/{mesh.name}", sha256_file(mesh, chars=16)
         out = folder / "sequences" / job.split / f"{job.sequence_id}.h5"
         out.parent.mkdir(parents=True, exist_ok=True)
         write_sequence(seq, out)

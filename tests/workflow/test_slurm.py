@@ -30,15 +30,15 @@ def write_canonical_dataset(root: Path) -> tuple[str, str]:
     import trimesh
 
     from grip.body import load_body_model
-    from grip.body.hands import file_digest
     from grip.data.sequence import write_sequence
     from grip.demo import BOX_HALF, make_demo_sequence
+    from grip.files import sha256_file
 
     root.mkdir(parents=True, exist_ok=True)
     trimesh.creation.box(extents=2 * BOX_HALF).export(root / "box.ply")
     seq, _, _ = make_demo_sequence(load_body_model("anny"), n_frames=20)
     seq.object_mesh = "box.ply"  # relative to the sequence file
-    seq.object_mesh_sha256 = file_digest(root / "box.ply")
+    seq.object_mesh_sha256 = sha256_file(root / "box.ply", chars=16)
     write_sequence(seq, root / f"{seq.sequence_id}.h5")
     return seq.sequence_id, seq.object_id
 

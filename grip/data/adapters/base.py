@@ -34,7 +34,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from grip.body.hands import file_digest
 from grip.body.smplx_backend import (
     HAND_START,
     SmplxModelError,
@@ -45,6 +44,7 @@ from grip.body.smplx_backend import (
 from grip.data.resample import TARGET_FPS, resample_sequence
 from grip.data.safe_pickle import PickleDataError
 from grip.data.sequence import Sequence, SequenceFormatError, validate_sequence
+from grip.files import sha256_file
 
 log = logging.getLogger(__name__)
 
@@ -270,7 +270,7 @@ def existing_mesh(path: Path, source: Path, field: str) -> tuple[str, str]:
         present = False
     if not present:
         raise AdapterError(source, field, f"object mesh {str(path)!r} does not exist")
-    return str(path.resolve()), file_digest(path)
+    return str(path.resolve()), sha256_file(path, chars=16)
 
 
 def pickle_error(exc: PickleDataError) -> AdapterError:

@@ -48,7 +48,6 @@ import numpy as np
 import roma
 import torch
 
-from grip.body.hands import file_digest
 from grip.data.adapters.base import (
     SMPLX_GENDERS,
     Adapter,
@@ -67,6 +66,7 @@ from grip.data.adapters.base import (
 )
 from grip.data.safe_pickle import PickleDataError, load_npz_arrays
 from grip.data.sequence import PHASES, Sequence
+from grip.files import sha256_file
 
 log = logging.getLogger(__name__)
 
@@ -220,7 +220,7 @@ def _check_one_mesh_per_object(listed: list[tuple[SequenceEntry, Path | None]]) 
 def _same_content(a: Path, b: Path) -> bool:
     """True when both files read and hold the same bytes (sha256)."""
     try:
-        return file_digest(a) == file_digest(b)
+        return sha256_file(a, chars=16) == sha256_file(b, chars=16)
     except OSError:
         return False
 

@@ -1,0 +1,53 @@
+"""Reading a cleaned mesh: its triangles exactly as written and its cached distance structure.
+
+Kept apart from ``grip.mesh.clean`` (pymeshlab, manifold3d) so that the stages that only read cleaned
+meshes (sensors, inference, physics, metrics) do not import the cleaning libraries.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import asdict
+from pathlib import Path
+
+import trimesh
+
+from grip.files import sha256_file
+from grip.geometry.distance import DistanceGridConfig, MeshDistance
+from grip.paths import cache_dir
+
+
+class MeshError(ValueError):
+    """A mesh file cannot be cleaned (missing, unreadable, empty, no faces); the message names the file."""
+
+    def __init__(self, path: str | Path, problem: str) -> None:
+        self.path, self.problem = str(path), problem
+        super().__init__(f"{path}: {problem}")
+
+
+def load_clean_mesh(path: str | Path) -> trimesh.Trimesh:
+    """Read a cleaned PLY back exactly as written (``process=False``: no merging or reordering)."""
+    path = Path(path)
+    if not path.is_file():
+        raise MeshError(path, "file does not exist")
+    try:
+        mesh = trimesh.load(path, file_type="ply", process=False, force="mesh")
+    except Exception as exc:
+        raise MeshError(path, f"unreadable PLY ({exc})") from exc
+    if len(mesh.faces) == 0:
+        raise MeshError(path, "mesh has no faces")
+    return mesh
+
+
+def distance_for_mesh(mesh_path: str | Path, grid: DistanceGridConfig | None = None) -> MeshDistance:
+    """The distance structure of a cleaned mesh, built on first use and cached by the mesh's bytes and grid."""
+    grid = grid or DistanceGridConfig()
+    key = hashlib.sha256(f"{sha256_file(mesh_path, chars=16)}{sorted(asdict(grid).items())}".encode()).hexdigest()[:20]
+    cached = cache_dir() / "grip" / "distance" / f"{key}.npz"
+    if cached.is_file():
+        return MeshDistance.load(cached)
+    mesh = load_clean_mesh(mesh_path)
+    distance = MeshDistance.build(mesh.vertices, mesh.faces, grid, watertight=bool(mesh.is_watertight))
+    cached.parent.mkdir(parents=True, exist_ok=True)
+    distance.save(cached)
+    return distance

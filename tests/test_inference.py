@@ -13,6 +13,7 @@ from torch import nn
 
 from grip.cli import main
 from grip.data.sequence import read_sequence, write_sequence
+from grip.data.splits import resolve_splits
 from grip.demo import BOX_HALF, make_demo_sequence
 from grip.files import sha256_file
 from grip.geometry.rotations import axis_angle_to_6d, axis_angle_to_matrix, geodesic_angle, sixd_to_matrix
@@ -22,7 +23,6 @@ from grip.mesh.cleaned import distance_for_mesh
 from grip.models import ANet, ANetConfig, CNet, CNetConfig, InputSpec, RNet, RNetConfig
 from grip.sensors import SensorConfig, compute_sensors
 from grip.sensors.precompute import precompute_shards
-from grip.train.cli import resolve_splits
 from grip.train.data import cnet_features, cnet_inputs, rnet_inputs, sequence_windows
 
 SENSOR = SensorConfig(n_ambient=64)

@@ -207,7 +207,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         methods = {"ground truth": ground_truth, "input flat": template_hands(body, "flat"),
                    "input mean": template_hands(body, "mean")}  # fmt: skip
         if args.train_shards is not None and not args.refinement_only:
-            from grip.train.cli import derived_splits, read_split_mapping
+            from grip.data.splits import derived_splits, read_split_mapping
 
             if not args.train_split:
                 splits = None

@@ -17,6 +17,7 @@ import os
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
@@ -96,6 +97,16 @@ class Sequence:
         ``dtype`` (default: the arrays' own)."""
         rotvec = self.joint_rotvec() if joints is None else self.joint_rotvec()[:, joints]
         return axis_angle_to_matrix(torch.as_tensor(rotvec, dtype=dtype))
+
+    def check_body_model(self, body: Any) -> None:
+        """ValueError unless this sequence was written for ``body``: its model name, joint count and (for a
+        gendered model such as SMPL-X) gender. ``body`` is a ``grip.body.BodyModel``."""
+        gender = getattr(body, "gender", self.gender)
+        if self.body_model != body.name or self.n_joints != body.n_joints or self.gender != gender:
+            raise ValueError(
+                f"sequence {self.sequence_id!r} is a {self.body_model} ({self.gender}) sequence with {self.n_joints} "
+                f"joints; the body model is {body.name} ({gender}) with {body.n_joints}"
+            )
 
 
 # field name -> (trailing shape, None entries are free; kind)

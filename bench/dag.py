@@ -38,12 +38,26 @@ def run(quick: bool = False) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         config = _configs(folder, n_sequences)
-        cmd = [sys.executable, "-m", "snakemake", "-n", "--snakefile", str(ROOT / "Snakefile"),
-               "--directory", str(folder), "--configfile", str(config)]  # fmt: skip
+        cmd = [
+            sys.executable,
+            "-m",
+            "snakemake",
+            "-n",
+            "--snakefile",
+            str(ROOT / "Snakefile"),
+            "--directory",
+            str(folder),
+            "--configfile",
+            str(config),
+        ]
         start = time.perf_counter()
         subprocess.run([*cmd, "-q"], capture_output=True, text=True, check=True)
         seconds = time.perf_counter() - start
         out = subprocess.run([*cmd, "--quiet", "rules"], capture_output=True, text=True, check=True).stdout
         jobs = int(re.search(r"^total\s+(\d+)$", out, re.M).group(1))
-    return {"sequences": n_sequences, "jobs": jobs, "dry_run_s": round(seconds, 2),
-            "ms_per_job": round(1000 * seconds / jobs, 3)}  # fmt: skip
+    return {
+        "sequences": n_sequences,
+        "jobs": jobs,
+        "dry_run_s": round(seconds, 2),
+        "ms_per_job": round(1000 * seconds / jobs, 3),
+    }

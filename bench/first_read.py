@@ -18,8 +18,24 @@ import time
 from collections.abc import Callable
 from types import ModuleType
 
-HEAVY = {"torch", "warp", "pybullet", "moderngl", "anny", "smplx", "trimesh", "pymeshlab", "manifold3d", "scipy",
-         "matplotlib", "h5py", "snakemake", "numpy", "safetensors", "roma"}  # fmt: skip
+HEAVY = {
+    "torch",
+    "warp",
+    "pybullet",
+    "moderngl",
+    "anny",
+    "smplx",
+    "trimesh",
+    "pymeshlab",
+    "manifold3d",
+    "scipy",
+    "matplotlib",
+    "h5py",
+    "snakemake",
+    "numpy",
+    "safetensors",
+    "roma",
+}
 _state: dict = {"done": False}
 
 

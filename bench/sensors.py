@@ -49,8 +49,10 @@ def bench_object(folder: Path, faces: int = 5000):
 
 
 def _tile(seq, repeats: int):
-    tile = {k: np.concatenate([getattr(seq, k)] * repeats) for k in
-            ("root_orient", "root_transl", "pose", "object_rotation", "object_transl")}  # fmt: skip
+    tile = {
+        k: np.concatenate([getattr(seq, k)] * repeats)
+        for k in ("root_orient", "root_transl", "pose", "object_rotation", "object_transl")
+    }
     return dataclasses.replace(seq, **tile, hands_gt=None, contact=None, phase=None)
 
 

@@ -122,11 +122,21 @@ def _inputs(folder: Path) -> dict[str, Path]:
     mesh = folder / "box.ply"
     mesh.write_text(CUBE_PLY)
     position = np.zeros((N_FRAMES, 3))
-    seq = Sequence(sequence_id="bench_box_1", body_model="anny", shape=np.full(6, 0.5), root_orient=position,
-                   root_transl=position + 0.9, pose=np.zeros((N_FRAMES, ANNY_JOINTS - 1, 3)), fps=30.0,
-                   object_id="box", object_mesh=mesh.name, object_mesh_sha256=_digest(mesh),
-                   object_rotation=np.tile(np.eye(3), (N_FRAMES, 1, 1)), object_transl=position + 0.5,
-                   provenance={"source_file": "bench", "split": "test"})  # fmt: skip
+    seq = Sequence(
+        sequence_id="bench_box_1",
+        body_model="anny",
+        shape=np.full(6, 0.5),
+        root_orient=position,
+        root_transl=position + 0.9,
+        pose=np.zeros((N_FRAMES, ANNY_JOINTS - 1, 3)),
+        fps=30.0,
+        object_id="box",
+        object_mesh=mesh.name,
+        object_mesh_sha256=_digest(mesh),
+        object_rotation=np.tile(np.eye(3), (N_FRAMES, 1, 1)),
+        object_transl=position + 0.5,
+        provenance={"source_file": "bench", "split": "test"},
+    )
     for name in ("shards", "out"):
         (folder / name).mkdir()
     files = {"sequence": write_sequence(seq, folder / "bench_box_1.h5"), "mesh": mesh}
@@ -143,15 +153,16 @@ def _digest(path: Path) -> str:
 def _commands(files: dict[str, Path]) -> dict[str, tuple[list[str], list[Path]]]:
     """command -> (its arguments, the rule's input files), from ``COMMANDS``."""
     names = {key: str(path) for key, path in files.items()}
-    return {name: (args.format(**names).split(), [files[key] for key in inputs])
-            for name, (args, inputs) in COMMANDS.items()}  # fmt: skip
+    return {
+        name: (args.format(**names).split(), [files[key] for key in inputs])
+        for name, (args, inputs) in COMMANDS.items()
+    }
 
 
 def _first_read(args: list[str], inputs: list[Path], marker: Path, timeout: float = 300.0) -> dict:
     """Seconds from process start to the command's first open of an input, that input, the libraries loaded."""
     marker.unlink(missing_ok=True)
-    cmd = [sys.executable, str(FIRST_READ), str(marker), os.pathsep.join(str(p.resolve()) for p in inputs), "--",
-           *args]  # fmt: skip
+    cmd = [sys.executable, str(FIRST_READ), str(marker), os.pathsep.join(str(p.resolve()) for p in inputs), "--", *args]
     used = _children_cpu_s()
     start = time.monotonic()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=marker.parent)
@@ -162,8 +173,10 @@ def _first_read(args: list[str], inputs: list[Path], marker: Path, timeout: floa
         proc.communicate()
         raise RuntimeError(f"grip {' '.join(args[:2])}: no input read within {timeout:g} s") from None
     if not marker.is_file():
-        raise RuntimeError(f"grip {' '.join(args[:2])} exited ({proc.returncode}) before reading an input: "
-                           f"{err.decode(errors='replace')[-800:]}")  # fmt: skip
+        raise RuntimeError(
+            f"grip {' '.join(args[:2])} exited ({proc.returncode}) before reading an input: "
+            f"{err.decode(errors='replace')[-800:]}"
+        )
     when, path, loaded = marker.read_text().split("\n")[:3]
     cpu = _children_cpu_s() - used
     return {"seconds": float(when) - start, "cpu_s": cpu, "first_input": Path(path).name, "loaded": loaded.split()}
@@ -181,8 +194,9 @@ def _job_startups(folder: Path, commands: list[str], runs: int) -> dict[str, dic
     for name, (args, inputs) in _commands(_inputs(folder)).items():
         if name in commands:
             figures = [_first_read(args, inputs, folder / "first_read.txt") for _ in range(runs)]
-            results[name] = figures[0] | {key: round(statistics.median(f[key] for f in figures), 3)
-                                          for key in ("seconds", "cpu_s")}  # fmt: skip
+            results[name] = figures[0] | {
+                key: round(statistics.median(f[key] for f in figures), 3) for key in ("seconds", "cpu_s")
+            }
     return results
 
 

@@ -22,8 +22,16 @@ def _config(quick: bool):
 
     small = ("random_001", "random_004", "duck", "box_large", "random_010", "toy_cylinder")
     objects = small if quick else small + tuple(f"random_{i:03d}" for i in range(20, 34))
-    return SynthConfig(name="bench", seed=11, sequences=6 if quick else 40, subjects=3, objects=objects,
-                       test_objects=(), validation_objects=(), workers=2)  # fmt: skip
+    return SynthConfig(
+        name="bench",
+        seed=11,
+        sequences=6 if quick else 40,
+        subjects=3,
+        objects=objects,
+        test_objects=(),
+        validation_objects=(),
+        workers=2,
+    )
 
 
 def run(quick: bool = False) -> dict:

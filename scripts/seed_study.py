@@ -48,8 +48,14 @@ def main() -> int:
             pairs.append((f"{args.against} - {name}, seed {k}", f"{args.against} seed {k}", f"{name} seed {k}"))
         if shared > 1:
             pairs.append((f"{args.against} - {name}, mean of {shared} seeds", f"{args.against} mean", f"{name} mean"))
-    text = ["# Seed study", "", "A - B, 95 % interval of a paired bootstrap over the test sequences.", "",
-            difference_table(table, pairs), ""]  # fmt: skip
+    text = [
+        "# Seed study",
+        "",
+        "A - B, 95 % interval of a paired bootstrap over the test sequences.",
+        "",
+        difference_table(table, pairs),
+        "",
+    ]
     args.out.write_text("\n".join(text))
     print("\n".join(text))
     return 0

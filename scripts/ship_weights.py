@@ -54,8 +54,10 @@ def _source_summary(data: Path, synth_config: Path) -> dict:
     card = data / "card.json"
     if card.is_file():
         saved = json.loads(card.read_text())
-        return {"folder": data.name, **{k: saved[k] for k in ("sequences", "frames", "config_hash", "per_split",
-                                                                "generation_seconds")}}  # fmt: skip
+        return {
+            "folder": data.name,
+            **{k: saved[k] for k in ("sequences", "frames", "config_hash", "per_split", "generation_seconds")},
+        }
     import h5py
 
     per_split = {}
@@ -66,8 +68,12 @@ def _source_summary(data: Path, synth_config: Path) -> dict:
             with h5py.File(f, "r") as h:
                 frames += int(h.attrs["n_frames"])
         per_split[split] = {"sequences": len(files), "frames": frames}
-    return {"folder": data.name, "config_hash": config.digest(), "per_split": per_split,
-            "note": "no card.json: the run was stopped before its last group (counts read from the files)"}  # fmt: skip
+    return {
+        "folder": data.name,
+        "config_hash": config.digest(),
+        "per_split": per_split,
+        "note": "no card.json: the run was stopped before its last group (counts read from the files)",
+    }
 
 
 def _data_summary(folders: list[Path], configs: list[Path]) -> dict:
@@ -75,9 +81,13 @@ def _data_summary(folders: list[Path], configs: list[Path]) -> dict:
     if len(folders) != len(configs):
         raise SystemExit(f"--data ({len(folders)}) and --synth-config ({len(configs)}) must pair up")
     sources = [_source_summary(d, c) for d, c in zip(folders, configs, strict=True)]
-    totals = {split: {"sequences": sum(s["per_split"][split]["sequences"] for s in sources),
-                      "frames": sum(s["per_split"][split]["frames"] for s in sources)}
-              for split in ("train", "validation", "test")}  # fmt: skip
+    totals = {
+        split: {
+            "sequences": sum(s["per_split"][split]["sequences"] for s in sources),
+            "frames": sum(s["per_split"][split]["frames"] for s in sources),
+        }
+        for split in ("train", "validation", "test")
+    }
     return {"sources": sources, "per_split": totals}
 
 
@@ -150,17 +160,25 @@ def _ablation_section(tables: dict, title: str) -> dict:
         raise SystemExit("--ablation-tables: the evaluation has no --variant rows")
     names = [n for n in ("CNet+RNet", *models) if n in tables["rows"]]
     pairs = [p for p in difference_pairs(tables["rows"], models) if p[1] == "CNet"]
-    return {"title": title, "sequences": len(tables["sequences"]),
-            "rows_md": main_table({n: tables["rows"][n] for n in names}),
-            "differences_md": difference_table(tables["per_sequence"], pairs) if pairs else ""}  # fmt: skip
+    return {
+        "title": title,
+        "sequences": len(tables["sequences"]),
+        "rows_md": main_table({n: tables["rows"][n] for n in names}),
+        "differences_md": difference_table(tables["per_sequence"], pairs) if pairs else "",
+    }
 
 
 def _markdown(card: dict) -> str:
     data = card["data"]
-    lines = ["# Default GRIP weights for the Anny body model", "",
-             "CNet, RNet and ANet trained with `grip train` on synthetic data from `grip synth` "
-             "(Anny subjects, pybullet_data objects; test objects never seen in training).", "",
-             "## Data", ""]  # fmt: skip
+    lines = [
+        "# Default GRIP weights for the Anny body model",
+        "",
+        "CNet, RNet and ANet trained with `grip train` on synthetic data from `grip synth` "
+        "(Anny subjects, pybullet_data objects; test objects never seen in training).",
+        "",
+        "## Data",
+        "",
+    ]
     for source in data["sources"]:
         splits = source["per_split"].items()
         counts = ", ".join(f"{s} {r['sequences']} sequences / {r['frames']} frames" for s, r in splits)
@@ -171,49 +189,94 @@ def _markdown(card: dict) -> str:
     lines += ["", "| split | sequences | frames |", "|---|---|---|"]
     for split, row in data["per_split"].items():
         lines.append(f"| {split} | {row['sequences']} | {row['frames']} |")
-    lines += ["", "## Networks", "", "| network | file | MB | epochs | training s (this 2-core CPU) | best epoch | "
-              "best validation metric |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines += [
+        "",
+        "## Networks",
+        "",
+        "| network | file | MB | epochs | training s (this 2-core CPU) | best epoch | best validation metric |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for kind, net in card["networks"].items():
         best = f"{net['best_val']} {net['best_val_metric']}"
-        lines.append(f"| {kind} | {net['file']} | {net['bytes'] / 2**20:.1f} | {net['epochs']} | "
-                     f"{net['training_seconds']} | {net['best_epoch']} | {best} |")  # fmt: skip
+        lines.append(
+            f"| {kind} | {net['file']} | {net['bytes'] / 2**20:.1f} | {net['epochs']} | "
+            f"{net['training_seconds']} | {net['best_epoch']} | {best} |"
+        )
     total = sum(net["bytes"] for net in card["networks"].values()) / 2**20
-    lines += ["", f"{total:.1f} MB in all. Vertex error: mean error of the 99 sampled hand vertices in the wrist "
-              "frame (canonical hand). Arm angle error: geodesic angle of the denoised shoulder and elbow "
-              "rotations. Curves: `<network>_curves.png`.", ""]  # fmt: skip
+    lines += [
+        "",
+        f"{total:.1f} MB in all. Vertex error: mean error of the 99 sampled hand vertices in the wrist "
+        "frame (canonical hand). Arm angle error: geodesic angle of the denoised shoulder and elbow "
+        "rotations. Curves: `<network>_curves.png`.",
+        "",
+    ]
     if card.get("notes"):
         lines += ["## Known limitations", "", *[f"- {note}" for note in card["notes"]], ""]
     if "test_tables" in card:
         from grip.evaluate.tables import main_table
 
         tables = card["test_tables"]
-        lines += ["## Test split (`grip evaluate`)", "",
-                  f"{len(tables['sequences'])} test sequences (test objects only); per-hand cells right / left. "
-                  "Full tables with the ablations and the perturbation benchmark: `card.json` (`test_tables`).",
-                  "", main_table(tables["rows"]), ""]  # fmt: skip
+        lines += [
+            "## Test split (`grip evaluate`)",
+            "",
+            f"{len(tables['sequences'])} test sequences (test objects only); per-hand cells right / left. "
+            "Full tables with the ablations and the perturbation benchmark: `card.json` (`test_tables`).",
+            "",
+            main_table(tables["rows"]),
+            "",
+        ]
         if tables.get("differences_md"):
-            lines += ["Paired differences (A - B, 95 % interval of a bootstrap over the test sequences; one "
-                      "training seed each: an interval that holds 0 cannot tell A and B apart):", "",
-                      tables["differences_md"], ""]  # fmt: skip
+            lines += [
+                "Paired differences (A - B, 95 % interval of a bootstrap over the test sequences; one "
+                "training seed each: an interval that holds 0 cannot tell A and B apart):",
+                "",
+                tables["differences_md"],
+                "",
+            ]
         if tables.get("perturbation"):
             from grip.evaluate.tables import perturbation_table
 
-            lines += ["Perturbation benchmark (before -> after refinement; pose noise refined by RNet, wrist "
-                      "translation noise by ANet):", "", perturbation_table(tables["perturbation"]), ""]  # fmt: skip
+            lines += [
+                "Perturbation benchmark (before -> after refinement; pose noise refined by RNet, wrist "
+                "translation noise by ANet):",
+                "",
+                perturbation_table(tables["perturbation"]),
+                "",
+            ]
         if tables.get("arms"):
             from grip.evaluate.arms import arm_table
 
-            lines += ["Arm denoising on the test split (`grip evaluate --refinement-only`; noise drawn per frame; "
-                      "the input, ANet, a 5-frame moving average):", "", arm_table(tables["arms"]), ""]  # fmt: skip
+            lines += [
+                "Arm denoising on the test split (`grip evaluate --refinement-only`; noise drawn per frame; "
+                "the input, ANet, a 5-frame moving average):",
+                "",
+                arm_table(tables["arms"]),
+                "",
+            ]
     if card.get("ablation_tables"):
         section = card["ablation_tables"]
-        lines += [f"## {section['title']}", "", f"{section['sequences']} test sequences; per-hand cells right / left.",
-                  "", section["rows_md"], "", "Paired differences (A - B, 95 % bootstrap interval over the test "
-                  "sequences):", "", section["differences_md"], ""]  # fmt: skip
+        lines += [
+            f"## {section['title']}",
+            "",
+            f"{section['sequences']} test sequences; per-hand cells right / left.",
+            "",
+            section["rows_md"],
+            "",
+            "Paired differences (A - B, 95 % bootstrap interval over the test sequences):",
+            "",
+            section["differences_md"],
+            "",
+        ]
     if card.get("seed_study_md"):
-        lines += ["## Seed study (`scripts/seed_study.py`)", "",
-                  "The variants retrained with a second seed (same data, schedule and epochs), both evaluated "
-                  "on the test split like the table above.", "", card["seed_study_md"], ""]  # fmt: skip
+        lines += [
+            "## Seed study (`scripts/seed_study.py`)",
+            "",
+            "The variants retrained with a second seed (same data, schedule and epochs), both evaluated "
+            "on the test split like the table above.",
+            "",
+            card["seed_study_md"],
+            "",
+        ]
     return "\n".join(lines)
 
 

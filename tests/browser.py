@@ -45,9 +45,19 @@ from pathlib import Path
 from typing import Any
 
 BINARIES = ("chromium", "chromium-browser")
-FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--disable-dev-shm-usage", "--hide-scrollbars", "--mute-audio")  # fmt: skip
+FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-dev-shm-usage",
+    "--hide-scrollbars",
+    "--mute-audio",
+)
 PROBE_ID = "grip-browser-probe"
 LOCAL_SCHEMES = ("file:", "data:", "blob:", "about:", "javascript:")
 CONSOLE_LINE = re.compile(r':CONSOLE[:(]\d+\)?\] "(.*?)", source: (\S*) \(\d+\)$', re.S | re.M)
@@ -168,8 +178,9 @@ def probe_copy(page: Path, folder: Path) -> Path:
 def run_chromium(args: list[str], timeout_s: float) -> tuple[str, str]:
     """Run Chromium in its own process group: (stdout, stderr); the group is killed afterwards, and on timeout
     (``BrowserError``)."""
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, errors="replace",
-                            start_new_session=True)  # fmt: skip
+    proc = subprocess.Popen(
+        args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, errors="replace", start_new_session=True
+    )
     try:
         stdout, stderr = proc.communicate(timeout=timeout_s)
     except subprocess.TimeoutExpired:
@@ -199,9 +210,15 @@ def read_probe(dom: str) -> dict[str, Any] | None:
     return json.loads(found.group(1)) if found else None
 
 
-def open_page(page: Path, screenshot: Path, size: tuple[int, int] = (1280, 2400), budget_ms: int = 20000,
-              screenshot_budget_ms: int | None = None, timeout_s: float = 120.0,
-              binary: str | None = None) -> PageReport:  # fmt: skip
+def open_page(
+    page: Path,
+    screenshot: Path,
+    size: tuple[int, int] = (1280, 2400),
+    budget_ms: int = 20000,
+    screenshot_budget_ms: int | None = None,
+    timeout_s: float = 120.0,
+    binary: str | None = None,
+) -> PageReport:
     """Load the local HTML file ``page`` in headless Chromium; write a ``size`` (W, H) screenshot PNG to
     ``screenshot`` and return what loaded and what failed. ``budget_ms``: the probe's virtual time;
     ``screenshot_budget_ms``: the screenshot's (None: none, see the module docstring). ``timeout_s``: per
@@ -218,21 +235,41 @@ def open_page(page: Path, screenshot: Path, size: tuple[int, int] = (1280, 2400)
     with tempfile.TemporaryDirectory(prefix="grip-chromium-") as tmp:
         probe = probe_copy(page, Path(tmp))
         common = [binary, *FLAGS, f"--window-size={size[0]},{size[1]}"]
-        dom, log = run_chromium([*common, f"--user-data-dir={_profile(tmp, 'probe')}", "--enable-logging=stderr",
-                                 "--v=0", f"--virtual-time-budget={budget_ms}", "--dump-dom", probe.as_uri()],
-                                timeout_s)  # fmt: skip
+        dom, log = run_chromium(
+            [
+                *common,
+                f"--user-data-dir={_profile(tmp, 'probe')}",
+                "--enable-logging=stderr",
+                "--v=0",
+                f"--virtual-time-budget={budget_ms}",
+                "--dump-dom",
+                probe.as_uri(),
+            ],
+            timeout_s,
+        )
         dom, log = dom.replace(probe.as_uri(), page.as_uri()), log.replace(probe.as_uri(), page.as_uri())
         settle = [] if screenshot_budget_ms is None else [f"--virtual-time-budget={screenshot_budget_ms}"]
-        run_chromium([*common, f"--user-data-dir={_profile(tmp, 'shot')}", *settle, f"--screenshot={screenshot}",
-                      page.as_uri()], timeout_s)  # fmt: skip
+        run_chromium(
+            [*common, f"--user-data-dir={_profile(tmp, 'shot')}", *settle, f"--screenshot={screenshot}", page.as_uri()],
+            timeout_s,
+        )
     state = read_probe(dom) or {}
     console = console_messages(log)
     errors = list(state.get("errors", []))
     errors += [m for m in console if m.startswith("Uncaught") and not any(m.split(" (")[0] in e for e in errors)]
-    return PageReport(page=page, screenshot=screenshot, probed=bool(state), errors=errors, console=console,
-                      media=state.get("media", []), references=state.get("references", []),
-                      title=state.get("title", ""), text=state.get("text", ""), height=state.get("height", 0),
-                      seconds=round(time.perf_counter() - start, 2))  # fmt: skip
+    return PageReport(
+        page=page,
+        screenshot=screenshot,
+        probed=bool(state),
+        errors=errors,
+        console=console,
+        media=state.get("media", []),
+        references=state.get("references", []),
+        title=state.get("title", ""),
+        text=state.get("text", ""),
+        height=state.get("height", 0),
+        seconds=round(time.perf_counter() - start, 2),
+    )
 
 
 def _profile(tmp: str, name: str) -> Path:

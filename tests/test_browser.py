@@ -56,8 +56,9 @@ def video_stream(path: Path) -> str:
     """The video stream line ffmpeg prints for ``path`` (imageio-ffmpeg's binary; no ffprobe in its wheel)."""
     import imageio_ffmpeg
 
-    out = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(path)], capture_output=True,
-                         text=True, timeout=60)  # fmt: skip
+    out = subprocess.run(
+        [imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(path)], capture_output=True, text=True, timeout=60
+    )
     return next(line.strip() for line in out.stderr.splitlines() if "Video:" in line)
 
 
@@ -86,14 +87,35 @@ def results(scene, anny, tmp_path_factory) -> Path:
     inputs = root / "input"
     palm = write_sequence(palm_sequence(anny, 30), inputs / "palm.h5")
     run_cli("metrics", palm, "--mesh", scene / "box.ply", "--out", root / "metrics" / f"{SEQ}.json")
-    run_cli("check-physics", palm, "--mesh", scene / "box.ply", "--out", root / "physics" / f"{SEQ}.json",
-            "--max-frames", "2", "--no-gravity-world")  # fmt: skip
+    run_cli(
+        "check-physics",
+        palm,
+        "--mesh",
+        scene / "box.ply",
+        "--out",
+        root / "physics" / f"{SEQ}.json",
+        "--max-frames",
+        "2",
+        "--no-gravity-world",
+    )
     demo, _, _ = make_demo_sequence(anny, n_frames=PREVIEW_FRAMES)
     sequence = write_sequence(demo, inputs / f"{SEQ}.h5")
     trimesh.creation.box(extents=2 * BOX_HALF).export(inputs / "box.ply")
     previews = root / "previews"
-    run_cli("render", sequence, "--mesh", inputs / "box.ply", "--mp4", previews / f"{SEQ}.mp4",
-            "--png", previews / f"{SEQ}.png", "--width", PREVIEW_SIZE[0], "--height", PREVIEW_SIZE[1])  # fmt: skip
+    run_cli(
+        "render",
+        sequence,
+        "--mesh",
+        inputs / "box.ply",
+        "--mp4",
+        previews / f"{SEQ}.mp4",
+        "--png",
+        previews / f"{SEQ}.png",
+        "--width",
+        PREVIEW_SIZE[0],
+        "--height",
+        PREVIEW_SIZE[1],
+    )
     (previews / f".{SEQ}.tmp-123.mp4").write_bytes(b"")  # a renderer's partial file: not a preview
     return root
 
@@ -128,8 +150,10 @@ def test_the_report_page_shows_plots_and_previews_in_chromium(results, tmp_path)
     assert_screenshot(report.screenshot, size)
     assert video["box"]["y"] + video["box"]["height"] <= size[1], "the video is below the screenshot"
     assert_frame_painted(report.screenshot, video["box"])
-    print(f"screenshot: {keep_artifact(report, tmp_path, 'report_screenshot.png')} (page {report.height} px tall, "
-          f"browser {report.seconds} s)")  # fmt: skip
+    print(
+        f"screenshot: {keep_artifact(report, tmp_path, 'report_screenshot.png')} (page {report.height} px tall, "
+        f"browser {report.seconds} s)"
+    )
 
 
 SNAKEFILE = """
@@ -164,8 +188,18 @@ rule plots:
 
 def _snakemake(workdir: Path, *args: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(workdir / "Snakefile"), "--directory", str(workdir),
-           "--cores", "1", *args]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "snakemake",
+        "--snakefile",
+        str(workdir / "Snakefile"),
+        "--directory",
+        str(workdir),
+        "--cores",
+        "1",
+        *args,
+    ]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
 
 
@@ -199,9 +233,11 @@ def test_the_runner_reports_what_failed(tmp_path):
     reported (the runner can fail)."""
     (tmp_path / "not_a_video.mp4").write_text("plain text")
     page = tmp_path / "broken.html"
-    page.write_text("<!DOCTYPE html><html><head><title>broken</title></head><body><img src='missing.png'>"
-                    "<video preload='metadata' src='not_a_video.mp4'></video><script>console.error('boom');"
-                    "setTimeout(() => undefinedFunction(), 1);</script></body></html>")  # fmt: skip
+    page.write_text(
+        "<!DOCTYPE html><html><head><title>broken</title></head><body><img src='missing.png'>"
+        "<video preload='metadata' src='not_a_video.mp4'></video><script>console.error('boom');"
+        "setTimeout(() => undefinedFunction(), 1);</script></body></html>"
+    )
     report = open_page(page, tmp_path / "broken.png", size=(400, 300))
     assert report.probed and report.title == "broken"
     assert [m["tag"] for m in report.not_loaded] == ["img", "video"]

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import trimesh
 
 from grip.body.base import FINGERS, N_HAND_SAMPLES
 
@@ -109,8 +110,6 @@ def hand_surface(faces: np.ndarray, in_hand: np.ndarray) -> tuple[np.ndarray, np
 
 
 def _largest_component(faces: np.ndarray) -> np.ndarray:
-    import trimesh
-
     labels = trimesh.graph.connected_component_labels(trimesh.graph.face_adjacency(faces), node_count=len(faces))
     keep = np.bincount(labels).argmax()
     return faces[labels == keep]
@@ -169,8 +168,6 @@ def build_hand_assets(
         dict of numpy arrays: sample_vertices, surface_vertices, surface_faces,
         cap_loop, fingertip_vertices.
     """
-    import trimesh
-
     in_hand = weights[:, hand_joints].sum(1) > 0.5
     surface_vertices, surface_faces, cap_loop = hand_surface(faces, in_hand)
     points = vertices[surface_vertices]

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import torch
 
+from grip.body.anny_backend import AnnyBody
 from grip.body.base import BodyModel
+from grip.body.smplx_backend import SmplxBody
 
 BACKENDS = ("anny", "smplx")
 
@@ -22,11 +24,7 @@ def load_body_model(
         gender: SMPL-X only: "neutral", "male" or "female".
     """
     if name == "anny":
-        from grip.body.anny_backend import AnnyBody
-
         return AnnyBody(dtype=dtype)
     if name == "smplx":
-        from grip.body.smplx_backend import SmplxBody
-
         return SmplxBody(model_dir, gender=gender, dtype=dtype)
     raise ValueError(f"unknown body model {name!r}; choose one of {BACKENDS}")

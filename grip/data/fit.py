@@ -349,8 +349,10 @@ def _damped(hessian: torch.Tensor, damping: torch.Tensor) -> torch.Tensor:
 
 def _where(mask: torch.Tensor, a: _Pose, b: _Pose) -> _Pose:
     """Per frame: ``a`` where ``mask`` (T,) else ``b``."""
-    pick = [torch.where(mask.view(-1, *[1] * (x.dim() - 1)), x, y) for x, y in zip(
-        (a.root, a.translation, a.joints), (b.root, b.translation, b.joints), strict=True)]  # fmt: skip
+    pick = [
+        torch.where(mask.view(-1, *[1] * (x.dim() - 1)), x, y)
+        for x, y in zip((a.root, a.translation, a.joints), (b.root, b.translation, b.joints), strict=True)
+    ]
     return _Pose(*pick)
 
 

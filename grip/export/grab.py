@@ -90,8 +90,11 @@ def grab_record(seq: Sequence, source: Path, smplx_dir: str | Path | None, prove
     )
     rotation = torch.as_tensor(np.swapaxes(seq.object_rotation, -1, -2), dtype=torch.float64)
     obj = dict(record["object"])
-    obj["params"] = {**obj["params"], "transl": seq.object_transl.astype(np.float64),
-                     "global_orient": roma.rotmat_to_rotvec(rotation).numpy()}  # fmt: skip
+    obj["params"] = {
+        **obj["params"],
+        "transl": seq.object_transl.astype(np.float64),
+        "global_orient": roma.rotmat_to_rotvec(rotation).numpy(),
+    }
     conventions = {"flat_hand_mean": str(flat), "hand_pose": HAND_POSE_NOTE, "fullpose": FULLPOSE_NOTE}
     record.update(
         body={**record["body"], "params": params},

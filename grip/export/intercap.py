@@ -65,8 +65,11 @@ def intercap_files(
     shape = seq.shape.astype(np.float64)
     root_orient, transl = rotate_smplx_world(back, seq.root_orient, seq.root_transl, info.pelvis(shape))
     left, right = smplx_hands(seq)
-    stamp = {**provenance, "flat_hand_mean": str(flat),
-             "hand_pose": "45 coefficients in the SMPL-X model's full hand PCA basis"}  # fmt: skip
+    stamp = {
+        **provenance,
+        "flat_hand_mean": str(flat),
+        "hand_pose": "45 coefficients in the SMPL-X model's full hand PCA basis",
+    }
     n = seq.n_frames
     body = {
         "transl": transl,

@@ -21,13 +21,16 @@ Units: metres. Negative inside.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
+import trimesh
 
 from grip.geometry.triangles import closest_point_on_triangle, solid_angles
+from grip.paths import configure_model_caches
 
 GRID_FORMAT_VERSION = 1
 
@@ -79,8 +82,6 @@ def _grid_points(origin: np.ndarray, counts: np.ndarray, spacing: float) -> np.n
 
 def edge_neighbours(faces: np.ndarray) -> np.ndarray:
     """(F, 3) per face, up to three faces sharing an edge with it (-1 where none)."""
-    import trimesh
-
     out = np.full((len(faces), 3), -1, dtype=np.int32)
     fill = np.zeros(len(faces), dtype=np.int64)
     pairs = trimesh.graph.face_adjacency(np.asarray(faces))
@@ -92,8 +93,8 @@ def edge_neighbours(faces: np.ndarray) -> np.ndarray:
 
 
 def _kernels():
-    from grip.paths import configure_model_caches
-
+    """The warp kernels, compiled on first use: warp reads its cache folder at import (so it must be set
+    first) and costs seconds to import, which jobs that never query a grid skip."""
     configure_model_caches()
     from grip.geometry import _warp_kernels
 
@@ -120,8 +121,15 @@ def _bvh_query(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray, wate
 class MeshDistance:
     """Fast signed distance to one rigid mesh (see the module docstring)."""
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, fine: dict, coarse: dict, config: DistanceGridConfig,
-                 watertight: bool) -> None:  # fmt: skip
+    def __init__(
+        self,
+        vertices: np.ndarray,
+        faces: np.ndarray,
+        fine: dict,
+        coarse: dict,
+        config: DistanceGridConfig,
+        watertight: bool,
+    ) -> None:
         self.vertices = np.asarray(vertices, dtype=np.float64)
         self.faces = np.asarray(faces, dtype=np.int64)
         self.config, self.watertight = config, watertight
@@ -133,8 +141,13 @@ class MeshDistance:
 
     # -- construction -------------------------------------------------------------------
     @classmethod
-    def build(cls, vertices: np.ndarray, faces: np.ndarray, config: DistanceGridConfig = DistanceGridConfig(),
-              watertight: bool = True) -> MeshDistance:  # fmt: skip
+    def build(
+        cls,
+        vertices: np.ndarray,
+        faces: np.ndarray,
+        config: DistanceGridConfig = DistanceGridConfig(),
+        watertight: bool = True,
+    ) -> MeshDistance:
         """Build the grids for a mesh (V, 3), (F, 3) in its own frame."""
         vertices = np.asarray(vertices, dtype=np.float64)
         faces = np.asarray(faces, dtype=np.int64)
@@ -146,24 +159,32 @@ class MeshDistance:
         while np.prod(np.ceil(extent / spacing) + 1) > config.max_fine_nodes:
             spacing *= 1.25
         grids = {}
-        for name, margin, step in (("fine", config.fine_margin, spacing),
-                                   ("coarse", config.coarse_margin, config.coarse_spacing)):  # fmt: skip
+        for name, margin, step in (
+            ("fine", config.fine_margin, spacing),
+            ("coarse", config.coarse_margin, config.coarse_spacing),
+        ):
             origin, counts = _grid_axes(lo - margin, hi + margin, step)
             sd, face = _bvh_query(vertices, faces, _grid_points(origin, counts, step), watertight)
-            grids[name] = {"origin": origin, "counts": counts, "spacing": np.float64(step),
-                           "sd": sd.reshape(tuple(counts)).astype(np.float32),
-                           "face": face.reshape(tuple(counts)).astype(np.int32)}  # fmt: skip
+            grids[name] = {
+                "origin": origin,
+                "counts": counts,
+                "spacing": np.float64(step),
+                "sd": sd.reshape(tuple(counts)).astype(np.float32),
+                "face": face.reshape(tuple(counts)).astype(np.int32),
+            }
         grids["coarse"].pop("face")
         return cls(vertices, faces, grids["fine"], grids["coarse"], config, watertight)
 
     def save(self, path: str | Path) -> Path:
         """Write the structure to an ``.npz`` (no pickles), atomically."""
-        import os
-
         path = Path(path)
-        arrays = {"version": np.int64(GRID_FORMAT_VERSION), "vertices": self.vertices, "faces": self.faces,
-                  "watertight": np.bool_(self.watertight),
-                  "config": np.array(list(asdict(self.config).values()), dtype=np.float64)}  # fmt: skip
+        arrays = {
+            "version": np.int64(GRID_FORMAT_VERSION),
+            "vertices": self.vertices,
+            "faces": self.faces,
+            "watertight": np.bool_(self.watertight),
+            "config": np.array(list(asdict(self.config).values()), dtype=np.float64),
+        }
         arrays |= {f"fine_{k}": np.asarray(v) for k, v in self.fine.items()}
         arrays |= {f"coarse_{k}": np.asarray(v) for k, v in self.coarse.items()}
         tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}.npz")
@@ -215,8 +236,20 @@ class MeshDistance:
         out = torch.empty(p.shape[0], dtype=torch.float32)
         if p.shape[0]:
             a = self._device_arrays()
-            inputs = [wp.from_torch(p, dtype=wp.vec3), wp.from_torch(out), a["fsd"], a["fface"], a["forigin"],
-                      a["fspacing"], a["csd"], a["corigin"], a["cspacing"], a["tv"], a["tn"], a["adj"]]  # fmt: skip
+            inputs = [
+                wp.from_torch(p, dtype=wp.vec3),
+                wp.from_torch(out),
+                a["fsd"],
+                a["fface"],
+                a["forigin"],
+                a["fspacing"],
+                a["csd"],
+                a["corigin"],
+                a["cspacing"],
+                a["tv"],
+                a["tn"],
+                a["adj"],
+            ]
             wp.launch(k.grid_query, dim=p.shape[0], inputs=inputs)
             wp.synchronize()
         return out.reshape(shape)

@@ -171,8 +171,15 @@ class LocalSlurm:
         for path in (folder, key):
             shutil.chown(path, "munge", "munge")
         socket = folder / "munge.socket.2"
-        command = ["munged", "-F", f"--socket={socket}", f"--key-file={key}", f"--pid-file={folder / 'munged.pid'}",
-                   f"--log-file={folder / 'munged.log'}", f"--seed-file={folder / 'munged.seed'}"]  # fmt: skip
+        command = [
+            "munged",
+            "-F",
+            f"--socket={socket}",
+            f"--key-file={key}",
+            f"--pid-file={folder / 'munged.pid'}",
+            f"--log-file={folder / 'munged.log'}",
+            f"--seed-file={folder / 'munged.seed'}",
+        ]
         self._spawn("munged", command, user="munge")
         self._wait(lambda: socket.exists(), "munged's socket")
         return socket

@@ -33,6 +33,8 @@ from pathlib import Path, PurePosixPath
 from typing import Any, ClassVar
 
 import numpy as np
+import roma
+import torch
 
 from grip.body.smplx_backend import (
     HAND_START,
@@ -399,9 +401,6 @@ def rotate_smplx_world(
     In the rotated world ``Q v = (Q R)(v0 - j0) + j0 + t'`` with ``t' = Q (j0 + t) - j0``.
     root_orient (T, 3) axis-angle and root_transl (T, 3) -> the new pair.
     """
-    import roma
-    import torch
-
     if np.array_equal(rotation, np.eye(3)):
         return np.array(root_orient, dtype=np.float64), np.array(root_transl, dtype=np.float64)
     matrices = roma.rotvec_to_rotmat(torch.as_tensor(root_orient, dtype=torch.float64))

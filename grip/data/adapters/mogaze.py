@@ -269,8 +269,9 @@ def load_recording(human_file: Path, object_file: Path, body: str, scene_file: P
     track = float_array(track, object_file, f"bodies/{key}", (7,))
     if track.shape[0] != data.shape[0]:
         raise AdapterError(object_file, f"bodies/{key}", f"has {track.shape[0]} frames, the human data has {len(data)}")
-    return MogazeRecording(positions, rotations, offsets, key, quaternion_rotation(track[:, 3:], object_file, key),
-                           track[:, :3])  # fmt: skip
+    return MogazeRecording(
+        positions, rotations, offsets, key, quaternion_rotation(track[:, 3:], object_file, key), track[:, :3]
+    )
 
 
 def quaternion_rotation(quat: np.ndarray, source: Path, key: str) -> np.ndarray:

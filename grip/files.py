@@ -9,7 +9,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
-import tempfile
+import secrets
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -34,13 +34,12 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary path next to ``path`` to write to; renamed over ``path`` when the block succeeds.
 
     On an exception the temporary file is removed and ``path`` is left as it was. The temporary name
-    starts with a dot and keeps the suffix (h5py, numpy and image writers look at it).
+    starts with a dot, is unique to this process and call, and keeps the suffix (h5py, numpy and video
+    writers look at it). Nothing is created in advance, so the writer's file gets the usual mode (umask).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
-    os.close(fd)
-    tmp = Path(name)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}-{secrets.token_hex(4)}.tmp{path.suffix}")
     try:
         yield tmp
         os.replace(tmp, path)

@@ -36,7 +36,9 @@ import torch
 from bench.timing import best_rate
 from grip.body.anny_backend import AnnyBody
 from grip.demo import BOX_HALF, make_demo_sequence
-from grip.render.preview import CHUNK, SequencePoser, SequenceScene, plan_cameras, render_preview, render_video
+from grip.render.cameras import plan_cameras
+from grip.render.posing import CHUNK, SequencePoser, SequenceScene
+from grip.render.preview import render_preview, render_video
 from grip.render.scene import Renderer, gl_context
 
 SIZE = (640, 480)

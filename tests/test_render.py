@@ -12,15 +12,9 @@ import torch
 import trimesh
 from PIL import Image
 
+from grip.body.skinning import BodySkinner, body_faces_without_hands
 from grip.demo import BOX_HALF, make_demo_sequence
-from grip.render.preview import (
-    BodySkinner,
-    body_faces_without_hands,
-    keyframes,
-    render_preview,
-    render_video,
-    sheet_layout,
-)
+from grip.render.preview import render_preview, render_video
 from grip.render.scene import (
     COLORS,
     Camera,
@@ -31,6 +25,7 @@ from grip.render.scene import (
     follow_cameras,
     view_direction,
 )
+from grip.render.sheet import keyframes, sheet_layout
 
 BACKGROUND = np.array([round(255 * c) for c in COLORS["background"]])
 

@@ -26,8 +26,10 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import moderngl
 import numpy as np
 import scipy.sparse
+from scipy.ndimage import gaussian_filter1d
 
 log = logging.getLogger(__name__)
 
@@ -214,8 +216,6 @@ def wide_camera(
 
 def smooth_boxes(lo: np.ndarray, hi: np.ndarray, sigma_frames: float) -> tuple[np.ndarray, np.ndarray]:
     """Gaussian low-pass (sigma in frames, edges held) of per-frame boxes ``lo``, ``hi`` (T, 3)."""
-    from scipy.ndimage import gaussian_filter1d
-
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     if sigma_frames <= 0 or len(lo) < 2:
         return lo, hi
@@ -293,8 +293,6 @@ def gl_context():
     """The process's one standalone moderngl context (EGL, headless), created on first use."""
     global _CONTEXT
     if _CONTEXT is None:
-        import moderngl
-
         start = time.perf_counter()
         try:
             _CONTEXT = moderngl.create_standalone_context(backend="egl")
@@ -436,8 +434,6 @@ class Renderer:
 
     def draw(self, camera: Camera, samples: int | None = None) -> None:
         """Draw the visible meshes seen by ``camera`` (no readback); ``samples`` overrides the MSAA count."""
-        import moderngl
-
         draw, _, _ = self._target(camera.width, camera.height, self._samples(samples))
         draw.use()
         self.ctx.enable(moderngl.DEPTH_TEST)

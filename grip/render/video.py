@@ -1,0 +1,157 @@
+"""MP4 writing (libx264, yuv420p through imageio-ffmpeg) and the side-by-side preview video.
+
+Layout of a preview frame (``size`` = whole frame, rounded down to even, ``even_size``): left half
+input hands, right half upgraded hands, each a close-up that follows the active hand(s) and the
+object, with a static wide view of the whole body inset in its top right corner (``inset_size``);
+the frame number and the phase label bottom right; frames flagged in ``failed`` framed in red and
+tagged "FAILED". Each half is drawn into a reused framebuffer and read straight into the frame,
+and the frame is piped to ffmpeg without further copies.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import imageio_ffmpeg
+import numpy as np
+from tqdm.auto import tqdm
+
+from grip.data.sequence import Sequence
+from grip.render.cameras import CameraPlan
+from grip.render.labels import FAIL_RED, paste_label, phase_name, red_border
+from grip.render.posing import HAND_COLORS, SequenceScene
+from grip.render.scene import RenderError
+
+SIDES = ("input", "output")
+
+
+def even_size(size: tuple[int, int]) -> tuple[int, int]:
+    """(W, H) rounded down to even numbers (libx264 with yuv420p needs them), at least 16 x 16."""
+    w, h = (max(16, int(s) - int(s) % 2) for s in size)
+    return w, h
+
+
+class VideoWriter:
+    """Frames (H, W, 3) uint8 piped to ffmpeg (imageio-ffmpeg): libx264, yuv420p.
+
+    A context manager: the video is written under a temporary name and renamed when the
+    block ends cleanly; after an error the partial file is removed.
+    """
+
+    def __init__(self, path: str | Path, size: tuple[int, int], fps: float, quality: float = 6.0) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.partial = self.path.with_name(f".{self.path.stem}.tmp-{os.getpid()}{self.path.suffix or '.mp4'}")
+        self.size = size
+        self.frames = 0
+        self._gen = imageio_ffmpeg.write_frames(
+            str(self.partial),
+            size,
+            fps=float(fps),
+            codec="libx264",
+            pix_fmt_out="yuv420p",
+            quality=quality,
+            macro_block_size=2,
+            output_params=["-preset", "veryfast"],
+        )
+        self._gen.send(None)
+
+    def write(self, frame: np.ndarray) -> None:
+        """Send one contiguous (H, W, 3) uint8 frame (in the pipe when this returns: reuse the array)."""
+        if frame.shape != (self.size[1], self.size[0], 3):
+            raise RenderError(f"{self.path}: frame has shape {frame.shape}, expected {(self.size[1], self.size[0], 3)}")
+        self._gen.send(frame)
+        self.frames += 1
+
+    def __enter__(self) -> VideoWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self._gen.close()  # waits for ffmpeg to finish the file
+        if exc_type is None and self.frames > 0:
+            os.replace(self.partial, self.path)
+        else:
+            self.partial.unlink(missing_ok=True)
+            if exc_type is None:
+                raise RenderError(f"{self.path}: no frames to write")
+
+
+def progress_bar(total: int, desc: str, progress: bool | None):
+    """A tqdm bar over ``total`` frames; ``progress`` None: shown for 150 frames or more."""
+    disable = (total < 150) if progress is None else not progress
+    return tqdm(total=total, desc=desc, unit="frame", disable=disable, leave=False)
+
+
+def inset_size(half_width: int, height: int) -> tuple[int, int]:
+    """(w, h) of the wide-view inset in a half of width ``half_width``: portrait, even."""
+    return max(16, int(0.28 * half_width)) // 2 * 2, max(16, int(0.4 * height)) // 2 * 2
+
+
+def _rgb255(color) -> tuple[int, int, int]:
+    return tuple(round(255 * float(c)) for c in color)
+
+
+def _compose_side_by_side(
+    scene: SequenceScene, plan: CameraPlan, seq: Sequence, t: int, frame: np.ndarray, failed: bool, inset: bool
+) -> None:
+    """Draw frame ``t`` into (H, W, 3) ``frame``: input | upgraded halves, labels, failure border."""
+    renderer = scene.renderer
+    height, width = frame.shape[:2]
+    half = width // 2
+    font = max(11, height // 32)
+    iw, ih = inset_size(half, height)
+    for i, side in enumerate(SIDES):
+        scene.show(side)
+        x0, x1 = i * half, (i + 1) * half if i == 0 else width
+        renderer.render(plan.close(t, x1 - x0, height), out=frame[:, x0:x1])
+        if inset:  # the whole body, top right of the half
+            region = frame[:ih, x1 - iw : x1]
+            renderer.render(plan.wide(iw, ih), out=region)
+            region[-1:], region[:, :1] = 150, 150
+        paste_label(frame, scene.labels[side], x0 + 6, 6, font, bg=_rgb255(HAND_COLORS[side]))
+    frame[:, half - 1 : half + 1] = 60
+    text = f"frame {t} / {seq.n_frames - 1}" + (f"  {phase_name(seq, t)}" if seq.phase is not None else "")
+    paste_label(frame, text, width - 6, height - 6, font, anchor="rb")
+    if failed:
+        red_border(frame, max(4, height // 80))
+        paste_label(frame, "FAILED", 10, height - 10, font, bg=FAIL_RED, anchor="lb")
+
+
+def write_preview_video(
+    scene: SequenceScene,
+    plan: CameraPlan,
+    out_mp4: str | Path,
+    size: tuple[int, int],
+    failed: np.ndarray,
+    inset: bool = True,
+    progress: bool | None = None,
+) -> dict:
+    """The side-by-side MP4 of every frame; returns counts and timings."""
+    seq = scene.poser.seq
+    width, height = even_size(size)
+    frame = np.empty((height, width, 3), dtype=np.uint8)
+    seconds = {"pose": 0.0, "draw": 0.0, "encode": 0.0}
+    writer = VideoWriter(out_mp4, (width, height), seq.fps)
+    with writer, progress_bar(seq.n_frames, f"preview {seq.sequence_id}", progress) as bar:
+        chunks = scene.poser.chunks()
+        while True:
+            t0 = time.perf_counter()
+            posed = next(chunks, None)
+            seconds["pose"] += time.perf_counter() - t0
+            if posed is None:
+                break
+            for k in range(len(posed.object_vertices)):
+                t = posed.start + k
+                t0 = time.perf_counter()
+                scene.update(posed, k)
+                _compose_side_by_side(scene, plan, seq, t, frame, bool(failed[t]), inset)
+                t1 = time.perf_counter()
+                writer.write(frame)
+                seconds["draw"] += t1 - t0
+                seconds["encode"] += time.perf_counter() - t1
+                bar.update()
+        t0 = time.perf_counter()
+    seconds["encode"] += time.perf_counter() - t0  # ffmpeg finishing the file
+    return {"frames": writer.frames, "size": [width, height], **{f"{k}_s": round(v, 3) for k, v in seconds.items()}}

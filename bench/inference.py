@@ -17,7 +17,8 @@ frame is the same. Anny, float32; sensors with the default config (2 x 1,024 amb
   (CNet + recompute + RNet, the paper's runtime setting; each frame's sensors, CNet and RNet at
   batch 1), ``streaming_with_anet_frames_per_s`` with ANet in front. Target >= 60.
 * ``flops_per_frame``: 2 x in x out x rows of every ``nn.Linear`` call of CNet and RNet for one
-  frame, counted by forward hooks on a batch of one (CNet's decoder runs twice, for t and t+1);
+  frame, counted by forward hooks on a batch of one (CNet as ``CNet.predict_hands`` runs it: its
+  decoder once, for frame t);
   batch norms, activations and the sensors are not counted. ``anet_flops_per_frame`` likewise.
 * ``matmul_gflops``: best of a 4,096^2 float32 matmul on this machine; ``network_gflops`` =
   flops_per_frame x frames / the CNet + RNet seconds of the batched run, and their ratio
@@ -48,7 +49,6 @@ from grip.data.sequence import Sequence
 from grip.demo import make_demo_sequence
 from grip.geometry.rotations import geodesic_angle
 from grip.inference import DEFAULT_WEIGHTS, Pipeline, Prediction, StreamingPredictor, stream_sequence
-from grip.inference.predict import cnet_hands
 from grip.mesh.cleaned import distance_for_mesh
 from grip.models import ANet, ANetConfig, CNet, CNetConfig, InputSpec, RNet, RNetConfig
 from grip.sensors import SensorConfig
@@ -143,7 +143,7 @@ def run(quick: bool = False) -> dict:
     two_threads = Pipeline(body, full.cnet, full.rnet, sensor_config=full.sensor_config, step_threads=None)
     streams = best_streams({"hands": hands, "anet": full, "two_threads": two_threads}, short, distance, repeats)
     streamed = streams["hands"]
-    flops = linear_flops(full.cnet, lambda x: cnet_hands(full.cnet, x, 1)) + linear_flops(full.rnet, full.rnet)
+    flops = linear_flops(full.cnet, lambda x: full.cnet.predict_hands(x, 1)) + linear_flops(full.rnet, full.rnet)
     gflops = matmul_gflops(repeats=3 if quick else 5)
     network_gflops = flops * frames / (best.timings["cnet"] + best.timings["rnet"]) / 1e9
     per_frame_ms = {k: round(1000 * v / short.n_frames, 2) for k, v in streamed.timings.items() if k != "total"}

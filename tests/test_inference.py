@@ -16,14 +16,21 @@ from grip.data.sequence import read_sequence, write_sequence
 from grip.data.splits import resolve_splits
 from grip.demo import BOX_HALF, make_demo_sequence
 from grip.files import sha256_file
-from grip.geometry.rotations import axis_angle_to_6d, axis_angle_to_matrix, geodesic_angle, sixd_to_matrix
+from grip.geometry.rotations import (
+    axis_angle_to_6d,
+    axis_angle_to_matrix,
+    geodesic_angle,
+    project_to_rotation,
+    sixd_to_matrix,
+)
 from grip.inference import DEFAULT_WEIGHTS, MissingWeightsError, Pipeline, StreamingPredictor, resolve_weights
+from grip.inference.steps import anet_step, denoise_arms, object_velocity
 from grip.mesh.clean import clean_mesh
 from grip.mesh.cleaned import distance_for_mesh
 from grip.models import ANet, ANetConfig, CNet, CNetConfig, InputSpec, RNet, RNetConfig
+from grip.models.inputs import cnet_features, cnet_inputs, rnet_inputs, sequence_windows
 from grip.sensors import SensorConfig, compute_sensors
 from grip.sensors.precompute import precompute_shards
-from grip.train.data import cnet_features, cnet_inputs, rnet_inputs, sequence_windows
 
 SENSOR = SensorConfig(n_ambient=64)
 SMALL_CNET = CNetConfig(encoder_widths=(64, 32), latent=16, decoder_width=32, decoder_blocks=1, n_future=4)
@@ -164,10 +171,6 @@ def test_streaming_equals_batched_with_its_latency(data, anny, current_frame):
 def test_windowed_anet_is_the_mean_of_its_windows_estimates(data, anny):
     """A "noisy" ANet's frame t is the chordal mean of R_t C_k over the windows t-k holding it: checked against
     one ``anet_step`` per window (edges repeated), and an ANet that corrects nothing returns its input."""
-    from grip.geometry.rotations import project_to_rotation
-    from grip.inference.predict import anet_step, denoise_arms, object_velocity
-    from grip.sensors.features import compute_sensors
-
     models = networks(anny, anet=True, current_frame="noisy")
     anet, seq = models["anet"], read_sequence(data / "demo.h5")
     pipeline = Pipeline(anny, models["cnet"], anet=anet, sensor_config=SENSOR)
@@ -262,15 +265,15 @@ def test_train_cli_writes_weights_that_predict_loads(data, tmp_path, capsys):
     config = tmp_path / "small.yaml"
     config.write_text(json.dumps({"model": dataclasses.asdict(SMALL_CNET), "train": {"seed": 1}}))
     shards, run = str(data / "shards"), tmp_path / "cnet"
-    assert main(["train", "cnet", "--shards", shards, "--out", str(run), "--epochs", "1", "--batch", "16",
-                 "--config", str(config), "--no-progress"]) == 0  # fmt: skip
+    cnet_argv = ["train", "cnet", "--shards", shards, "--out", str(run), "--epochs", "1", "--batch", "16"]
+    assert main([*cnet_argv, "--config", str(config), "--no-progress"]) == 0
     trained = json.loads(capsys.readouterr().out)
     assert trained["epochs"] == 1 and trained["train"] == 1 and trained["val"] == 1
     small_rnet = tmp_path / "rnet.yaml"
     small_rnet.write_text(json.dumps({"model": dataclasses.asdict(SMALL_RNET)}))
     rnet_run = tmp_path / "rnet"
-    rnet_argv = ["train", "rnet", "--shards", shards, "--cnet", str(run / "model.safetensors"), "--out", str(rnet_run),
-                 "--batch", "16", "--config", str(small_rnet), "--no-progress"]  # fmt: skip
+    rnet_argv = ["train", "rnet", "--shards", shards, "--cnet", str(run / "model.safetensors"), "--out", str(rnet_run)]
+    rnet_argv += ["--batch", "16", "--config", str(small_rnet), "--no-progress"]
     assert main([*rnet_argv, "--epochs", "1"]) == 0
     capsys.readouterr()
     resumed = [*rnet_argv, "--epochs", "2", "--resume"]  # continues the run, reusing its RNet inputs

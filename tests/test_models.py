@@ -154,6 +154,18 @@ def test_ltc_ties_the_two_frames_through_one_decoder():
     assert independent(random_inputs(model.shapes, batch)).residual is None
 
 
+def test_predict_hands_is_frame_t_of_the_forward_pass():
+    """``CNet.predict_hands`` (inference: frame t's code decoded alone, in batches) gives ``forward``'s frame t."""
+    torch.manual_seed(0)
+    model = with_running_stats(CNet(SMALL_CNET, smplx_spec(SensorConfig(n_ambient=32))))
+    inputs = random_inputs(model.shapes, 10, seed=1)
+    with torch.no_grad():
+        expected = model(inputs).rot6d[:, 0]
+    hands = model.predict_hands(inputs, batch_size=4)
+    assert hands.shape == (10, 2, 15, 6) and hands.dtype == torch.float32
+    assert torch.allclose(hands, expected, atol=1e-6)
+
+
 @pytest.mark.parametrize("kind", ["cnet", "rnet", "anet"])
 def test_save_load_round_trip_gives_identical_outputs(kind, tmp_path, anny):
     sensor = SensorConfig(n_ambient=48)

@@ -6,14 +6,14 @@ import numpy as np
 import torch
 import trimesh
 
-from grip.data.sequence import write_sequence
-from grip.data.shards import iter_sequence, list_sequences
+from grip.data.sequence import Sequence, write_sequence
+from grip.data.shards import iter_sequence, list_sequences, read_index
 from grip.demo import BOX_HALF, make_demo_sequence
 from grip.geometry.rotations import axis_angle_to_matrix
 from grip.mesh.clean import clean_mesh
 from grip.mesh.cleaned import distance_for_mesh
 from grip.sensors import SensorConfig, compute_sensors
-from grip.sensors.precompute import precompute_shards
+from grip.sensors.precompute import precompute_shards, unindexed
 
 
 def test_shards_hold_the_in_memory_features_and_bad_files_are_skipped(tmp_path, anny, monkeypatch):
@@ -53,24 +53,29 @@ def test_shards_hold_the_in_memory_features_and_bad_files_are_skipped(tmp_path, 
 
 def test_smplx_sequences_use_the_model_folder(tmp_path, smplx_dir, smplx_body, monkeypatch):
     """An SMPL-X sequence (on the FORMAT FIXTURE model) goes through the same stage with --smplx-dir."""
-    from grip.data.sequence import Sequence
 
     monkeypatch.setenv("GRIP_CACHE_DIR", str(tmp_path / "cache"))
     raw = tmp_path / "box_raw.ply"
     trimesh.creation.box(extents=2 * BOX_HALF).export(raw)
     clean_mesh(raw, tmp_path / "box.ply")
     T = 8
-    import torch
-
     rot = smplx_body.identity_rotations(1)
     wrist = smplx_body.hand_poser().pose(rot, torch.zeros(1, 3, dtype=rot.dtype))
     centre = wrist.middle_base[0, 1].double().numpy() + np.array([0.0, 0.0, -0.08])
     seq = Sequence(
-        sequence_id="smplx_take", body_model="smplx", shape=np.zeros(10), root_orient=np.zeros((T, 3)),
-        root_transl=np.zeros((T, 3)), pose=np.zeros((T, 54, 3)), fps=30.0, object_id="box",
-        object_mesh="box.ply", object_mesh_sha256="", object_rotation=np.tile(np.eye(3), (T, 1, 1)),
+        sequence_id="smplx_take",
+        body_model="smplx",
+        shape=np.zeros(10),
+        root_orient=np.zeros((T, 3)),
+        root_transl=np.zeros((T, 3)),
+        pose=np.zeros((T, 54, 3)),
+        fps=30.0,
+        object_id="box",
+        object_mesh="box.ply",
+        object_mesh_sha256="",
+        object_rotation=np.tile(np.eye(3), (T, 1, 1)),
         object_transl=np.tile(centre, (T, 1)),
-    )  # fmt: skip
+    )
     path = write_sequence(seq, tmp_path / "smplx_take.h5")
     without = precompute_shards([path], tmp_path / "none", SensorConfig(), progress=False)
     assert "smpl-x.is.tue.mpg.de" in without.failed[str(path)]  # no model folder: says what to download
@@ -83,8 +88,6 @@ def test_smplx_sequences_use_the_model_folder(tmp_path, smplx_dir, smplx_body, m
 
 def test_extending_a_training_set_precomputes_only_the_new_sequences(tmp_path, anny, monkeypatch):
     """unindexed(): ids already in a shard folder of the parent are skipped; new and unreadable files are not."""
-    from grip.data.shards import read_index
-    from grip.sensors.precompute import unindexed
 
     monkeypatch.setenv("GRIP_CACHE_DIR", str(tmp_path / "cache"))
     trimesh.creation.box(extents=2 * BOX_HALF).export(tmp_path / "box_raw.ply")

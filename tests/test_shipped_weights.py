@@ -8,7 +8,7 @@ import json
 import pytest
 
 from grip.inference import DEFAULT_WEIGHTS, WEIGHTS_DIR
-from grip.inference.predict import sensor_config_of
+from grip.inference.weights import sensor_config_of
 from grip.models import load_model
 
 BUDGET_BYTES = 30 * 2**20

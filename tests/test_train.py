@@ -20,20 +20,13 @@ from grip.mesh.cleaned import distance_for_mesh
 from grip.models import CNet, CNetConfig, InputSpec, LossConfig, RNetConfig, SpecMismatchError, load_model
 from grip.models.config import ANetConfig
 from grip.models.handfk import CanonicalHand
+from grip.models.inputs import cnet_inputs, sequence_windows
 from grip.models.losses import anet_loss, cnet_loss
+from grip.runtime import resolve_device
 from grip.sensors import SensorConfig, compute_sensors
 from grip.sensors.precompute import precompute_shards
 from grip.train import TrainConfig, rnet_inputs_from_cnet, sensor_config_from_shards, train_anet, train_cnet, train_rnet
-from grip.train.data import (
-    anet_batch,
-    anet_dataset,
-    arm_noise_std,
-    cnet_dataset,
-    cnet_inputs,
-    cnet_targets,
-    sequence_windows,
-)
-from grip.train.trainer import resolve_device
+from grip.train.data import anet_batch, anet_dataset, arm_noise_std, cnet_dataset, cnet_targets
 
 SENSOR = SensorConfig(n_ambient=64)
 SMALL = CNetConfig(encoder_widths=(64, 32), latent=16, decoder_width=32, decoder_blocks=1)

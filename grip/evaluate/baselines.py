@@ -1,6 +1,6 @@
 """Hand predictors for the evaluation tables: ground truth, template input hands, nearest-neighbour retrieval,
-the project's inference pipeline (``grip.inference``, imported only when its rows are asked for) and RNet
-alone as the refiner of the perturbation benchmark.
+the project's inference pipeline (``grip.inference.Pipeline``) and RNet alone as the refiner of the
+perturbation benchmark.
 
 A ``Predictor`` maps a sequence and its object's ``MeshDistance`` to (T, 2, 15, 3, 3) finger rotations
 (hands ordered (left, right), canonical finger order).
@@ -29,7 +29,10 @@ from grip.data.sequence import Sequence
 from grip.data.shards import iter_sequence, list_sequences, read_index
 from grip.evaluate.sequence import ground_truth_fingers, sequence_fingers
 from grip.geometry.distance import MeshDistance
-from grip.geometry.rotations import sixd_to_matrix
+from grip.geometry.rotations import matrix_to_6d, sixd_to_matrix
+from grip.inference import Pipeline, body_rot6d, replace_joints, with_rotvec
+from grip.sensors.features import compute_sensors
+from grip.sensors.precompute import sensor_config_from_shards
 
 Predictor = Callable[[Sequence, MeshDistance], np.ndarray]
 KEY_FEATURES = ("proximity", "ambient")
@@ -59,14 +62,13 @@ def template_hands(body: BodyModel, kind: str) -> Predictor:
 class NearestNeighbour:
     """Retrieval baseline: copy the hands of the training frame with the closest stage-1 sensor features."""
 
-    def __init__(self, body: BodyModel, shard_dir: str | Path, chunk: int = 8192,
-                 sequences: list[str] | None = None) -> None:  # fmt: skip
+    def __init__(
+        self, body: BodyModel, shard_dir: str | Path, chunk: int = 8192, sequences: list[str] | None = None
+    ) -> None:
         """Load the keys and values of every frame of ``sequences`` (default: all) from ``shard_dir``.
 
         Pass the training split only: a test frame in the database would retrieve itself.
         """
-        from grip.train.data import sensor_config_from_shards
-
         self.body, self.chunk = body, chunk
         self.shard_dir = Path(shard_dir)
         self.sensor_config = sensor_config_from_shards(self.shard_dir)
@@ -114,8 +116,6 @@ class NearestNeighbour:
 
     def query_features(self, seq: Sequence, distance: MeshDistance) -> dict[str, np.ndarray]:
         """Stage-1 sensor features of a sequence, computed with the shards' sensor config."""
-        from grip.sensors.features import compute_sensors
-
         sensors = compute_sensors(self.body, seq, distance, self.sensor_config)
         return {"proximity": sensors.proximity, "ambient": sensors.ambient}
 
@@ -125,14 +125,14 @@ class NearestNeighbour:
         return sixd_to_matrix(torch.from_numpy(self.values[index]).double()).numpy()
 
 
-def pipeline_predictors(cnet: Path, rnet: Path | None, variants: dict[str, Path],
-                        body: BodyModel) -> dict[str, Predictor]:  # fmt: skip
-    """Rows of the project's inference pipeline (``grip.inference.Pipeline``, imported here only).
+def pipeline_predictors(
+    cnet: Path, rnet: Path | None, variants: dict[str, Path], body: BodyModel
+) -> dict[str, Predictor]:
+    """Rows of the project's inference pipeline (``grip.inference.Pipeline``).
 
     "CNet": the CNet-only pipeline; "CNet+RNet": with ``rnet``; one CNet-only row per variant (ablations).
     Each row is its own pipeline, so its runtime is that of its stages alone.
     """
-    from grip.inference import Pipeline
 
     def row(cnet_path: Path, rnet_path: Path | None) -> Predictor:
         pipeline = Pipeline.from_files(cnet_path, rnet_path, body=body)
@@ -151,10 +151,6 @@ def pipeline_predictors(cnet: Path, rnet: Path | None, variants: dict[str, Path]
 def rnet_refiner(cnet: Path, rnet: Path, body: BodyModel) -> Predictor:
     """RNet alone on the sequence's own input fingers (``seq.pose``), with the proximity recomputed on them:
     the refinement of the perturbation benchmark (RNet was trained on perturbed ground truth)."""
-    from grip.geometry.rotations import matrix_to_6d
-    from grip.inference import Pipeline
-    from grip.inference.predict import body_rot6d, refine
-
     pipeline = Pipeline.from_files(cnet, rnet, body=body)
 
     def predict(seq: Sequence, distance: MeshDistance) -> np.ndarray:
@@ -162,8 +158,7 @@ def rnet_refiner(cnet: Path, rnet: Path, body: BodyModel) -> Predictor:
         rig = pipeline.rig(seq.shape)
         hands6d = matrix_to_6d(torch.as_tensor(sequence_fingers(seq, body), dtype=torch.float32))
         proximity = pipeline.recomputed_proximity(seq, distance, rig, hands6d)
-        refined = refine(pipeline.rnet, body_rot6d(seq.joint_rotvec()), hands6d, seq.shape, proximity,
-                         pipeline.batch_size)  # fmt: skip
+        refined = pipeline.refine_hands(body_rot6d(seq.joint_rotvec()), hands6d, seq.shape, proximity)
         return sixd_to_matrix(refined).double().numpy()
 
     return predict
@@ -172,9 +167,6 @@ def rnet_refiner(cnet: Path, rnet: Path, body: BodyModel) -> Predictor:
 def anet_refiner(cnet: Path, anet: Path, body: BodyModel) -> Callable[[Sequence, MeshDistance], Sequence]:
     """ANet on the sequence's own arms: the translation refinement of the perturbation benchmark (the paper
     refines hand translation with ANet, finger rotations with RNet). Returns the sequence with denoised arms."""
-    from grip.inference import Pipeline
-    from grip.inference.predict import replace_joints, with_rotvec
-
     pipeline = Pipeline.from_files(cnet, None, anet, body=body)
 
     def refine_arms(seq: Sequence, distance: MeshDistance) -> Sequence:

@@ -23,16 +23,17 @@ Packaged weights, in {WEIGHTS_DIR.relative_to(PACKAGE_DIR.parent)}/: cnet.safete
 rnet.safetensors (used when present, unless --no-rnet), anet.safetensors (only with --anet)."""
 
 
-def add_parsers(sub: argparse._SubParsersAction) -> None:
-    """Register ``grip predict`` and ``grip train`` (``grip.train.cli``): one registration in ``grip.cli``."""
-    from grip.train.cli import add_parser as add_train
-
-    add_parser(sub)
-    add_train(sub)
+def register(sub: argparse._SubParsersAction) -> None:
+    """Register this package's commands: ``grip predict`` and ``grip predict-stage``."""
+    _add_predict(sub)
+    _add_predict_stage(sub)
 
 
-def add_stage_parser(sub: argparse._SubParsersAction) -> None:
-    """Register ``grip predict-stage anet|cnet|rnet`` (``grip.inference.stages``)."""
+add_parsers = register  # TEMPORARY alias of the old name; grip.cli calls register now
+
+
+def _add_predict_stage(sub: argparse._SubParsersAction) -> None:
+    """``grip predict-stage anet|cnet|rnet`` (``grip.inference.stages``)."""
     p = sub.add_parser("predict-stage", help="one pipeline stage, file to file (anet, cnet or rnet): the workflow's")
     p.add_argument("stage", choices=["anet", "cnet", "rnet"])
     p.add_argument("sequence", type=Path, help="canonical sequence file (its hands / arms are the stage's input)")
@@ -45,7 +46,8 @@ def add_stage_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_stage)
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
+def _add_predict(sub: argparse._SubParsersAction) -> None:
+    """``grip predict``."""
     p = sub.add_parser(
         "predict",
         help="generate both hands' finger poses for sequence files (CNet, RNet, optional ANet arm denoising)",
@@ -57,16 +59,32 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cnet", type=Path, default=None, help="CNet model file (default: the packaged weights)")
     p.add_argument("--rnet", type=Path, default=None, help="RNet model file (default: the packaged weights if present)")
     p.add_argument("--no-rnet", action="store_true", help="CNet's hands only (the 'w/o RNet' result)")
-    p.add_argument("--anet", nargs="?", const="default", default=None, metavar="PATH",
-                   help="denoise the arms with ANet first (PATH; without it the packaged weights)")  # fmt: skip
-    p.add_argument("--mesh", type=Path, default=None, help="cleaned object mesh for every sequence "
-                   "(default: each file's object/mesh)")  # fmt: skip
+    p.add_argument(
+        "--anet",
+        nargs="?",
+        const="default",
+        default=None,
+        metavar="PATH",
+        help="denoise the arms with ANet first (PATH; without it the packaged weights)",
+    )
+    p.add_argument(
+        "--mesh",
+        type=Path,
+        default=None,
+        help="cleaned object mesh for every sequence (default: each file's object/mesh)",
+    )
     p.add_argument("--batch", type=int, default=1024, help="frames per CNet / RNet batch")
     p.add_argument("--device", default="cpu", help="where the networks run: cpu, cuda or cuda:N (sensors: CPU)")
-    p.add_argument("--bf16", action="store_true", help="run the networks in bfloat16 (faster on CPUs with AMX and "
-                   "on GPUs; about 3 significant digits)")  # fmt: skip
-    p.add_argument("--stream", action="store_true", help="run frame by frame as a stream (same outputs, "
-                   "measures the per-frame rate)")  # fmt: skip
+    p.add_argument(
+        "--bf16",
+        action="store_true",
+        help="run the networks in bfloat16 (faster on CPUs with AMX and on GPUs; about 3 significant digits)",
+    )
+    p.add_argument(
+        "--stream",
+        action="store_true",
+        help="run frame by frame as a stream (same outputs, measures the per-frame rate)",
+    )
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (weights trained for SMPL-X only)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -75,7 +93,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from grip.inference.predict import Pipeline, body_for_weights, resolve_weights
+    from grip.inference import Pipeline, body_for_weights, resolve_weights
 
     try:
         cnet = resolve_weights("cnet", args.cnet)
@@ -83,15 +101,17 @@ def run(args: argparse.Namespace) -> int:
         anet = None if args.anet is None else resolve_weights("anet", None if args.anet == "default" else args.anet)
         body = body_for_weights(cnet, args.smplx_dir)
         dtype = torch.bfloat16 if args.bf16 else torch.float32
-        pipeline = Pipeline.from_files(cnet, rnet, anet, body=body, device=args.device, batch_size=args.batch,
-                                       dtype=dtype)  # fmt: skip
+        pipeline = Pipeline.from_files(
+            cnet, rnet, anet, body=body, device=args.device, batch_size=args.batch, dtype=dtype
+        )
     except (ValueError, OSError, RuntimeError) as exc:  # missing or wrong model files, spec mismatches, no CUDA
         print(f"grip predict: {exc}", file=sys.stderr)
         return 2
     if rnet is None and not args.no_rnet:
         print(f"grip predict: no RNet weights ({DEFAULT_WEIGHTS['rnet']} absent): CNet's hands only", file=sys.stderr)
-    report = pipeline.predict_many(args.sequences, args.out, args.mesh, stream=args.stream,
-                                   progress=not args.no_progress)  # fmt: skip
+    report = pipeline.predict_many(
+        args.sequences, args.out, args.mesh, stream=args.stream, progress=not args.no_progress
+    )
     for path, error in report.failed.items():
         print(f"FAIL  {path}: {error}", file=sys.stderr)
     summary = {

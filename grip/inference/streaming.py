@@ -20,6 +20,7 @@ import dataclasses
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -27,22 +28,14 @@ import torch
 from grip.data.sequence import Sequence
 from grip.geometry.distance import MeshDistance
 from grip.geometry.rotations import axis_angle_to_matrix, project_to_rotation, sixd_to_matrix
-from grip.inference.predict import (
-    FPS,
-    Pipeline,
-    Prediction,
-    anet_step,
-    body_rot6d,
-    cnet_hands,
-    object_velocity,
-    refine,
-    replace_joints,
-    timed,
-    torch_threads,
-)
+from grip.inference.steps import FPS, Prediction, anet_step, object_velocity, refine, replace_joints, timed
 from grip.models.cnet import AMBIENT_FEATURE
-from grip.sensors.features import SensorFeatures, compute_sensors, future_cues
-from grip.train.data import cnet_inputs
+from grip.models.inputs import cnet_inputs
+from grip.runtime import torch_threads
+from grip.sensors.features import SensorFeatures, body_rot6d, compute_sensors, future_cues
+
+if TYPE_CHECKING:
+    from grip.inference.pipeline import Pipeline
 
 
 @dataclass
@@ -126,7 +119,7 @@ class _ArmRecord:
 
 
 class _ArmStage(_Stage):
-    """ANet as its ``current_frame`` says (``grip.inference.predict``): frames in, frames with denoised arms out."""
+    """ANet as its ``current_frame`` says (``grip.inference.steps``): frames in, frames with denoised arms out."""
 
     def __init__(self, owner: StreamingPredictor) -> None:
         super().__init__()
@@ -207,7 +200,7 @@ class _HandStage(_Stage):
             inputs["future"] = future_cues(torch.stack([r.mean for r in window[: n + 1]]), n, self.owner.fps)[:1][None]
         timings = self.owner.timings
         with timed(timings, "cnet"):
-            hands6d = cnet_hands(self.cnet, cnet_inputs(inputs, self.spec, self.config), 1)
+            hands6d = self.cnet.predict_hands(cnet_inputs(inputs, self.spec, self.config), 1)
         hands_cnet = sixd_to_matrix(hands6d)
         hands, proximity = hands_cnet, None
         if self.rnet is not None:
@@ -227,7 +220,7 @@ class StreamingPredictor:
     structure, the body shape (S,). A frame is its joint rotations (J, 3) axis-angle (root first,
     the input hands included, as in ``Sequence.joint_rotvec()``), root translation (3,), object
     rotation (3, 3) and translation (3,). ``push`` and ``flush`` run with ``pipeline.step_threads``
-    torch threads (one by default, see ``grip.inference.predict.torch_threads``).
+    torch threads (one by default, see ``grip.runtime.torch_threads``).
     """
 
     def __init__(self, pipeline: Pipeline, distance: MeshDistance, shape: np.ndarray, fps: float = FPS) -> None:

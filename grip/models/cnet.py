@@ -103,6 +103,23 @@ class CNet(nn.Module):
             residual=second if ltc else None,
         )
 
+    @torch.inference_mode()
+    def predict_hands(self, inputs: dict[str, torch.Tensor], batch_size: int = 1024) -> torch.Tensor:
+        """Both hands at frame t, (B, 2, 15, 6) float32 on the CPU, for named inputs (B, ...) of windows (t, t+1).
+
+        ``forward`` decodes the codes of t and t+1; inference reads frame t only, so only frame t's
+        code (the first) is decoded: the same values, without the second decoder pass. The inputs go
+        to the network's device and dtype in batches of ``batch_size``; call ``eval()`` first.
+        """
+        weight = next(self.parameters())
+        n_frames, out = next(iter(inputs.values())).shape[0], []
+        for start in range(0, n_frames, batch_size):
+            chunk = {k: v[start : start + batch_size].to(weight.device, weight.dtype) for k, v in inputs.items()}
+            x = self.input_norm(flatten_inputs(chunk, self.shapes, "CNet"))
+            code = self.to_codes(self.encoder(x))[:, : self.config.latent]
+            out.append(self.decoder(code)[0].float().cpu())
+        return torch.cat(out)
+
 
 def input_shapes(config: CNetConfig, spec: InputSpec) -> dict[str, tuple[int, ...]]:
     """Named per-sample input shapes, in concatenation order (see the module docstring)."""

@@ -11,6 +11,10 @@ Per frame t and hand h (hands ordered (left, right)):
 
 Distances are taken in the object's frame (``R^T (p - t)``) against a structure built
 once per object (``grip.geometry.distance.MeshDistance``).
+
+``sequence_features`` is what the networks read of a sequence, named as in the shards: the sensors
+plus the body's rotations in 6D and the ground truth; shard precompute (``grip.sensors.precompute``)
+and the inference pipeline (``grip.inference.Pipeline.stage1_features``) both call it.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ import torch
 from grip.body.base import BodyModel
 from grip.data.sequence import Sequence
 from grip.geometry.distance import MeshDistance
+from grip.geometry.rotations import axis_angle_to_6d, axis_angle_to_matrix
 from grip.sensors.hemisphere import hemisphere_points, palm_axes_in_wrist_frame
 
 HAND_INPUTS = ("flat", "mean", "sequence")
@@ -89,12 +94,14 @@ class SensorRig:
         return ambient + pose.middle_base[:, :, None, :], pose.samples
 
 
-def sequence_rotations(body: BodyModel, seq: Sequence, config: SensorConfig,
-                       fingers: torch.Tensor | None = None) -> torch.Tensor:  # fmt: skip
+def sequence_rotations(
+    body: BodyModel, seq: Sequence, config: SensorConfig, fingers: torch.Tensor | None = None
+) -> torch.Tensor:
     """(T, J, 3, 3) body rotations with the stage's hands: ``fingers`` (T, 2, 15, 3, 3) if given."""
     if seq.n_joints != body.n_joints:
-        raise ValueError(f"sequence {seq.sequence_id} has {seq.n_joints} joints, body model {body.name} has "
-                         f"{body.n_joints}")  # fmt: skip
+        raise ValueError(
+            f"sequence {seq.sequence_id} has {seq.n_joints} joints, body model {body.name} has {body.n_joints}"
+        )
     rot = seq.joint_rotations(body.dtype)
     if fingers is None and config.hand_input != "sequence":
         template = body.flat_hand() if config.hand_input == "flat" else body.mean_hand()
@@ -102,9 +109,15 @@ def sequence_rotations(body: BodyModel, seq: Sequence, config: SensorConfig,
     return rot if fingers is None else body.set_fingers(rot, fingers)
 
 
-def compute_sensors(body: BodyModel, seq: Sequence, distance: MeshDistance, config: SensorConfig = SensorConfig(),
-                    fingers: torch.Tensor | None = None, rig: SensorRig | None = None,
-                    ambient: bool = True) -> SensorFeatures:  # fmt: skip
+def compute_sensors(
+    body: BodyModel,
+    seq: Sequence,
+    distance: MeshDistance,
+    config: SensorConfig = SensorConfig(),
+    fingers: torch.Tensor | None = None,
+    rig: SensorRig | None = None,
+    ambient: bool = True,
+) -> SensorFeatures:
     """All sensor features of ``seq`` against its object (``distance`` built from its cleaned mesh).
 
     Args:
@@ -154,3 +167,42 @@ def future_cues(mean_distance: torch.Tensor, n_future: int, fps: float) -> torch
     ahead = mean_distance[frames.clamp(max=T - 1)]  # (T, n + 1, 2)
     rate = (ahead[:, 1:] - ahead[:, :-1]) * fps
     return torch.stack([ahead[:, 1:], rate], dim=-1).permute(0, 2, 1, 3).contiguous()
+
+
+def body_rot6d(rotvec: np.ndarray) -> np.ndarray:
+    """(T, J, 3) axis-angles -> (T, J, 6) float32, as the shards store them."""
+    return axis_angle_to_6d(torch.as_tensor(rotvec)).numpy().astype(np.float32)
+
+
+def sequence_features(
+    body: BodyModel,
+    seq: Sequence,
+    distance: MeshDistance,
+    config: SensorConfig,
+    rig: SensorRig | None = None,
+    ambient: bool = True,
+    ground_truth: bool = True,
+) -> dict[str, np.ndarray]:
+    """Sensor features plus what the networks read beside them, all (T, ...), named as in the shards.
+
+    Beside the stage-1 sensors (``SensorFeatures``; ``voxel`` as uint8): ``body_rot6d`` (T, J, 6)
+    (the file's hands), ``body_shape`` (T, S), ``object_velocity`` (T, 3) m/s (world, backward
+    difference, first frame 0) and, when the file has ground-truth hands and ``ground_truth``,
+    ``hands_gt_rot6d`` (T, 2, 15, 6) and ``proximity_gt_sd`` (T, 2, 99) (signed distances of the
+    ground-truth hands' samples). ``ambient`` False skips the ambient points (``compute_sensors``).
+    """
+    rig = rig or SensorRig(body, torch.as_tensor(seq.shape, dtype=body.dtype), config)
+    features = compute_sensors(body, seq, distance, config, rig=rig, ambient=ambient).as_dict()
+    features["voxel"] = features["voxel"].astype(np.uint8)
+    features["body_rot6d"] = body_rot6d(seq.joint_rotvec())
+    features["body_shape"] = np.broadcast_to(seq.shape.astype(np.float32), (seq.n_frames, seq.shape.size)).copy()
+    # in the file's dtype, as the shards have stored it since v1 (the inference path's
+    # ``grip.inference.steps.object_velocity`` differences in float64)
+    velocity = np.diff(seq.object_transl, axis=0, prepend=seq.object_transl[:1]) * seq.fps
+    features["object_velocity"] = velocity.astype(np.float32)
+    if ground_truth and seq.hands_gt is not None:
+        features["hands_gt_rot6d"] = body_rot6d(seq.hands_gt)
+        gt_fingers = axis_angle_to_matrix(torch.as_tensor(seq.hands_gt, dtype=body.dtype))
+        gt = compute_sensors(body, seq, distance, config, fingers=gt_fingers, rig=rig, ambient=False)
+        features["proximity_gt_sd"] = gt.proximity_sd
+    return features

@@ -1,29 +1,39 @@
 """Precompute sensor features of many sequences into HDF5 shards (the ``sensors`` stage).
 
-Per sequence the shard holds the sensor features (``grip.sensors.features``) plus
-what training and inference read next to them: the body's joint rotations in 6D
+Per sequence the shard holds ``grip.sensors.features.sequence_features``: the sensor features
+plus what training and inference read next to them: the body's joint rotations in 6D
 (``body_rot6d`` (T, J, 6)), and the ground-truth finger rotations in 6D where the
 file has them (``hands_gt_rot6d`` (T, 2, 15, 6)). Distance structures are built once
-per cleaned mesh and cached under ``cache_dir()/grip/distance`` by mesh hash.
+per cleaned mesh and cached under ``cache_dir()/grip/distance`` by mesh hash. The shard
+folder's provenance names the sensor config (``sensor_config_from_shards`` reads it back).
 """
 
 from __future__ import annotations
 
+import ast
+import json
 import logging
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import numpy as np
-import torch
 from tqdm import tqdm
 
 from grip.body import BodyModel, load_body_model
 from grip.data.sequence import Sequence, SequenceFormatError, read_sequence, read_sequence_id
+from grip.data.shards import ShardConfig, ShardFormatError, ShardWriter, read_index
 from grip.files import sha256_file
 from grip.geometry.distance import MeshDistance
-from grip.geometry.rotations import axis_angle_to_6d, axis_angle_to_matrix
 from grip.mesh.cleaned import distance_for_mesh
-from grip.sensors.features import SensorConfig, SensorRig, compute_sensors
+from grip.sensors.features import SensorConfig, sequence_features
+
+__all__ = [
+    "PrecomputeReport",
+    "precompute_shards",
+    "resolve_mesh",
+    "sensor_config_from_shards",
+    "sequence_features",
+    "unindexed",
+]
 
 log = logging.getLogger(__name__)
 
@@ -47,36 +57,24 @@ def resolve_mesh(seq: Sequence, seq_path: Path, override: Path | None = None) ->
     return mesh
 
 
-def sequence_features(body: BodyModel, seq: Sequence, distance: MeshDistance, config: SensorConfig,
-                      rig: SensorRig | None = None) -> dict[str, np.ndarray]:  # fmt: skip
-    """Sensor features plus what training reads, all (T, ...).
-
-    Beside the stage-1 sensors: ``body_rot6d`` (T, J, 6) (the file's hands), ``body_shape``
-    (T, S), ``object_velocity`` (T, 3) m/s (world, backward difference, first frame 0) and,
-    when the file has ground-truth hands, ``hands_gt_rot6d`` (T, 2, 15, 6) and
-    ``proximity_gt_sd`` (T, 2, 99) (signed distances of the ground-truth hands' samples).
-    """
-    rig = rig or SensorRig(body, torch.as_tensor(seq.shape, dtype=body.dtype), config)
-    features = compute_sensors(body, seq, distance, config, rig=rig).as_dict()
-    features["voxel"] = features["voxel"].astype(np.uint8)
-    features["body_rot6d"] = axis_angle_to_6d(torch.as_tensor(seq.joint_rotvec())).numpy().astype(np.float32)
-    features["body_shape"] = np.broadcast_to(seq.shape.astype(np.float32), (seq.n_frames, seq.shape.size)).copy()
-    velocity = np.diff(seq.object_transl, axis=0, prepend=seq.object_transl[:1]) * seq.fps
-    features["object_velocity"] = velocity.astype(np.float32)
-    if seq.hands_gt is not None:
-        features["hands_gt_rot6d"] = axis_angle_to_6d(torch.as_tensor(seq.hands_gt)).numpy().astype(np.float32)
-        gt_fingers = axis_angle_to_matrix(torch.as_tensor(seq.hands_gt, dtype=body.dtype))
-        gt = compute_sensors(body, seq, distance, config, fingers=gt_fingers, rig=rig, ambient=False)
-        features["proximity_gt_sd"] = gt.proximity_sd
-    return features
+def sensor_config_from_shards(folder: str | Path) -> SensorConfig:
+    """The sensor config a shard folder was computed with (its provenance), checked against its digest."""
+    provenance = read_index(folder)["provenance"]
+    text = provenance["sensor_config_json"]
+    try:
+        values = json.loads(text)
+    except json.JSONDecodeError:  # written as a Python dict repr: literals only, never evaluated as code
+        values = ast.literal_eval(text)
+    config = SensorConfig(**values)
+    if config.digest() != provenance["sensor_config"]:
+        raise ValueError(f"{folder}: sensor config {values} does not match its digest {provenance['sensor_config']}")
+    return config
 
 
 def unindexed(sequence_paths: list[Path], folder: Path) -> list[Path]:
     """The sequence files whose id is in no shard index under ``folder`` (a shard folder, or a folder of
     them; none yet: all of them): what an extension of a training set still needs. Files whose id cannot
     be read are kept, so that the precompute reports them."""
-    from grip.data.shards import ShardFormatError, read_index
-
     try:
         done = set(read_index(folder)["sequences"])
     except ShardFormatError:
@@ -92,16 +90,21 @@ def unindexed(sequence_paths: list[Path], folder: Path) -> list[Path]:
     return kept
 
 
-def precompute_shards(sequence_paths: list[Path], out_dir: Path, config: SensorConfig | None = None,
-                      mesh_override: Path | None = None, shard_config=None, body: BodyModel | None = None,
-                      progress: bool = True, smplx_dir: Path | None = None) -> PrecomputeReport:  # fmt: skip
+def precompute_shards(
+    sequence_paths: list[Path],
+    out_dir: Path,
+    config: SensorConfig | None = None,
+    mesh_override: Path | None = None,
+    shard_config=None,
+    body: BodyModel | None = None,
+    progress: bool = True,
+    smplx_dir: Path | None = None,
+) -> PrecomputeReport:
     """Sensors of every sequence into shards under ``out_dir``; a bad sequence is reported and skipped.
 
     ``body``: a model to use for every sequence (default: each file's own, Anny or SMPL-X from
     ``smplx_dir``).
     """
-    from grip.data.shards import ShardConfig, ShardWriter
-
     config = config or SensorConfig()
     report = PrecomputeReport()
     distances: dict[Path, MeshDistance] = {}

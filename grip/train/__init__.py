@@ -9,12 +9,13 @@ from typing import TYPE_CHECKING
 
 from grip.lazy import lazy_names
 
-_LAZY = dict.fromkeys(("rnet_inputs_from_cnet", "sensor_config_from_shards"), "grip.train.data")
-_LAZY |= dict.fromkeys(("TrainConfig", "TrainResult", "fit", "train_anet", "train_cnet", "train_rnet"),
-                       "grip.train.trainer")  # fmt: skip
+_LAZY = {"rnet_inputs_from_cnet": "grip.train.data", "sensor_config_from_shards": "grip.sensors.precompute"}
+_TRAINER = ("TrainConfig", "TrainResult", "fit", "train_anet", "train_cnet", "train_rnet")
+_LAZY |= dict.fromkeys(_TRAINER, "grip.train.trainer")
 
 if TYPE_CHECKING:
-    from grip.train.data import rnet_inputs_from_cnet, sensor_config_from_shards
+    from grip.sensors.precompute import sensor_config_from_shards
+    from grip.train.data import rnet_inputs_from_cnet
     from grip.train.trainer import TrainConfig, TrainResult, fit, train_anet, train_cnet, train_rnet
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -40,7 +41,8 @@ hands (grip.train.rnet_inputs_from_cnet), written to --rnet-inputs (default OUT/
 and reused by later runs made from the same CNet file and shards."""
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
+    """Register this package's command: ``grip train cnet|rnet|anet``."""
     p = sub.add_parser(
         "train",
         help="train CNet, RNet or ANet on feature shards (grip sensors)",
@@ -50,8 +52,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     for kind, (name, config, help_text) in NETWORKS.items():
         extra = RNET_EXTRA if kind == "rnet" else ""
         description = DESCRIPTION.format(name=name, kind=kind, config=config, extra=extra)
-        q = networks.add_parser(kind, help=help_text, description=description,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+        q = networks.add_parser(
+            kind, help=help_text, description=description, formatter_class=argparse.RawDescriptionHelpFormatter
+        )
         _add_common(q)
         if kind == "rnet":
             q.add_argument("--cnet", type=Path, required=True, help="the trained CNet model file")
@@ -59,6 +62,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
             q.add_argument("--perturbed", type=int, default=1, help="perturbed ground-truth copies per sequence")
             q.add_argument("--noise-std", type=float, default=0.3, help="finger perturbation std (rad, axis-angle)")
         q.set_defaults(func=run, network=kind)
+
+
+add_parser = register  # TEMPORARY alias until grip.cli calls register
 
 
 def _add_common(q: argparse.ArgumentParser) -> None:
@@ -80,16 +86,11 @@ def _add_common(q: argparse.ArgumentParser) -> None:
     q.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
-# -- splits --------------------------------------------------------------------------------------------
-
-
 # -- configs ---------------------------------------------------------------------------------------------
 
 
 def load_configs(args: argparse.Namespace, model_cls: type) -> tuple[Any, Any]:
     """(TrainConfig, model config) from ``--config`` with the command-line overrides."""
-    import dataclasses
-
     from grip.data.splits import read_split_mapping
     from grip.models.config import from_json
     from grip.train import TrainConfig
@@ -130,8 +131,16 @@ def rnet_inputs_folder(args: argparse.Namespace, body, ids: list[str]) -> Path:
             raise ValueError(f"{folder}: holds RNet inputs made otherwise ({stored}); remove it or pass --rnet-inputs")
         return folder
     cnet = load_model(args.cnet, body, sensor_config_from_shards(args.shards), kind="cnet")
-    rnet_inputs_from_cnet(cnet, args.shards, folder, body, sequences=ids, n_perturbed=args.perturbed,
-                          noise_std=args.noise_std, progress=not args.no_progress)  # fmt: skip
+    rnet_inputs_from_cnet(
+        cnet,
+        args.shards,
+        folder,
+        body,
+        sequences=ids,
+        n_perturbed=args.perturbed,
+        noise_std=args.noise_std,
+        progress=not args.no_progress,
+    )
     marker.write_text(json.dumps(made_from, indent=1))
     return folder
 
@@ -149,8 +158,17 @@ def run(args: argparse.Namespace) -> int:
         config, model_config = load_configs(args, model_cls)
         body = load_body_model(args.model, model_dir=args.smplx_dir, gender=args.gender)
         data = rnet_inputs_folder(args, body, train_ids + val_ids) if args.network == "rnet" else args.shards
-        result = trainer(data, args.out, config, train_ids, val_ids, body, model_config,
-                         progress=not args.no_progress, resume=args.resume)  # fmt: skip
+        result = trainer(
+            data,
+            args.out,
+            config,
+            train_ids,
+            val_ids,
+            body,
+            model_config,
+            progress=not args.no_progress,
+            resume=args.resume,
+        )
     except FileExistsError as exc:  # a stored run in --out
         print(f"grip train {args.network}: {exc} (here: --resume)", file=sys.stderr)
         return 2

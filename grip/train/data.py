@@ -1,10 +1,7 @@
 """Batches for the three networks, read from feature shards (``grip.data.shards``).
 
-Windows are read with ``ShardDataset(past=0, future=k)``: window index 0 is frame t, 1 is t+1
-and so on (frames past the end repeat the last one); none of the networks reads the past
-frame. CNet reads frames t, t+1 (k = 1), RNet frame t (k = 0), ANet frames t .. t+F-1
-(k = F - 1). Future cues are per frame in the shards ((T, 2, n, 2), cues of t+1 .. t+n); CNet
-and ANet read those of frame t, and a model with ``n_future`` < n the first ``n_future``.
+Windows are read with ``ShardDataset(past=0, future=k)``; what each network reads of them (the
+feature names, the windows, the named inputs) is ``grip.models.inputs``, shared with inference.
 
 RNet's inputs need the proximity recomputed on the hands it refines, which needs the
 object's distance field and the world pose of each frame: ``rnet_inputs_from_cnet`` does that
@@ -14,44 +11,52 @@ fingers) and writes an RNet shard folder that ``rnet_dataset`` reads.
 
 from __future__ import annotations
 
-import ast
 import json
 from dataclasses import asdict
 from pathlib import Path
 
-import numpy as np
 import torch
 from tqdm import tqdm
 
 from grip.body.base import BodyModel
 from grip.data.sequence import read_sequence
 from grip.data.shards import ShardConfig, ShardDataset, ShardWriter, iter_sequence, read_index
-from grip.geometry.rotations import axis_angle_to_6d, matrix_to_6d, sixd_to_axis_angle, sixd_to_matrix
+from grip.files import sha256_file
+from grip.geometry.rotations import axis_angle_to_6d, sixd_to_axis_angle, sixd_to_matrix
+from grip.mesh.cleaned import distance_for_mesh
 from grip.models.anet import ANet
-from grip.models.cnet import AMBIENT_FEATURE, CNet
+from grip.models.cnet import CNet
 from grip.models.config import ANetConfig, CNetConfig, InputSpec, SpecMismatchError, check_equal
-from grip.sensors.features import SensorConfig, SensorRig, compute_sensors
+from grip.models.inputs import (
+    ANET_FEATURES,
+    GT_FEATURES,
+    RNET_FEATURES,
+    anet_inputs,
+    cnet_features,
+    cnet_inputs,
+    sequence_windows,
+)
+from grip.sensors.features import SensorRig, compute_sensors
+from grip.sensors.precompute import sensor_config_from_shards
 
-GT_FEATURES = ["hands_gt_rot6d", "proximity_gt_sd"]
-RNET_FEATURES = ["body_rot6d", "body_shape", "hands_in_rot6d", "proximity_in", *GT_FEATURES]
+__all__ = [
+    "RNET_VARIANTS",
+    "anet_batch",
+    "anet_dataset",
+    "arm_noise_std",
+    "check_shards_fit",
+    "cnet_dataset",
+    "cnet_targets",
+    "perturb_rot6d",
+    "rnet_dataset",
+    "rnet_inputs_from_cnet",
+    "rnet_sequences",
+]
+
 RNET_VARIANTS = ("cnet", "perturbed")
 
 
 # -- shards and their settings --------------------------------------------------------------------
-
-
-def sensor_config_from_shards(folder: str | Path) -> SensorConfig:
-    """The sensor config a shard folder was computed with (its provenance), checked against its digest."""
-    provenance = read_index(folder)["provenance"]
-    text = provenance["sensor_config_json"]
-    try:
-        values = json.loads(text)
-    except json.JSONDecodeError:  # written as a Python dict repr: literals only, never evaluated as code
-        values = ast.literal_eval(text)
-    config = SensorConfig(**values)
-    if config.digest() != provenance["sensor_config"]:
-        raise ValueError(f"{folder}: sensor config {values} does not match its digest {provenance['sensor_config']}")
-    return config
 
 
 def check_shards_fit(folder: str | Path, spec: InputSpec) -> None:
@@ -66,26 +71,7 @@ def check_shards_fit(folder: str | Path, spec: InputSpec) -> None:
         raise SpecMismatchError(where, "shape_dim (body_shape)", shape, spec.shape_dim)
 
 
-def sequence_windows(features: dict[str, np.ndarray], names: list[str], future: int) -> dict[str, torch.Tensor]:
-    """Each frame's window of one sequence, as ``ShardDataset(past=0, future)`` reads them: (T, future + 1, ...)."""
-    n_frames = next(iter(features.values())).shape[0]
-    frames = np.minimum(np.arange(n_frames)[:, None] + np.arange(future + 1)[None], n_frames - 1)
-    return {name: torch.from_numpy(features[name][frames].astype(np.float32)) for name in names}
-
-
 # -- CNet --------------------------------------------------------------------------------------------
-
-
-def cnet_features(config: CNetConfig, targets: bool = True) -> list[str]:
-    """The shard features CNet reads (and its training targets)."""
-    names = ["body_rot6d", "body_shape"]
-    if config.proximity:
-        names.append("proximity")
-    if config.ambient != "none":
-        names.append(AMBIENT_FEATURE[config.ambient])
-    if config.n_future > 0:
-        names.append("future")
-    return names + (GT_FEATURES if targets else [])
 
 
 def cnet_dataset(
@@ -94,41 +80,9 @@ def cnet_dataset(
     return ShardDataset(folder, cnet_features(config), past=0, future=1, sequences=sequences, cache_bytes=cache_bytes)
 
 
-def cnet_inputs(window: dict[str, torch.Tensor], spec: InputSpec, config: CNetConfig) -> dict[str, torch.Tensor]:
-    """Windows (B, >= 2, ...) -> CNet's named inputs (frames t and t+1)."""
-    joints = torch.as_tensor(spec.body_joints)
-    inputs = {
-        "body_rot6d": window["body_rot6d"][:, :2][:, :, joints],
-        "body_shape": window["body_shape"][:, 0],
-    }
-    if config.proximity:
-        inputs["proximity"] = window["proximity"][:, :2]
-    if config.ambient != "none":
-        name = AMBIENT_FEATURE[config.ambient]
-        inputs[name] = window[name][:, :2]
-    if config.n_future > 0:
-        inputs["future"] = window["future"][:, 0, :, : config.n_future]
-    return inputs
-
-
 def cnet_targets(window: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
     """Ground-truth hands (B, 2, 2, 15, 6) and sample distances (B, 2, 2, 99) of frames t and t+1."""
     return window["hands_gt_rot6d"][:, :2], window["proximity_gt_sd"][:, :2]
-
-
-@torch.no_grad()
-def predict_cnet(model: CNet, features: dict[str, np.ndarray], batch_size: int = 1024) -> torch.Tensor:
-    """CNet's hands at every frame t of one sequence's features (eval mode): (T, 2, 15, 6) 6D."""
-    model.eval()
-    device = next(model.parameters()).device
-    windows = sequence_windows(features, cnet_features(model.config, targets=False), future=1)
-    inputs = cnet_inputs(windows, model.spec, model.config)
-    n_frames = inputs["body_shape"].shape[0]
-    out = []
-    for start in range(0, n_frames, batch_size):
-        chunk = {k: v[start : start + batch_size].to(device) for k, v in inputs.items()}
-        out.append(model(chunk).rot6d[:, 0].cpu())
-    return torch.cat(out)
 
 
 # -- RNet --------------------------------------------------------------------------------------------
@@ -155,7 +109,7 @@ def rnet_inputs_from_cnet(
     """Write RNet's training inputs for the sequences of a shard folder into a new shard folder.
 
     For every sequence ``s`` (default: all in ``shard_dir``), the RNet folder gets ``s@cnet``
-    (CNet's hands at every frame, from ``cnet`` in eval mode) and ``s@perturbed<k>`` for
+    (CNet's hands at every frame, ``CNet.predict_hands`` in eval mode) and ``s@perturbed<k>`` for
     k < ``n_perturbed`` (the ground-truth fingers with Gaussian noise of ``noise_std`` rad on
     their axis-angles, one draw per frame, seeded). Each holds ``hands_in_rot6d`` (T, 2, 15, 6),
     ``proximity_in`` (T, 2, 99) = exp(-w d) of the samples of THOSE hands, recomputed exactly
@@ -164,9 +118,6 @@ def rnet_inputs_from_cnet(
 
     Returns the written RNet sequence ids.
     """
-    from grip.files import sha256_file
-    from grip.mesh.cleaned import distance_for_mesh
-
     sensor = sensor_config_from_shards(shard_dir)
     spec = InputSpec.from_body(body, sensor)
     check_equal(f"{shard_dir}: CNet input spec vs the shards' body and sensors", cnet.spec.to_json(), spec.to_json())
@@ -181,6 +132,7 @@ def rnet_inputs_from_cnet(
         "noise_std": str(noise_std),
     }
     written = []
+    cnet.eval()
     config = ShardConfig(half_precision=("proximity_in",))
     with ShardWriter(out_dir, config, provenance=provenance) as writer:
         for sid in tqdm(sequences, desc="rnet inputs", unit="seq", disable=not progress):
@@ -192,7 +144,8 @@ def rnet_inputs_from_cnet(
             distance = distance_for_mesh(Path(attrs["mesh"]))
             rig = SensorRig(body, torch.as_tensor(seq.shape, dtype=body.dtype), sensor)
             gt = torch.from_numpy(features["hands_gt_rot6d"])
-            hands = {"cnet": predict_cnet(cnet, features)}
+            windows = sequence_windows(features, cnet_features(cnet.config, targets=False), future=1)
+            hands = {"cnet": cnet.predict_hands(cnet_inputs(windows, cnet.spec, cnet.config))}
             hands |= {f"perturbed{k}": perturb_rot6d(gt, noise_std, generator) for k in range(n_perturbed)}
             common = {name: features[name] for name in ("body_rot6d", "body_shape", *GT_FEATURES)}
             for variant, rot6d in hands.items():
@@ -218,19 +171,7 @@ def rnet_dataset(folder: str | Path, sequences: list[str], cache_bytes: int = 64
     return ShardDataset(folder, RNET_FEATURES, past=0, future=0, sequences=sequences, cache_bytes=cache_bytes)
 
 
-def rnet_inputs(window: dict[str, torch.Tensor], spec: InputSpec) -> dict[str, torch.Tensor]:
-    """RNet windows (B, 1, ...) -> its named inputs."""
-    return {
-        "body_rot6d": window["body_rot6d"][:, 0][:, torch.as_tensor(spec.body_joints)],
-        "hands_rot6d": window["hands_in_rot6d"][:, 0],
-        "body_shape": window["body_shape"][:, 0],
-        "proximity": window["proximity_in"][:, 0],
-    }
-
-
 # -- ANet --------------------------------------------------------------------------------------------
-
-ANET_FEATURES = ["body_rot6d", "body_shape", "proximity", "future", "object_velocity"]
 
 
 def anet_dataset(
@@ -268,13 +209,12 @@ def anet_batch(
     noisy = perturb_rot6d(gt6d[:, first:].cpu(), std * factor, generator).to(gt6d.device)
     noisy6d = torch.cat([gt6d[:, :first], noisy], dim=1)
     rot = sixd_to_matrix(noisy6d)
-    residual = rot[:, :-1].transpose(-1, -2) @ rot[:, 1:]  # R_{k-1}^T R_k
-    inputs = {
-        "arm_rot6d": noisy6d[:, 0],
-        "arm_residual6d": matrix_to_6d(residual),
-        "body_shape": window["body_shape"][:, 0],
-        "proximity": window["proximity"][:, :2],
-        "rates": window["future"][:, 0, :, : frames - 1, 1],
-        "object_velocity": window["object_velocity"][:, :frames],
-    }
+    inputs = anet_inputs(
+        noisy6d[:, 0],
+        rot,
+        window["body_shape"][:, 0],
+        window["proximity"][:, :2],
+        window["future"][:, 0, :, : frames - 1, 1],
+        window["object_velocity"][:, :frames],
+    )
     return inputs, rot, sixd_to_matrix(gt6d)

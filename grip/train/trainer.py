@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import matplotlib.figure
 import numpy as np
 import torch
 from torch import nn
@@ -44,20 +45,20 @@ from grip.models.checkpoint import STATE_FORMAT, load_train_state, read_header, 
 from grip.models.cnet import CNet
 from grip.models.config import ANetConfig, CNetConfig, InputSpec, RNetConfig, check_equal, to_json
 from grip.models.handfk import CanonicalHand
+from grip.models.inputs import cnet_inputs, rnet_inputs
 from grip.models.losses import LossConfig, anet_loss, cnet_loss, rnet_loss
 from grip.models.rnet import RNet
+from grip.runtime import resolve_device
+from grip.sensors.precompute import sensor_config_from_shards
 from grip.train.data import (
     anet_batch,
     anet_dataset,
     arm_noise_std,
     check_shards_fit,
     cnet_dataset,
-    cnet_inputs,
     cnet_targets,
     rnet_dataset,
-    rnet_inputs,
     rnet_sequences,
-    sensor_config_from_shards,
 )
 
 log = logging.getLogger(__name__)
@@ -147,14 +148,6 @@ class Task:
     step: StepFn
     metric: str
     identity: dict[str, Any]
-
-
-def resolve_device(name: str) -> torch.device:
-    """A torch device; "cuda..." only when CUDA is available."""
-    device = torch.device(name)
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise RuntimeError(f"device {name!r} was asked for but CUDA is not available here")
-    return device
 
 
 def seed_everything(seed: int) -> None:
@@ -310,13 +303,9 @@ def write_log(path: Path, history: list[dict[str, float]]) -> None:
 
 def plot_curves(path: Path, history: list[dict[str, float]], metric: str) -> None:
     """Training curves (loss, validation metric, learning rate) as a PNG (atomic rewrite)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     epochs = [row["epoch"] for row in history]
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    fig = matplotlib.figure.Figure(figsize=(13, 3.6))  # no pyplot: no global backend or figure registry
+    axes = fig.subplots(1, 3)
     for split in ("train", "val"):
         axes[0].plot(epochs, [row[f"{split}_loss"] for row in history], marker=".", label=split)
         axes[1].plot(epochs, [row[f"{split}_{metric}"] for row in history], marker=".", label=split)
@@ -329,7 +318,6 @@ def plot_curves(path: Path, history: list[dict[str, float]], metric: str) -> Non
     fig.tight_layout()
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}.png")
     fig.savefig(tmp, dpi=90)
-    plt.close(fig)
     os.replace(tmp, path)
 
 

@@ -1,0 +1,262 @@
+"""Batched inference: the GRIP pipeline over whole sequences (``Pipeline``), and over many sequence files.
+
+For one sequence of T frames (hands (left, right); K arm joints = ``spec.arm_joints``, left arm
+then right; F = ANet's ``n_frames``):
+
+1. ANet (optional) denoises the arms, as its ``ANetConfig.current_frame`` says ("clean":
+   autoregressive, one frame per step; "noisy": every window independently, frames the chordal
+   mean of their windows' estimates; see ``grip.inference.steps``). Its sensor inputs (proximity
+   of t and t+1, distance rates, object velocity) are computed on the INPUT arms with the stage-1
+   hands (training read those of the clean arms: the best available).
+2. Stage-1 sensors on the body with the (denoised) arms and the stage-1 hands of the sensor
+   config (``SensorConfig.hand_input``; the mean hand by default): ``sequence_features``, as
+   the shards hold them.
+3. CNet on the window (t, t+1) of every frame, edge frames repeated, batched: frame t's hands
+   (``CNet.predict_hands``).
+4. The proximity sensor recomputed exactly on CNet's hands (``compute_sensors(fingers=...)``).
+5. RNet (optional) refines CNet's hands with it: the final hands.
+
+Each stage is a method (``denoise``, ``stage1_features``, ``cnet_hands``, ``recomputed_proximity``,
+``refine_hands``) that ``predict_sequence`` chains and the workflow's one-stage commands
+(``grip.inference.stages``) call alone. ``Pipeline.predict_many`` runs this over sequence files and
+writes each upgraded sequence (``grip.inference.upgrade``).
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import grip
+from grip.body.base import BodyModel
+from grip.data.sequence import Sequence
+from grip.files import sha256_file
+from grip.geometry.distance import MeshDistance
+from grip.geometry.rotations import sixd_to_matrix
+from grip.inference.steps import (
+    FPS,
+    Prediction,
+    denoise_arms,
+    object_velocity,
+    refine,
+    replace_joints,
+    timed,
+    with_rotvec,
+)
+from grip.inference.upgrade import PredictReport, predict_many
+from grip.inference.weights import body_for_weights, sensor_config_of, state_digest
+from grip.models import ANet, CNet, RNet, load_model
+from grip.models.config import InputSpec, check_equal, to_json
+from grip.models.inputs import cnet_features, cnet_inputs, sequence_windows
+from grip.runtime import resolve_device, torch_threads
+from grip.sensors.features import SensorConfig, SensorRig, compute_sensors, sequence_features
+
+RIG_CACHE = 32  # sensor rigs kept (one per body shape)
+
+
+class Pipeline:
+    """The GRIP networks for one body model and sensor config; see the module docstring.
+
+    ``Pipeline(body, cnet, rnet=None, anet=None, sensor_config=None)`` takes built networks (their
+    input specs must match ``body`` and the sensor config, default: CNet's); ``from_files`` loads
+    model files, ``for_stage`` one model file for one stage. ``batch_size`` frames go through CNet
+    and RNet at once. The networks run in ``dtype``: float32 (the default), or bfloat16 (opt-in: fast
+    on CPUs with AMX and on GPUs, at bfloat16's ~3 significant digits; the networks are then copies,
+    the given ones unchanged). ``step_threads``: torch threads for per-frame work (ANet's steps;
+    ``StreamingPredictor``'s default), see ``grip.runtime.torch_threads``.
+    """
+
+    def __init__(
+        self,
+        body: BodyModel,
+        cnet: CNet | None,
+        rnet: RNet | None = None,
+        anet: ANet | None = None,
+        sensor_config: SensorConfig | None = None,
+        device: str = "cpu",
+        batch_size: int = 1024,
+        weights_sha256: dict[str, str] | None = None,
+        dtype: torch.dtype = torch.float32,
+        step_threads: int | None = 1,
+    ) -> None:
+        given = {k: m for k, m in (("anet", anet), ("cnet", cnet), ("rnet", rnet)) if m is not None}
+        if not given:
+            raise ValueError("a pipeline needs at least one network")
+        self.body, self.step_threads = body, step_threads
+        self.sensor_config = sensor_config or (cnet if cnet is not None else next(iter(given.values()))).spec.sensor
+        self.spec = InputSpec.from_body(body, self.sensor_config)
+        self.device, self.batch_size, self.dtype = resolve_device(device), batch_size, dtype
+        for kind, model in given.items():
+            if model.kind != kind:
+                raise ValueError(f"a {model.kind!r} network was given as the {kind}")
+            where = f"{kind} input spec vs the body model and sensor config"
+            check_equal(where, model.spec.to_json(), self.spec.to_json())
+        hashes = weights_sha256 or {}
+        self.weights_sha256 = {k: hashes.get(k) or state_digest(m) for k, m in given.items()}
+        copied = dtype != torch.float32  # cast copies, so the given networks stay float32
+        self.models = {k: (copy.deepcopy(m) if copied else m).eval().to(self.device, dtype) for k, m in given.items()}
+        self.cnet, self.rnet, self.anet = (self.models.get(k) for k in ("cnet", "rnet", "anet"))
+        self._rigs: dict[bytes, SensorRig] = {}
+
+    @classmethod
+    def from_files(
+        cls,
+        cnet_path: str | Path,
+        rnet_path: str | Path | None = None,
+        anet_path: str | Path | None = None,
+        *,
+        body: BodyModel,
+        device: str = "cpu",
+        batch_size: int = 1024,
+        dtype: torch.dtype = torch.float32,
+    ) -> Pipeline:
+        """Load model files (each checked against ``body`` and CNet's sensor config); their sha256 go
+        into the provenance of what the pipeline writes."""
+        sensor = sensor_config_of(cnet_path)
+        paths = {k: Path(p) for k, p in (("cnet", cnet_path), ("rnet", rnet_path), ("anet", anet_path)) if p}
+        models = {kind: load_model(path, body, sensor, kind=kind) for kind, path in paths.items()}
+        hashes = {kind: sha256_file(path) for kind, path in paths.items()}
+        rnet, anet = models.get("rnet"), models.get("anet")
+        return cls(body, models["cnet"], rnet, anet, sensor, device, batch_size, hashes, dtype)
+
+    @classmethod
+    def for_stage(cls, kind: str, path: str | Path, batch_size: int = 1024) -> Pipeline:
+        """The pipeline of one model file (``kind`` "anet", "cnet" or "rnet") for running its stage alone
+        (``grip.inference.stages``): the body model and sensor config its header names, on the CPU in
+        float32, per-frame work on the caller's torch threads."""
+        body, sensor = body_for_weights(path), sensor_config_of(path)
+        model = load_model(path, body, sensor, kind=kind)
+        models = {k: model if k == kind else None for k in ("cnet", "rnet", "anet")}
+        hashes = {kind: sha256_file(path)}
+        return cls(
+            body, **models, sensor_config=sensor, batch_size=batch_size, weights_sha256=hashes, step_threads=None
+        )
+
+    @property
+    def config_hash(self) -> str:
+        """16 hex digits naming the stages, the networks' configs and the sensor config (not the weights)."""
+        data = {"sensor": self.sensor_config.digest(), "fps": FPS, "dtype": str(self.dtype)}
+        data |= {kind: to_json(model.config) for kind, model in self.models.items()}
+        return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
+
+    def rig(self, shape: np.ndarray) -> SensorRig:
+        """The sensor rig of a body shape (cached)."""
+        key = np.asarray(shape, dtype=np.float64).tobytes()
+        if key not in self._rigs:
+            if len(self._rigs) >= RIG_CACHE:
+                self._rigs.pop(next(iter(self._rigs)))
+            self._rigs[key] = SensorRig(self.body, torch.as_tensor(shape, dtype=self.body.dtype), self.sensor_config)
+        return self._rigs[key]
+
+    def check_sequence(self, seq: Sequence) -> None:
+        """ValueError unless ``seq`` is for this body model (and gender) and at the networks' 30 fps."""
+        gender = getattr(self.body, "gender", seq.gender)
+        if seq.body_model != self.body.name or seq.gender != gender:
+            raise ValueError(
+                f"sequence {seq.sequence_id!r} is for body model {seq.body_model} ({seq.gender}); "
+                f"the networks are for {self.spec.body_model}"
+            )
+        if abs(seq.fps - FPS) > 1e-6:
+            raise ValueError(
+                f"sequence {seq.sequence_id!r} is at {seq.fps:g} fps; the networks run at {FPS:g} fps: "
+                "resample it first (grip.data.resample)"
+            )
+
+    # -- stages --------------------------------------------------------------------------------
+
+    def denoise(self, seq: Sequence, distance: MeshDistance, rig: SensorRig) -> torch.Tensor:
+        """ANet's arms (T, K, 3, 3), from the input arms and their stage-1 sensors."""
+        sensors = compute_sensors(self.body, seq, distance, self.sensor_config, rig=rig, ambient=False)
+        arms = seq.joint_rotations(joints=list(self.spec.arm_joints)).float()
+        velocity = object_velocity(seq.object_transl, seq.fps)
+        with torch_threads(self.step_threads):
+            return denoise_arms(self.anet, arms, seq.shape, sensors.proximity, sensors.future, velocity)
+
+    def stage1_features(self, seq: Sequence, distance: MeshDistance, rig: SensorRig) -> dict[str, np.ndarray]:
+        """CNet's input features of every frame, (T, ...) named as in the shards (``sequence_features``)."""
+        config = self.cnet.config
+        features = sequence_features(
+            self.body, seq, distance, self.sensor_config, rig, ambient=config.ambient != "none", ground_truth=False
+        )
+        return {name: features[name] for name in cnet_features(config, targets=False)}
+
+    def cnet_hands(self, features: dict[str, np.ndarray]) -> torch.Tensor:
+        """CNet's hands (T, 2, 15, 6) (raw 6D) from every frame's features (T, ...), e.g. ``stage1_features``."""
+        windows = sequence_windows(features, cnet_features(self.cnet.config, targets=False), future=1)
+        return self.cnet.predict_hands(cnet_inputs(windows, self.spec, self.cnet.config), self.batch_size)
+
+    def proximity_of(self, seq: Sequence, distance: MeshDistance, rig: SensorRig, fingers: torch.Tensor) -> np.ndarray:
+        """(T, 2, 99) exp(-w d) of the samples of the hands ``fingers`` (T, 2, 15, 3, 3), exact distances."""
+        sensed = compute_sensors(self.body, seq, distance, self.sensor_config, fingers=fingers, rig=rig, ambient=False)
+        return sensed.proximity
+
+    def recomputed_proximity(
+        self, seq: Sequence, distance: MeshDistance, rig: SensorRig, hands6d: torch.Tensor
+    ) -> np.ndarray:
+        """(T, 2, 99) exp(-w d) of the samples of the hands (T, 2, 15, 6), exact distances."""
+        return self.proximity_of(seq, distance, rig, sixd_to_matrix(hands6d.to(self.body.dtype)))
+
+    def refine_hands(
+        self, rot6d: np.ndarray, hands6d: torch.Tensor, shape: np.ndarray, proximity: np.ndarray
+    ) -> torch.Tensor:
+        """RNet's hands (T, 2, 15, 6) from body rotations (T, J, 6), hands (T, 2, 15, 6), the body shape (S,)
+        and the proximity recomputed on those hands (T, 2, 99) (``grip.inference.steps.refine``)."""
+        return refine(self.rnet, rot6d, hands6d, shape, proximity, self.batch_size)
+
+    def predict_sequence(self, seq: Sequence, distance: MeshDistance) -> Prediction:
+        """All stages on one sequence (``distance``: its object's, from the cleaned mesh)."""
+        if self.cnet is None:
+            raise ValueError("this pipeline has no CNet (built for one stage): it cannot predict hands")
+        self.check_sequence(seq)
+        timings: dict[str, float] = {}
+        rig, arms = self.rig(seq.shape), None
+        if self.anet is not None:
+            with timed(timings, "anet"):
+                arms = self.denoise(seq, distance, rig)
+                seq = with_rotvec(seq, replace_joints(seq.joint_rotvec(), self.spec.arm_joints, arms))
+        with timed(timings, "sensors"):
+            features = self.stage1_features(seq, distance, rig)
+        with timed(timings, "cnet"):
+            hands6d = self.cnet_hands(features)
+        hands_cnet = sixd_to_matrix(hands6d)
+        hands, proximity = hands_cnet, None
+        if self.rnet is not None:
+            with timed(timings, "recompute"):
+                proximity = self.recomputed_proximity(seq, distance, rig, hands6d)
+            with timed(timings, "rnet"):
+                hands = sixd_to_matrix(self.refine_hands(features["body_rot6d"], hands6d, seq.shape, proximity))
+        timings["total"] = sum(timings.values())
+        return Prediction(seq.sequence_id, hands, hands_cnet, arms, proximity, self.spec.arm_joints, timings)
+
+    # -- files ----------------------------------------------------------------------------------
+
+    def provenance(self, source: Path | None = None) -> dict[str, str]:
+        """What an upgraded file records: hands predicted, the stages, weights and config hashes, source."""
+        out = {
+            "hands": "grip-predicted",
+            "hands_stages": "+".join(self.models),
+            "arms": "grip-anet-denoised" if self.anet is not None else "input",
+            "predict_config_hash": self.config_hash,
+            "predict_grip_version": grip.__version__,
+        }
+        out |= {f"predict_{kind}_sha256": digest for kind, digest in self.weights_sha256.items()}
+        if source is not None:
+            out |= {"predict_source_file": str(source), "predict_source_sha256": sha256_file(source)}
+        return out
+
+    def predict_many(
+        self,
+        paths: Iterable[str | Path],
+        out_dir: str | Path,
+        mesh: str | Path | None = None,
+        stream: bool = False,
+        progress: bool = True,
+    ) -> PredictReport:
+        """Upgrade sequence files into ``out_dir/<input file name>`` (``grip.inference.upgrade.predict_many``)."""
+        return predict_many(self, paths, out_dir, mesh, stream, progress)

@@ -18,7 +18,7 @@ from grip.paths import cache_dir
 
 
 def _config(quick: bool):
-    from grip.synth.engine import SynthConfig
+    from grip.synth.config import SynthConfig
 
     small = ("random_001", "random_004", "duck", "box_large", "random_010", "toy_cylinder")
     objects = small if quick else small + tuple(f"random_{i:03d}" for i in range(20, 34))

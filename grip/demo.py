@@ -16,21 +16,21 @@ import json
 import time
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 import torch
+import trimesh
 
 from grip.body import load_body_model
+from grip.body.hands import palm_frame
 from grip.data.sequence import PHASES, Sequence, read_sequence, write_sequence
+from grip.files import sha256_file
 from grip.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from grip.geometry.trajectory import min_jerk
 
 FPS = 30.0
 BOX_HALF = np.array([0.03, 0.03, 0.06])  # a 6 x 6 x 12 cm box
-
-
-def min_jerk(tau: np.ndarray) -> np.ndarray:
-    """Minimum-jerk profile s(tau) = 10 t^3 - 15 t^4 + 6 t^5, tau clipped to [0, 1]."""
-    t = np.clip(tau, 0.0, 1.0)
-    return t**3 * (10 - 15 * t + 6 * t**2)
 
 
 def box_signed_distance(points: np.ndarray, half: np.ndarray) -> np.ndarray:
@@ -104,8 +104,6 @@ def make_demo_sequence(body, n_frames: int = 90) -> tuple[Sequence, np.ndarray, 
 
 def _palm_axes(joints: np.ndarray) -> np.ndarray:
     """(16, 3) right-hand joints (wrist, then canonical fingers) -> (3, 3) columns (volar, radial, distal)."""
-    from grip.body.hands import palm_frame
-
     distal, radial, volar = palm_frame(joints, "right", 0, 7, 4, 13)
     axes = np.column_stack([volar, radial, distal])
     if np.linalg.det(axes) < 0:
@@ -115,8 +113,6 @@ def _palm_axes(joints: np.ndarray) -> np.ndarray:
 
 def run_demo(out_dir: str | Path) -> dict:
     """Run the demo; write ``sequence.h5``, ``box.ply``, ``demo.png``, ``summary.json`` into ``out_dir``."""
-    import trimesh
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
@@ -125,8 +121,6 @@ def run_demo(out_dir: str | Path) -> dict:
     box = trimesh.creation.box(extents=2 * BOX_HALF)
     box.export(out / "box.ply")
     seq, flat, gt = make_demo_sequence(body)
-    from grip.files import sha256_file
-
     seq.object_mesh_sha256 = sha256_file(out / "box.ply", chars=16)
     path = write_sequence(seq, out / "sequence.h5")
     back = read_sequence(path)
@@ -167,11 +161,7 @@ def run_demo(out_dir: str | Path) -> dict:
 
 
 def _figure(path: Path, body, seq: Sequence, gt: np.ndarray, distances: dict[str, np.ndarray]) -> None:
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     frame = int(np.flatnonzero(seq.phase >= 3)[0]) if (seq.phase >= 3).any() else seq.n_frames - 1
     with torch.no_grad():
         rot = torch.as_tensor(gt[frame : frame + 1], dtype=body.dtype)

@@ -24,7 +24,7 @@ CONFIG = ROOT / "config" / "synth" / "demo.yaml"
 def main() -> int:
     from grip.data.adapters import get_adapter
     from grip.data.demo_dataset import write_generic_dataset
-    from grip.synth.cli import load_config
+    from grip.synth.config import load_config
     from grip.synth.engine import generate
     from grip.synth.gates import check_sequence
 

@@ -42,7 +42,6 @@ def _finger_rotations(body, seq) -> np.ndarray:
     """(T, 2, 15, 3, 3) the input fingers of ``seq`` (its ``pose``)."""
     import torch
 
-
     rot = seq.joint_rotations(torch.float64)
     return body.get_fingers(rot).double().numpy()
 

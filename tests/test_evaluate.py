@@ -21,18 +21,19 @@ import torch
 import trimesh
 
 from grip.cli import main
+from grip.data.input_hands import with_input_hands
+from grip.data.posing import HandPosing
 from grip.data.sequence import Sequence, read_sequence, write_sequence
 from grip.demo import BOX_HALF, make_demo_sequence
 from grip.evaluate.baselines import NearestNeighbour, ground_truth, template_hands
-from grip.evaluate.sequence import HandPosing, select_frames
 from grip.evaluate.tables import EvalItem, EvaluationConfig, run_evaluation
 from grip.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from grip.mesh.clean import clean_mesh
 from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
 from grip.physics import free_fall_displacement
+from grip.physics.sequence import select_frames
 from grip.sensors import SensorConfig
 from grip.sensors.precompute import precompute_shards
-from grip.synth.noise import with_input_hands
 
 PERMUTATION = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # object z = the box's old x (volar)
 
@@ -60,9 +61,12 @@ def palm_sequence(body, n_frames: int) -> Sequence:
     footprint = (np.abs(local[:, 1]) < BOX_HALF[1]) & (np.abs(local[:, 2]) < BOX_HALF[2])
     gap = -BOX_HALF[0] - local[footprint, 0].max()  # from the box's palm-side face to the closest vertex
     T = seq.n_frames
-    return dataclasses.replace(seq, object_mesh="box.ply",
-                               object_rotation=np.broadcast_to(rotation @ PERMUTATION, (T, 3, 3)).copy(),
-                               object_transl=np.broadcast_to(centre - gap * rotation[:, 0], (T, 3)).copy())  # fmt: skip
+    return dataclasses.replace(
+        seq,
+        object_mesh="box.ply",
+        object_rotation=np.broadcast_to(rotation @ PERMUTATION, (T, 3, 3)).copy(),
+        object_transl=np.broadcast_to(centre - gap * rotation[:, 0], (T, 3)).copy(),
+    )
 
 
 def with_right_offset(body, seq: Sequence, angle: float) -> Sequence:
@@ -125,8 +129,10 @@ def test_check_physics_without_contact_checks_no_frame(scene, anny):
 
 def test_metrics_of_ground_truth_against_itself_and_of_an_offset_finger(scene, anny):
     seq = palm_sequence(anny, 60)
-    paths = {"gt": write_sequence(seq, scene / "gt.h5"),
-             "offset": write_sequence(with_right_offset(anny, seq, 0.4), scene / "offset.h5")}  # fmt: skip
+    paths = {
+        "gt": write_sequence(seq, scene / "gt.h5"),
+        "offset": write_sequence(with_right_offset(anny, seq, 0.4), scene / "offset.h5"),
+    }
     for name, path in paths.items():
         run_cli("metrics", path, "--mesh", scene / "box.ply", "--out", scene / "metrics" / f"{name}.json")
     gt, offset = (json.loads((scene / "metrics" / f"{n}.json").read_text()) for n in ("gt", "offset"))
@@ -145,16 +151,22 @@ def test_metrics_of_ground_truth_against_itself_and_of_an_offset_finger(scene, a
     # The ground truth's penetration equals manifold3d's intersection computed here from the raw meshes.
     t = int(np.argmax(arrays["penetration_exact"][:, 1]))
     assert arrays["penetration_exact"][t, 1] > 0.01  # cm^3: the closing fingers enter the box
-    rot = anny.set_fingers(axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec()[t : t + 1])),
-                           axis_angle_to_matrix(torch.as_tensor(seq.hands_gt[t : t + 1])))  # fmt: skip
+    rot = anny.set_fingers(
+        axis_angle_to_matrix(torch.as_tensor(seq.joint_rotvec()[t : t + 1])),
+        axis_angle_to_matrix(torch.as_tensor(seq.hands_gt[t : t + 1])),
+    )
     hand = anny.hand_poser(torch.as_tensor(seq.shape)).surfaces(rot, torch.as_tensor(seq.root_transl[t : t + 1]))[1]
     box = load_clean_mesh(scene / "box.ply")
     read = read_sequence(paths["gt"])
     box_world = np.asarray(box.vertices) @ read.object_rotation[t].T.astype(np.float64) + read.object_transl[t]
 
     def solid(v, f):
-        return manifold3d.Manifold(manifold3d.Mesh64(vert_properties=np.ascontiguousarray(v, dtype=np.float64),
-                                                     tri_verts=np.ascontiguousarray(f, dtype=np.uint64)))  # fmt: skip
+        return manifold3d.Manifold(
+            manifold3d.Mesh64(
+                vert_properties=np.ascontiguousarray(v, dtype=np.float64),
+                tri_verts=np.ascontiguousarray(f, dtype=np.uint64),
+            )
+        )
 
     faces = np.vstack(anny.hands[1].surface_faces)
     volume = (solid(hand[0].numpy(), faces) ^ solid(box_world, box.faces)).volume() * 1e6
@@ -189,9 +201,18 @@ def test_tables_rank_ground_truth_flat_hands_and_nearest_neighbour(scene, anny, 
     assert shift["before"]["hands"]["right"]["mpjpe_mm"] > 1.0
     assert shift["after"]["hands"] == shift["before"]["hands"]
     text = (tmp_path / "tables.md").read_text()
-    columns = ["MPVPE R / L (mm)", "MPJPE R / L (mm)", "CC R / L (mm)", "pen. exact R / L (cm^3)",
-               "pen. voxel R / L (cm^3)", "contact ratio R / L", "stable (rule)", "35 steps (mm)", "held 1 s",
-               "ms / frame"]  # fmt: skip
+    columns = [
+        "MPVPE R / L (mm)",
+        "MPJPE R / L (mm)",
+        "CC R / L (mm)",
+        "pen. exact R / L (cm^3)",
+        "pen. voxel R / L (cm^3)",
+        "contact ratio R / L",
+        "stable (rule)",
+        "35 steps (mm)",
+        "held 1 s",
+        "ms / frame",
+    ]
     for name in [*methods, "hand pose 0.3 rad", "hand translation 0.02 m", *columns]:
         assert name in text
 
@@ -203,10 +224,13 @@ def small_networks(body, sensor: SensorConfig) -> dict[str, torch.nn.Module]:
 
     torch.manual_seed(0)
     spec = InputSpec.from_body(body, sensor)
-    models = {"cnet": CNet(CNetConfig(encoder_widths=(64, 32), latent=16, decoder_width=32, decoder_blocks=1,
-                                      n_future=4), spec),
-              "rnet": RNet(RNetConfig(width=32, blocks=2), spec),
-              "anet": ANet(ANetConfig(width=32, encoder_blocks=1, decoder_blocks=1, latent=8), spec)}  # fmt: skip
+    models = {
+        "cnet": CNet(
+            CNetConfig(encoder_widths=(64, 32), latent=16, decoder_width=32, decoder_blocks=1, n_future=4), spec
+        ),
+        "rnet": RNet(RNetConfig(width=32, blocks=2), spec),
+        "anet": ANet(ANetConfig(width=32, encoder_blocks=1, decoder_blocks=1, latent=8), spec),
+    }
     for model in models.values():
         model.train()
         with torch.no_grad():
@@ -223,34 +247,73 @@ def test_evaluate_cli_runs_every_row_through_the_inference_pipeline(scene, anny,
 
     path = write_sequence(palm_sequence(anny, 40), scene / "cli.h5")
     precompute_shards([path], tmp_path / "shards", SensorConfig(n_ambient=64, n_future=3), body=anny, progress=False)
-    files = {kind: save_model(model, tmp_path / f"{kind}.safetensors")
-             for kind, model in small_networks(anny, SensorConfig(n_ambient=64)).items()}  # fmt: skip
+    files = {
+        kind: save_model(model, tmp_path / f"{kind}.safetensors")
+        for kind, model in small_networks(anny, SensorConfig(n_ambient=64)).items()
+    }
     out = tmp_path / "tables"
-    run_cli("evaluate", "--sequences", path, "--mesh-dir", scene, "--cnet", files["cnet"], "--rnet", files["rnet"],
-            "--anet", files["anet"],
-            "--variant", f"no LTC={files['cnet']}", "--train-shards", tmp_path / "shards", "--train-split", "",
-            "--out", out, "--no-optimisation",
-            "--max-frames", "1")  # fmt: skip
+    run_cli(
+        "evaluate",
+        "--sequences",
+        path,
+        "--mesh-dir",
+        scene,
+        "--cnet",
+        files["cnet"],
+        "--rnet",
+        files["rnet"],
+        "--anet",
+        files["anet"],
+        "--variant",
+        f"no LTC={files['cnet']}",
+        "--train-shards",
+        tmp_path / "shards",
+        "--train-split",
+        "",
+        "--out",
+        out,
+        "--no-optimisation",
+        "--max-frames",
+        "1",
+    )
     tables = json.loads((out / "tables.json").read_text())
-    assert list(tables["rows"]) == ["ground truth", "input flat", "input mean", "nearest neighbour", "CNet",
-                                    "CNet+RNet", "no LTC"]  # fmt: skip
+    assert list(tables["rows"]) == [
+        "ground truth",
+        "input flat",
+        "input mean",
+        "nearest neighbour",
+        "CNet",
+        "CNet+RNet",
+        "no LTC",
+    ]
     rows = tables["rows"]
     assert rows["no LTC"]["hands"] == rows["CNet"]["hands"]  # the same model file
     assert rows["CNet+RNet"]["hands"]["right"]["mpvpe_mm"] != rows["CNet"]["hands"]["right"]["mpvpe_mm"]
     assert all(rows[name]["runtime_ms_per_frame"] > 0 for name in ("CNet", "CNet+RNet", "nearest neighbour"))
-    assert set(tables["perturbation"]) == {"hand pose 0.3 rad", "hand pose 0.5 rad", "hand translation 0.01 m",
-                                           "hand translation 0.02 m"}  # fmt: skip
+    assert set(tables["perturbation"]) == {
+        "hand pose 0.3 rad",
+        "hand pose 0.5 rad",
+        "hand translation 0.01 m",
+        "hand translation 0.02 m",
+    }
     pose = tables["perturbation"]["hand pose 0.3 rad"]
     assert pose["after"]["hands"]["right"]["mpjpe_mm"] != pose["before"]["hands"]["right"]["mpjpe_mm"]  # RNet acts
     shift = tables["perturbation"]["hand translation 0.01 m"]
     assert pose["refiner"] == "RNet" and shift["refiner"] == "ANet"  # the paper's split of the two refiners
     assert shift["after"]["hands"]["right"]["mpvpe_mm"] != shift["before"]["hands"]["right"]["mpvpe_mm"]  # ANet acts
     arms = tables["arms"]  # the arm-denoising benchmark runs with --anet: the noisy input, ANet and a filter
-    assert list(arms) == ["arms 0x (0 / 0 rad)", "arms 1x (0.01 / 0.03 rad)", "arms 2x (0.02 / 0.06 rad)",
-                          "hand translation 0.01 m", "hand translation 0.02 m"]  # fmt: skip
+    assert list(arms) == [
+        "arms 0x (0 / 0 rad)",
+        "arms 1x (0.01 / 0.03 rad)",
+        "arms 2x (0.02 / 0.06 rad)",
+        "hand translation 0.01 m",
+        "hand translation 0.02 m",
+    ]
     assert arms["arms 0x (0 / 0 rad)"]["input"]["wrist_mm"] == 0.0  # clean arms: what ANet does to them
-    assert arms["arms 2x (0.02 / 0.06 rad)"]["input"]["elbow_deg"] > arms["arms 1x (0.01 / 0.03 rad)"]["input"][
-        "elbow_deg"]  # fmt: skip
+    assert (
+        arms["arms 2x (0.02 / 0.06 rad)"]["input"]["elbow_deg"]
+        > arms["arms 1x (0.01 / 0.03 rad)"]["input"]["elbow_deg"]
+    )
     assert all(row["ANet"] != row["input"] != row["moving average (5 frames)"] for row in list(arms.values())[1:])
     assert "## Arm denoising" in (out / "tables.md").read_text()
     text = (out / "tables.md").read_text()  # paired differences: the full model against the baselines and variants
@@ -258,8 +321,22 @@ def test_evaluate_cli_runs_every_row_through_the_inference_pipeline(scene, anny,
     assert "| CNet+RNet - nearest neighbour |" in text and "| CNet+RNet - CNet |" in text
 
     refined = tmp_path / "refinement"  # the refinement benchmarks alone: no method rows
-    run_cli("evaluate", "--sequences", path, "--mesh-dir", scene, "--cnet", files["cnet"], "--rnet", files["rnet"],
-            "--anet", files["anet"], "--out", refined, "--refinement-only")  # fmt: skip
+    run_cli(
+        "evaluate",
+        "--sequences",
+        path,
+        "--mesh-dir",
+        scene,
+        "--cnet",
+        files["cnet"],
+        "--rnet",
+        files["rnet"],
+        "--anet",
+        files["anet"],
+        "--out",
+        refined,
+        "--refinement-only",
+    )
     only = json.loads((refined / "tables.json").read_text())
     assert only["rows"] == {} and set(only["perturbation"]) == set(tables["perturbation"])
     assert only["arms"] == tables["arms"]  # the same seeds, the same rows

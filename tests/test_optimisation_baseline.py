@@ -7,9 +7,9 @@ import trimesh
 from hypothesis import given
 from hypothesis import strategies as st
 
+from grip.data.posing import HandPosing, ground_truth_fingers, signed_distances
 from grip.demo import BOX_HALF, make_demo_sequence
 from grip.evaluate.optimisation import GraspFitter, contact_windows
-from grip.evaluate.sequence import HandPosing, ground_truth_fingers, signed_distances
 from grip.evaluate.tables import ablation_rows, future_rows
 from grip.geometry.distance import MeshDistance
 
@@ -55,10 +55,17 @@ def _row(mpvpe: float) -> dict:
 
 def test_ablation_and_future_tables_pick_their_rows_from_the_configs():
     full = {"n_future": 10, "consistency": "latent", "ambient": "distance"}
-    models = {"CNet": full, "no_ltc": full | {"consistency": "none"}, "f3": full | {"n_future": 3},
-              "f0": full | {"n_future": 0}}  # fmt: skip
+    models = {
+        "CNet": full,
+        "no_ltc": full | {"consistency": "none"},
+        "f3": full | {"n_future": 3},
+        "f0": full | {"n_future": 0},
+    }
     rows = {"CNet": _row(6.0), "CNet+RNet": _row(5.0), "no_ltc": _row(7.0), "f3": _row(6.5), "f0": _row(8.0)}
     assert [label for label, _ in ablation_rows(rows, models)] == [
-        "full (CNet+RNet)", "without RNet (CNet)", "no_ltc (consistency: none)"]  # fmt: skip
+        "full (CNet+RNet)",
+        "without RNet (CNet)",
+        "no_ltc (consistency: none)",
+    ]
     assert [label for label, _ in future_rows(rows, models)] == ["0 (f0)", "3 (f3)", "10 (CNet)"]
     assert future_rows(rows, {"CNet": full, "no_ltc": models["no_ltc"]}) == []  # no n_future variant: no table

@@ -25,14 +25,26 @@ __all__ = ["scene"]  # the fixture
 def test_report_gathers_results_plots_them_and_lists_failures(scene, anny, tmp_path):
     results = tmp_path / "results" / "toy"
     seq = palm_sequence(anny, 60)
-    sequences = {"gt": seq, "offset": with_right_offset(anny, seq, 0.4),
-                 "lonely": dataclasses.replace(seq, sequence_id="lonely")}  # fmt: skip
+    sequences = {
+        "gt": seq,
+        "offset": with_right_offset(anny, seq, 0.4),
+        "lonely": dataclasses.replace(seq, sequence_id="lonely"),
+    }
     for name, sequence in sequences.items():
         path = write_sequence(sequence, tmp_path / f"{name}.h5")
         run_cli("metrics", path, "--mesh", scene / "box.ply", "--out", results / "metrics" / f"{name}.json")
         if name != "lonely":  # its physics output is missing: a failure the report must list
-            run_cli("check-physics", path, "--mesh", scene / "box.ply", "--out", results / "physics" / f"{name}.json",
-                    "--max-frames", "2", "--no-gravity-world")  # fmt: skip
+            run_cli(
+                "check-physics",
+                path,
+                "--mesh",
+                scene / "box.ply",
+                "--out",
+                results / "physics" / f"{name}.json",
+                "--max-frames",
+                "2",
+                "--no-gravity-world",
+            )
     failures = tmp_path / "failed.json"
     failures.write_text(json.dumps({"broken_take": "object/mesh: mesh file x.ply does not exist"}))
     log = tmp_path / "sensors.log"
@@ -40,8 +52,9 @@ def test_report_gathers_results_plots_them_and_lists_failures(scene, anny, tmp_p
     curve = tmp_path / "cnet_curves.png"
     plt.imsave(curve, np.linspace(0, 1, 64).reshape(8, 8))
     out = tmp_path / "report"
-    run_cli("report", "--results", results, "--dataset", "toy", "--out", out,
-            "--failures", failures, log, "--curves", curve)  # fmt: skip
+    run_cli(
+        "report", "--results", results, "--dataset", "toy", "--out", out, "--failures", failures, log, "--curves", curve
+    )
 
     for name in ("summary.md", "summary.html", *PLOTS, "curve_cnet_curves.png"):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name

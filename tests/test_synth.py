@@ -16,9 +16,10 @@ from grip.geometry.distance import exact_signed_distance
 from grip.geometry.rotations import axis_angle_to_matrix
 from grip.mesh.cleaned import load_clean_mesh
 from grip.metrics.penetration import intersection_volume, solid
+from grip.synth import config as synth_config
 from grip.synth import engine
-from grip.synth.cli import load_config
-from grip.synth.engine import SynthConfig, SynthConfigError, generate
+from grip.synth.config import SynthConfig, SynthConfigError, load_config, plan, splits
+from grip.synth.engine import generate
 from grip.synth.gates import check_sequence
 
 TINY = SynthConfig(
@@ -60,7 +61,7 @@ def test_every_sequence_is_written_or_named_and_the_card_counts_them(tiny):
     so only the accounting is asserted, and that most of them are written)."""
     out, card = tiny
     files = _sequences(out)
-    planned = {j.sequence_id: "+".join(j.sides) for j in engine.plan(TINY)}
+    planned = {j.sequence_id: "+".join(j.sides) for j in plan(TINY)}
     assert sorted(planned.values()) == ["left", "left+right", "right"]  # one-handed each side, and two hands
     written = {f.stem for f in files}
     assert card["sequences"] == len(files) >= 2, card["failed_sequences"]
@@ -219,7 +220,6 @@ def test_the_shipped_object_split_is_the_configs_split():
     """config/synth/train_split.json (what the default weights were trained on) is what the config computes."""
     from pathlib import Path
 
-    from grip.synth.engine import splits
 
     root = Path(__file__).resolve().parents[1]
     shipped = json.loads((root / "config" / "synth" / "train_split.json").read_text())
@@ -233,7 +233,6 @@ def test_the_shipped_object_split_is_the_configs_split():
 
 def test_an_extension_batch_plans_exactly_the_jobs_a_longer_run_adds():
     """first_sequence: N gives jobs N.. of the longer config: same ids, objects, subjects, sides and splits."""
-    from grip.synth.engine import plan, splits
 
     base = dataclasses.replace(TINY, objects=(), random_objects=30, sequences=20)
     longer = dataclasses.replace(base, sequences=50)
@@ -242,4 +241,4 @@ def test_an_extension_batch_plans_exactly_the_jobs_a_longer_run_adds():
     assert not {j.sequence_id for j in plan(base)} & {j.sequence_id for j in plan(extension)}
     assert splits(extension) == splits(base)
     with pytest.raises(SynthConfigError, match="first_sequence"):
-        engine.validate(dataclasses.replace(base, first_sequence=20))
+        synth_config.validate(dataclasses.replace(base, first_sequence=20))

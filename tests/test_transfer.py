@@ -47,9 +47,23 @@ def test_grip_transfer_writes_the_sequence_mesh_and_summary(anny, tmp_path):
     target = tmp_path / "ball.ply"
     sphere.export(target)
     out = tmp_path / "out" / "demo_ball.h5"
-    cmd = [sys.executable, "-m", "grip.cli", "transfer", str(demo_files["sequence"]), "--mesh",
-           str(demo_files["mesh"]), "--object", str(target), "--object-id", "ball", "--out", str(out),
-           "--max-frames", "2"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "grip.cli",
+        "transfer",
+        str(demo_files["sequence"]),
+        "--mesh",
+        str(demo_files["mesh"]),
+        "--object",
+        str(target),
+        "--object-id",
+        "ball",
+        "--out",
+        str(out),
+        "--max-frames",
+        "2",
+    ]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     summary = json.loads(out.with_suffix(".json").read_text())

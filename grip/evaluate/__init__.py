@@ -1,5 +1,6 @@
-"""Evaluation: per-sequence metrics and physics (``sequence``), baselines (``baselines``), the paper's tables
-(``tables``), the dataset report (``report``) and their CLIs (``cli``).
+"""Evaluation: per-sequence metrics (``sequence``), baselines (``baselines``), the paper's tables (``tables``),
+the dataset report (``report``) and their CLIs (``cli``). The hand posing they share is
+``grip.data.posing``; the physics stage is ``grip.physics.sequence``.
 
 The names are imported on first use (PEP 562), so the evaluation commands' ``--help`` loads no torch.
 """
@@ -10,30 +11,13 @@ from typing import TYPE_CHECKING
 
 from grip.lazy import lazy_names
 
-_LAZY = dict.fromkeys(("HandEvaluator", "HandPosing", "PosedHands", "SequenceMetrics", "SequencePhysics",
-                       "check_sequence_physics", "select_frames"), "grip.evaluate.sequence")  # fmt: skip
+_LAZY = dict.fromkeys(("HandEvaluator", "SequenceMetrics"), "grip.evaluate.sequence")
 
 if TYPE_CHECKING:
-    from grip.evaluate.sequence import (
-        HandEvaluator,
-        HandPosing,
-        PosedHands,
-        SequenceMetrics,
-        SequencePhysics,
-        check_sequence_physics,
-        select_frames,
-    )
+    from grip.evaluate.sequence import HandEvaluator, SequenceMetrics
 
 
 __getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())
 
 
-__all__ = [
-    "HandEvaluator",
-    "HandPosing",
-    "PosedHands",
-    "SequenceMetrics",
-    "SequencePhysics",
-    "check_sequence_physics",
-    "select_frames",
-]
+__all__ = ["HandEvaluator", "SequenceMetrics"]

@@ -20,11 +20,13 @@ from typing import Any
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from grip.body.base import HANDS, BodyModel
 from grip.data.sequence import Sequence
 from grip.geometry.distance import MeshDistance
-from grip.geometry.rotations import axis_angle_to_matrix, geodesic_angle
+from grip.geometry.rotations import axis_angle_to_matrix, geodesic_angle, matrix_to_axis_angle, project_to_rotation
+from grip.synth.noise import ArmNoise, add_arm_noise, add_hand_translation_noise
 
 PAPER_ARM_NOISE = (0.01, 0.03)  # rad: shoulder, elbow (the paper's ANet training noise)
 ARM_KEYS = ("shoulder_deg", "elbow_deg", "wrist_mm")
@@ -69,8 +71,6 @@ def arm_perturbations(scales: tuple[float, ...], translations: tuple[float, ...]
 def perturbed_arms(body: BodyModel, seq: Sequence, kind: str, level: float, rng: np.random.Generator) -> Sequence:
     """A copy of ``seq`` with per-frame arm ("arm": ``level`` x the paper's levels) or wrist ("translation", m)
     noise."""
-    from grip.synth.noise import ArmNoise, add_arm_noise, add_hand_translation_noise
-
     if kind == "arm":
         shoulder, elbow = PAPER_ARM_NOISE
         return add_arm_noise(seq, body, ArmNoise(level * shoulder, level * elbow, 0.0), rng)
@@ -89,8 +89,6 @@ def pool(results: list[dict[str, float]]) -> dict[str, float]:
 def smoothed_arms(body: BodyModel, seq: Sequence, frames: int = 5) -> Sequence:
     """A copy whose shoulders and elbows are the chordal mean of a centred window of ``frames`` input frames
     (edges: the frames that exist): the classical filter ANet has to beat."""
-    from grip.geometry.rotations import matrix_to_axis_angle, project_to_rotation
-
     joints = [j for side in HANDS for j in (body.arm_joints(side).shoulder, body.arm_joints(side).elbow)]
     rot = axis_angle_to_matrix(torch.as_tensor(seq.pose[:, [j - 1 for j in joints]]))  # (T, 4, 3, 3)
     half = frames // 2
@@ -112,8 +110,6 @@ def arm_benchmark(
     """``{label: {"kind", "level", "input": pooled, <refiner name>: pooled, ...}}``: each test sequence (with
     its mesh distance) perturbed, then refined by each of ``refiners`` (ANet, a filter), all scored against
     the unperturbed sequence."""
-    from tqdm import tqdm
-
     labels = arm_perturbations(scales, translations)
     scored: dict[str, dict[str, list]] = {label: {"input": []} | {n: [] for n in refiners} for label, _, _ in labels}
     for s, (seq, distance) in enumerate(tqdm(items, desc="arms", unit="seq", disable=not progress)):

@@ -25,9 +25,9 @@ import numpy as np
 import torch
 
 from grip.body.base import BodyModel
+from grip.data.posing import ground_truth_fingers, sequence_fingers
 from grip.data.sequence import Sequence
 from grip.data.shards import iter_sequence, list_sequences, read_index
-from grip.evaluate.sequence import ground_truth_fingers, sequence_fingers
 from grip.geometry.distance import MeshDistance
 from grip.geometry.rotations import matrix_to_6d, sixd_to_matrix
 from grip.inference import Pipeline, body_rot6d, replace_joints, with_rotvec

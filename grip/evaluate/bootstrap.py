@@ -100,8 +100,11 @@ def average_runs(runs: list[list[dict[str, Any]]]) -> list[dict[str, Any]]:
 
 def difference_table(per_sequence: dict[str, list[dict[str, Any]]], pairs: list[tuple[str, str, str]]) -> str:
     """Markdown: one line per (label, A, B) pair, each column's A - B [95 % interval] for right / left."""
-    header = ["A - B", *[f"{name} right" for name, _, _ in DIFFERENCE_COLUMNS],
-              *[f"{name} left" for name, _, _ in DIFFERENCE_COLUMNS]]  # fmt: skip
+    header = [
+        "A - B",
+        *[f"{name} right" for name, _, _ in DIFFERENCE_COLUMNS],
+        *[f"{name} left" for name, _, _ in DIFFERENCE_COLUMNS],
+    ]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for label, a, b in pairs:
         cells = []

@@ -1,42 +1,28 @@
-"""``grip check-physics``, ``grip metrics``, ``grip report``, ``grip evaluate``: the evaluation stages.
+"""``grip metrics``, ``grip report``, ``grip evaluate``: the evaluation stages (``register``).
 
-One sequence per call for the first two (the workflow runs them in parallel); ``report`` gathers a
-dataset's results, ``evaluate`` writes the paper's tables on a test split.
+One sequence per call for ``metrics`` (the workflow runs it in parallel); ``report`` gathers a dataset's
+results, ``evaluate`` writes the paper's tables on a test split. ``grip check-physics`` is the physics
+stage's (``grip.physics.cli``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
+from grip.physics.cli import cli_error, stage_inputs, write_json, write_npz
 
-def add_parsers(sub: argparse._SubParsersAction) -> None:
-    """Register the four evaluation subcommands."""
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Register the evaluation subcommands: ``metrics``, ``report``, ``evaluate``."""
     p = sub.add_parser(
-        "check-physics",
-        help="physics stability of one sequence's hands at its contact frames",
-        description="Simulate the object (dynamic) held by both hands (static, one mesh per bone) at the "
-        "subsampled contact frames of a sequence; write a JSON summary and per-frame readings.",
+        "metrics",
+        help="hand metrics of one sequence (vs ground truth where there is one)",
+        description="Penetration, contact ratio, jitter of the sequence's `pose` hands, and with "
+        "ground truth (hands_gt, or --reference) MPVPE, MPJPE, CC, smoothness and timing errors; "
+        "per-vertex contact frequencies into an .npz beside the JSON.",
     )
-    p.add_argument("sequence", type=Path, help="canonical sequence file (.h5); its `pose` hands are checked")
-    p.add_argument("--mesh", type=Path, required=True, help="cleaned object mesh (PLY)")
-    p.add_argument("--out", type=Path, required=True, help="summary JSON")
-    p.add_argument("--frames-npz", type=Path, default=None, help="per-frame readings (default: --out with .npz)")
-    p.add_argument("--every", type=int, default=3, help="check every N-th contact frame")
-    p.add_argument("--max-frames", type=int, default=40, help="at most this many frames, evenly spaced")
-    p.add_argument("--gravity-world", action=argparse.BooleanOptionalAction, default=True,
-                   help="gravity along world -z (default); --no-gravity-world: along the object's own -z")  # fmt: skip
-    p.add_argument("--mass", type=float, default=None, help="object mass in kg (default: PhysicsConfig's 0.2)")
-    p.add_argument("--friction", type=float, default=None, help="Coulomb friction (default: PhysicsConfig's 1.0)")
-    p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (SMPL-X sequences only)")
-    p.set_defaults(func=cmd_check_physics)
-
-    p = sub.add_parser("metrics", help="hand metrics of one sequence (vs ground truth where there is one)",
-                       description="Penetration, contact ratio, jitter of the sequence's `pose` hands, and with "
-                       "ground truth (hands_gt, or --reference) MPVPE, MPJPE, CC, smoothness and timing errors; "
-                       "per-vertex contact frequencies into an .npz beside the JSON.")  # fmt: skip
     p.add_argument("sequence", type=Path, help="canonical sequence file (.h5); its `pose` hands are evaluated")
     p.add_argument("--mesh", type=Path, required=True, help="cleaned object mesh (PLY)")
     p.add_argument("--out", type=Path, required=True, help="summary JSON")
@@ -49,93 +35,74 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--results", type=Path, required=True, help="results/<dataset>: holds metrics/ and physics/")
     p.add_argument("--dataset", required=True, help="dataset name (titles)")
     p.add_argument("--out", type=Path, required=True, help="report folder")
-    p.add_argument("--failures", type=Path, nargs="*", default=[],
-                   help="JSON {sequence: error} files (or with a 'failed' mapping) and log files")  # fmt: skip
+    p.add_argument(
+        "--failures",
+        type=Path,
+        nargs="*",
+        default=[],
+        help="JSON {sequence: error} files (or with a 'failed' mapping) and log files",
+    )
     p.add_argument("--curves", type=Path, nargs="*", default=[], help="training-curve PNGs to include")
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (heatmaps of SMPL-X results)")
     p.set_defaults(func=cmd_report)
 
-    p = sub.add_parser("evaluate", help="the paper's tables on a test split with ground truth",
-                       description="Rows: ground truth, flat and mean input hands, nearest neighbour (--train-shards), "
-                       "the optimisation baseline (test-time grasp fitting per contact window), CNet, CNet+RNet, "
-                       "variants; columns per hand: MPVPE, MPJPE, CC, penetration, contact ratio, physics (5-step "
-                       "rule, 35-step displacement, 1 s hold), runtime; the ablation and future-frames tables from the "
-                       "variants; and the perturbation benchmark.")  # fmt: skip
+    p = sub.add_parser(
+        "evaluate",
+        help="the paper's tables on a test split with ground truth",
+        description="Rows: ground truth, flat and mean input hands, nearest neighbour (--train-shards), "
+        "the optimisation baseline (test-time grasp fitting per contact window), CNet, CNet+RNet, "
+        "variants; columns per hand: MPVPE, MPJPE, CC, penetration, contact ratio, physics (5-step "
+        "rule, 35-step displacement, 1 s hold), runtime; the ablation and future-frames tables from the "
+        "variants; and the perturbation benchmark.",
+    )
     p.add_argument("--sequences", type=Path, nargs="+", required=True, help="test sequence files with hands_gt")
     p.add_argument("--mesh-dir", type=Path, required=True, help="cleaned meshes (object_mesh's name or <object>.ply)")
     p.add_argument("--cnet", type=Path, required=True, help="CNet model file")
     p.add_argument("--rnet", type=Path, default=None, help="RNet model file (adds the CNet+RNet row)")
-    p.add_argument("--anet", type=Path, default=None,
-                   help="ANet model file: refines the translation perturbations (else RNet does)")  # fmt: skip
-    p.add_argument("--variant", action="append", default=[], metavar="NAME=CNET_PATH",
-                   help="an ablation row: another CNet model file (repeatable)")  # fmt: skip
+    p.add_argument(
+        "--anet",
+        type=Path,
+        default=None,
+        help="ANet model file: refines the translation perturbations (else RNet does)",
+    )
+    p.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        metavar="NAME=CNET_PATH",
+        help="an ablation row: another CNet model file (repeatable)",
+    )
     p.add_argument("--train-shards", type=Path, default=None, help="training shards (adds the nearest-neighbour row)")
-    p.add_argument("--train-split", default="train", help="the split of --train-shards the nearest neighbour "
-                   "searches (from each sequence's provenance; '' for every sequence)")  # fmt: skip
-    p.add_argument("--split-file", type=Path, default=None, metavar="FILE",
-                   help="JSON/YAML split -> sequence ids, read instead of the provenance splits")  # fmt: skip
+    p.add_argument(
+        "--train-split",
+        default="train",
+        help="the split of --train-shards the nearest neighbour "
+        "searches (from each sequence's provenance; '' for every sequence)",
+    )
+    p.add_argument(
+        "--split-file",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="JSON/YAML split -> sequence ids, read instead of the provenance splits",
+    )
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--every", type=int, default=3, help="physics: every N-th contact frame")
     p.add_argument("--max-frames", type=int, default=40, help="physics: at most this many frames per sequence")
     p.add_argument("--no-perturbation", action="store_true", help="skip the perturbation benchmark (needs --rnet)")
-    p.add_argument("--no-optimisation", action="store_true",
-                   help="skip the optimisation baseline (TOCH-like test-time grasp fitting; slow)")  # fmt: skip
-    p.add_argument("--refinement-only", action="store_true",
-                   help="only the perturbation and (with --anet) arm benchmarks: no method rows")  # fmt: skip
+    p.add_argument(
+        "--no-optimisation",
+        action="store_true",
+        help="skip the optimisation baseline (TOCH-like test-time grasp fitting; slow)",
+    )
+    p.add_argument(
+        "--refinement-only",
+        action="store_true",
+        help="only the perturbation and (with --anet) arm benchmarks: no method rows",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbations")
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (SMPL-X sequences only)")
     p.set_defaults(func=cmd_evaluate)
-
-
-def _error(command: str, exc: Exception) -> int:
-    print(f"grip {command}: error: {exc}", file=sys.stderr)
-    return 2
-
-
-def _write_json(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=1) + "\n")
-
-
-def _write_npz(path: Path, arrays: dict) -> None:
-    import numpy as np
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(path, **arrays)
-
-
-def _physics_config(args: argparse.Namespace):
-    from grip.physics import PhysicsConfig
-
-    overrides = {k: v for k, v in (("mass", args.mass), ("friction", args.friction)) if v is not None}
-    return PhysicsConfig(**overrides)
-
-
-def _inputs(sequence: Path, mesh: Path, smplx_dir: str | None):
-    """(sequence, body model, cleaned mesh, distance structure)."""
-    from grip.body import load_body_model
-    from grip.data.sequence import read_sequence
-    from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
-
-    seq = read_sequence(sequence)
-    body = load_body_model(seq.body_model, model_dir=smplx_dir, gender=seq.gender)
-    return seq, body, load_clean_mesh(mesh), distance_for_mesh(mesh)
-
-
-def cmd_check_physics(args: argparse.Namespace) -> int:
-    from grip.evaluate.sequence import check_sequence_physics
-
-    try:
-        seq, body, mesh, distance = _inputs(args.sequence, args.mesh, args.smplx_dir)
-        summary, arrays = check_sequence_physics(body, seq, mesh, distance, _physics_config(args), args.every,
-                                                 args.max_frames, args.gravity_world)  # fmt: skip
-    except (ValueError, OSError) as exc:
-        return _error("check-physics", exc)
-    _write_npz(args.frames_npz or args.out.with_suffix(".npz"), arrays)
-    _write_json(args.out, summary)
-    keys = ("frames_checked", "rule_stable_share", "hold_stable_share", "seconds")
-    print(json.dumps({k: summary[k] for k in keys}))
-    return 0
 
 
 def cmd_metrics(args: argparse.Namespace) -> int:
@@ -146,19 +113,28 @@ def cmd_metrics(args: argparse.Namespace) -> int:
 
     start = time.perf_counter()
     try:
-        seq, body, mesh, distance = _inputs(args.sequence, args.mesh, args.smplx_dir)
+        seq, body, mesh, distance = stage_inputs(args.sequence, args.mesh, args.smplx_dir)
         reference = read_sequence(args.reference) if args.reference else seq
         if args.reference and reference.hands_gt is None:
             raise ValueError(f"{args.reference}: the reference has no ground-truth hands (hands_gt)")
         result = HandEvaluator(body, seq, mesh, distance, reference).evaluate()
     except (ValueError, OSError) as exc:
-        return _error("metrics", exc)
-    summary = result.summary | {"reference": str(args.reference) if args.reference else None,
-                                "seconds": round(time.perf_counter() - start, 3)}  # fmt: skip
-    _write_npz(args.npz or args.out.with_suffix(".npz"), result.arrays)
-    _write_json(args.out, summary)
-    print(json.dumps({"sequence": summary["sequence"], "has_ground_truth": summary["has_ground_truth"],
-                      "seconds": summary["seconds"]}))  # fmt: skip
+        return cli_error("metrics", exc)
+    summary = result.summary | {
+        "reference": str(args.reference) if args.reference else None,
+        "seconds": round(time.perf_counter() - start, 3),
+    }
+    write_npz(args.npz or args.out.with_suffix(".npz"), result.arrays)
+    write_json(args.out, summary)
+    print(
+        json.dumps(
+            {
+                "sequence": summary["sequence"],
+                "has_ground_truth": summary["has_ground_truth"],
+                "seconds": summary["seconds"],
+            }
+        )
+    )
     return 0
 
 
@@ -168,7 +144,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     try:
         written = write_report(args.results, args.dataset, args.out, args.failures, args.curves, args.smplx_dir)
     except (ValueError, OSError) as exc:
-        return _error("report", exc)
+        return cli_error("report", exc)
     print(json.dumps({"written": [str(p) for p in written]}, indent=1))
     return 0
 
@@ -204,8 +180,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         items = load_test_items(args.sequences, args.mesh_dir)
         first = items[0].seq
         body = load_body_model(first.body_model, model_dir=args.smplx_dir, gender=first.gender)
-        methods = {"ground truth": ground_truth, "input flat": template_hands(body, "flat"),
-                   "input mean": template_hands(body, "mean")}  # fmt: skip
+        methods = {
+            "ground truth": ground_truth,
+            "input flat": template_hands(body, "flat"),
+            "input mean": template_hands(body, "mean"),
+        }
         if args.train_shards is not None and not args.refinement_only:
             from grip.data.splits import derived_splits, read_split_mapping
 
@@ -238,6 +217,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             methods, model_rows, models = {}, {}, {}
         written = run_evaluation(body, items, methods | model_rows, refiner, args.out, config, models, arm_refiner)
     except (ValueError, OSError) as exc:  # ModelFileError, SpecMismatchError, MissingWeightsError among them
-        return _error("evaluate", exc)
+        return cli_error("evaluate", exc)
     print(json.dumps({"written": [str(p) for p in written]}, indent=1))
     return 0

@@ -24,9 +24,10 @@ import roma
 import torch
 
 from grip.body.base import HANDS, BodyModel
+from grip.data.posing import HandPosing, signed_distances
 from grip.data.sequence import Sequence
-from grip.evaluate.sequence import HandPosing, signed_distances
 from grip.geometry.distance import MeshDistance
+from grip.geometry.trajectory import min_jerk
 from grip.synth.grasp import GraspConfig, optimise
 from grip.synth.hand import GraspHand
 from grip.synth.sdf import GridSDF
@@ -51,11 +52,6 @@ def contact_windows(near: np.ndarray, min_window: int) -> list[tuple[int, int]]:
     """(T,) bool -> [(start, stop)) runs of True at least ``min_window`` long."""
     edges = np.flatnonzero(np.diff(np.r_[0, near.astype(np.int8), 0]))
     return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True) if b - a >= min_window]
-
-
-def min_jerk(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
-    return x**3 * (10 - 15 * x + 6 * x**2)
 
 
 class GraspFitter:

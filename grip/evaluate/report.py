@@ -28,7 +28,8 @@ from urllib.parse import quote
 
 import numpy as np
 
-from grip.body.base import HANDS
+from grip.body import load_body_model
+from grip.evaluate.plots import agg_pyplot, empty_panel, grouped_bars, plot_heatmaps
 from grip.evaluate.tables import aggregate
 from grip.metrics import heatmap_similarity
 
@@ -75,8 +76,9 @@ def gather(results_dir: Path) -> Results:
             npz = path.with_suffix(".npz")
             if kind == "metrics" and npz.is_file():
                 with np.load(npz) as arrays:
-                    out.heatmaps[key] = {k: arrays[k] for k in ("heatmap", "heatmap_gt", "heatmap_frames")
-                                         if k in arrays.files}  # fmt: skip
+                    out.heatmaps[key] = {
+                        k: arrays[k] for k in ("heatmap", "heatmap_gt", "heatmap_frames") if k in arrays.files
+                    }
     return out
 
 
@@ -104,8 +106,10 @@ def find_previews(results_dir: Path, out: Path) -> list[Preview]:
         for path in sorted(folder.rglob("*")):
             if path.suffix in (".mp4", ".png") and path.is_file() and not path.name.startswith("."):
                 found.setdefault(path.relative_to(folder).with_suffix("").as_posix(), {})[path.suffix] = path
-    return [Preview(key, _relative_url(files.get(".mp4"), out), _relative_url(files.get(".png"), out))
-            for key, files in sorted(found.items())]  # fmt: skip
+    return [
+        Preview(key, _relative_url(files.get(".mp4"), out), _relative_url(files.get(".png"), out))
+        for key, files in sorted(found.items())
+    ]
 
 
 def read_failures(paths: list[Path]) -> dict[str, str]:
@@ -163,8 +167,11 @@ def pooled_heatmaps(results: Results) -> dict[str, np.ndarray]:
     with ground truth; each weighted by the hands' contact frames. Empty without heatmaps."""
     out: dict[str, np.ndarray] = {}
     maps = list(results.heatmaps.values())
-    sets = (("prediction", "heatmap", maps), ("prediction_with_gt", "heatmap", [m for m in maps if "heatmap_gt" in m]),
-            ("ground_truth", "heatmap_gt", [m for m in maps if "heatmap_gt" in m]))  # fmt: skip
+    sets = (
+        ("prediction", "heatmap", maps),
+        ("prediction_with_gt", "heatmap", [m for m in maps if "heatmap_gt" in m]),
+        ("ground_truth", "heatmap_gt", [m for m in maps if "heatmap_gt" in m]),
+    )
     for name, key, chosen in sets:
         if chosen and len({m[key].shape for m in chosen}) == 1:
             weights = np.stack([m["heatmap_frames"] for m in chosen]).astype(np.float64)  # (S, 2)
@@ -177,35 +184,27 @@ def pooled_heatmaps(results: Results) -> dict[str, np.ndarray]:
 # -- plots ------------------------------------------------------------------------------------------
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _empty(ax, text: str) -> None:
-    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes)
-    ax.set_axis_off()
-
-
 def _hand_values(results: Results, key: str) -> dict[str, list[float]]:
     """Per hand side, the non-missing per-sequence values of a per-hand metric."""
-    return {side: [m["hands"][side][key] for m in results.metrics.values()
-                   if m.get("hands", {}).get(side, {}).get(key) is not None] for side in DISPLAY_SIDES}  # fmt: skip
+    return {
+        side: [
+            m["hands"][side][key]
+            for m in results.metrics.values()
+            if m.get("hands", {}).get(side, {}).get(key) is not None
+        ]
+        for side in DISPLAY_SIDES
+    }
 
 
 def plot_metrics(path: Path, results: Results) -> None:
     """Histograms per sequence of MPVPE and exact penetration (per hand)."""
-    plt = _pyplot()
+    plt = agg_pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     panels = (("mpvpe_mm", "MPVPE (mm)"), ("penetration_exact_cm3_mean", "penetration, exact, contact frames (cm^3)"))
     for ax, (key, label) in zip(axes, panels, strict=True):
         values = _hand_values(results, key)
         if not any(values.values()):
-            _empty(ax, f"no {label.split(' (')[0]} values")
+            empty_panel(ax, f"no {label.split(' (')[0]} values")
             continue
         for side in DISPLAY_SIDES:
             if values[side]:
@@ -218,31 +217,28 @@ def plot_metrics(path: Path, results: Results) -> None:
     plt.close(fig)
 
 
-def _grouped_bars(ax, labels: list[str], series: dict[str, list[float | None]], ylabel: str) -> None:
-    width = 0.8 / max(1, len(series))
-    x = np.arange(len(labels))
-    for k, (name, values) in enumerate(series.items()):
-        ax.bar(x + (k - (len(series) - 1) / 2) * width, [0.0 if v is None else v for v in values], width, label=name)
-    ax.set_xticks(x, labels, rotation=30, ha="right", fontsize=8)
-    ax.set_ylabel(ylabel)
-    ax.legend(fontsize=8)
+def _bars(ax, labels: list[str], series: dict[str, list[float | None]], ylabel: str) -> None:
+    """The report's grouped bars: x tick labels at 30 degrees, 8 pt."""
+    grouped_bars(ax, labels, series, ylabel, rotation=30, fontsize=8)
 
 
 def plot_per_object(path: Path, objects: dict[str, dict[str, Any]]) -> None:
     """Bars per object: exact penetration, MPVPE and the physics rule share."""
-    plt = _pyplot()
+    plt = agg_pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     names = list(objects)
     if not names:
         for ax in axes:
-            _empty(ax, "no results")
+            empty_panel(ax, "no results")
     else:
-        for ax, key, label in ((axes[0], "penetration_exact_cm3_mean", "penetration, exact (cm^3)"),
-                               (axes[1], "mpvpe_mm", "MPVPE (mm)")):  # fmt: skip
+        for ax, key, label in (
+            (axes[0], "penetration_exact_cm3_mean", "penetration, exact (cm^3)"),
+            (axes[1], "mpvpe_mm", "MPVPE (mm)"),
+        ):
             series = {side: [objects[n]["hands"][side].get(key) for n in names] for side in DISPLAY_SIDES}
-            _grouped_bars(ax, names, series, label)
+            _bars(ax, names, series, label)
         rule = [(objects[n].get("physics") or {}).get("rule_stable_share") for n in names]
-        _grouped_bars(axes[2], names, {"stable (rule)": rule}, "share of checked frames")
+        _bars(axes[2], names, {"stable (rule)": rule}, "share of checked frames")
         axes[2].set_ylim(0, 1)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
@@ -251,69 +247,19 @@ def plot_per_object(path: Path, objects: dict[str, dict[str, Any]]) -> None:
 
 def plot_physics(path: Path, overall: dict[str, Any], objects: dict[str, dict[str, Any]]) -> None:
     """Rule and hold shares, over all sequences and per object."""
-    plt = _pyplot()
+    plt = agg_pyplot()
     fig, ax = plt.subplots(figsize=(max(6, 1 + 0.8 * (len(objects) + 1)), 4.2))
     groups = {"all": overall} | objects
-    shares = {name: [(g.get("physics") or {}).get(key) for g in groups.values()]
-              for name, key in (("stable (rule)", "rule_stable_share"), ("held 1 s", "hold_stable_share"))}  # fmt: skip
+    shares = {
+        name: [(g.get("physics") or {}).get(key) for g in groups.values()]
+        for name, key in (("stable (rule)", "rule_stable_share"), ("held 1 s", "hold_stable_share"))
+    }
     if not overall.get("physics"):
-        _empty(ax, "no physics results")
+        empty_panel(ax, "no physics results")
     else:
-        _grouped_bars(ax, list(groups), shares, "share of checked contact frames")
+        _bars(ax, list(groups), shares, "share of checked contact frames")
         ax.set_ylim(0, 1)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
-def palm_view(body) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Per hand, the flat hand's (V, 2) vertex positions as seen from the palm side (screen right = distal x volar,
-    screen up = distal) and (V,) their height towards the viewer (volar axis); default body shape."""
-    import torch
-
-    from grip.sensors.hemisphere import palm_axes_in_wrist_frame
-
-    poser = body.hand_poser()
-    rot = body.identity_rotations(1)
-    zero = torch.zeros(1, 3, dtype=rot.dtype)
-    with torch.no_grad():
-        surfaces = poser.surfaces(rot, zero)
-        wrist = poser.pose(rot, zero).wrist_frames[0, :, :3, :3].double().numpy()
-    axes = palm_axes_in_wrist_frame(body).double().numpy()  # (2, 3, 3) columns (distal, radial, volar)
-    out = []
-    for h in range(2):
-        distal, _, volar = (wrist[h] @ axes[h]).T
-        screen = np.column_stack([np.cross(distal, volar), distal, volar])  # a viewer on the volar side
-        v = surfaces[h][0, :-1].double().numpy() @ screen
-        out.append((v[:, :2], v[:, 2]))
-    return out
-
-
-def plot_heatmaps(path: Path, maps: dict[str, np.ndarray], body) -> None:
-    """Scatter plots of the flat hands coloured by contact frequency: prediction, and ground truth if present."""
-    plt = _pyplot()
-    rows = [(name, maps[key]) for name, key in (("prediction", "prediction"), ("ground truth", "ground_truth"))
-            if key in maps]  # fmt: skip
-    fig, axes = plt.subplots(max(1, len(rows)), 2, figsize=(10, 4.2 * max(1, len(rows))), squeeze=False)
-    if not rows or body is None:
-        for ax in axes.ravel():
-            _empty(ax, "no contact heatmaps")
-    else:
-        views = palm_view(body)
-        top = max(float(m.max()) for _, m in rows) or 1.0
-        for r, (name, heat) in enumerate(rows):
-            for h, side in enumerate(HANDS):
-                ax = axes[r, h]
-                (xy, height), values = views[h], heat[h]
-                if len(values) != len(xy):
-                    _empty(ax, f"{len(values)} values for {len(xy)} hand vertices")
-                    continue
-                order = np.argsort(height)  # palm-side vertices drawn last (on top)
-                sc = ax.scatter(xy[order, 0], xy[order, 1], c=values[order], s=6, cmap="YlOrRd", vmin=0, vmax=top)
-                ax.set_title(f"{name}, {side} hand (palm view)", fontsize=10)
-                ax.set_aspect("equal")
-                ax.set_axis_off()
-        fig.colorbar(sc, ax=axes.ravel().tolist(), shrink=0.7, label="contact frequency")
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
@@ -330,26 +276,39 @@ def _pair(hands: dict[str, Any] | None, key: str) -> str:
     return " / ".join(_fmt((hands.get(side) or {}).get(key)) for side in DISPLAY_SIDES)
 
 
-def summary_tables(dataset: str, results: Results, failures: dict[str, str],
-                   similarity: dict[str, Any]) -> list[tuple[str, list[str], list[list[str]]]]:  # fmt: skip
+def summary_tables(
+    dataset: str, results: Results, failures: dict[str, str], similarity: dict[str, Any]
+) -> list[tuple[str, list[str], list[list[str]]]]:
     """(title, header, rows) of the report's tables: overview, per sequence, failures, heatmap similarity."""
     records = _records(results)
     overall = aggregate(list(records.values()))
     physics = overall.get("physics") or {}
-    overview = [["sequences", str(len(records))], ["with metrics", str(len(results.metrics))],
-                ["with physics", str(len(results.physics))], ["frames", str(overall["frames"])],
-                ["physics frames checked", str(physics.get("frames_checked", 0))],
-                ["stable (rule)", _fmt(physics.get("rule_stable_share"), "{:.0%}")],
-                ["held 1 s", _fmt(physics.get("hold_stable_share"), "{:.0%}")],
-                ["failures", str(len(failures))]]  # fmt: skip
+    overview = [
+        ["sequences", str(len(records))],
+        ["with metrics", str(len(results.metrics))],
+        ["with physics", str(len(results.physics))],
+        ["frames", str(overall["frames"])],
+        ["physics frames checked", str(physics.get("frames_checked", 0))],
+        ["stable (rule)", _fmt(physics.get("rule_stable_share"), "{:.0%}")],
+        ["held 1 s", _fmt(physics.get("hold_stable_share"), "{:.0%}")],
+        ["failures", str(len(failures))],
+    ]
     per_sequence = []
     for key, record in records.items():
         p, hands = record.get("physics") or {}, record.get("hands")
         cells = [_pair(hands, k) for k in ("mpvpe_mm", "penetration_exact_cm3_mean", "contact_ratio")]
         shares = [_fmt(p.get(k), "{:.0%}") for k in ("rule_stable_share", "hold_stable_share")]
         per_sequence.append([key, _object_of(key, results), str(record.get("frames", 0)), *cells, *shares])
-    header = ["sequence", "object", "frames", "MPVPE R / L (mm)", "penetration R / L (cm^3)", "contact ratio R / L",
-              "stable (rule)", "held 1 s"]  # fmt: skip
+    header = [
+        "sequence",
+        "object",
+        "frames",
+        "MPVPE R / L (mm)",
+        "penetration R / L (cm^3)",
+        "contact ratio R / L",
+        "stable (rule)",
+        "held 1 s",
+    ]
     tables = [
         (f"{dataset}: overview", ["", "value"], overview),
         ("Sequences", header, per_sequence),
@@ -369,8 +328,10 @@ def similarity_scores(results: Results, maps: dict[str, np.ndarray]) -> dict[str
         out["Pearson, pooled maps"] = [_finite(pooled.pearson[1]), _finite(pooled.pearson[0])]
         out["IoU, pooled maps"] = [_finite(pooled.iou[1]), _finite(pooled.iou[0])]
     for measure in ("pearson", "iou"):
-        scores = np.array([m["heatmap_similarity"][measure] for m in results.metrics.values()
-                           if m.get("heatmap_similarity")], dtype=np.float64).reshape(-1, 2)  # fmt: skip
+        scores = np.array(
+            [m["heatmap_similarity"][measure] for m in results.metrics.values() if m.get("heatmap_similarity")],
+            dtype=np.float64,
+        ).reshape(-1, 2)
         if len(scores):
             mean = [float(c[np.isfinite(c)].mean()) if np.isfinite(c).any() else np.nan for c in scores.T]
             name = "Pearson" if measure == "pearson" else "IoU"
@@ -382,8 +343,9 @@ def _finite(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
 
-def _markdown(tables: list[tuple[str, list[str], list[list[str]]]], figures: list[tuple[str, str]],
-              previews: list[Preview] = ()) -> str:  # fmt: skip
+def _markdown(
+    tables: list[tuple[str, list[str], list[list[str]]]], figures: list[tuple[str, str]], previews: list[Preview] = ()
+) -> str:
     lines = []
     for title, header, rows in tables:
         lines += [f"## {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -414,9 +376,11 @@ def _html_previews(previews: list[Preview]) -> list[str]:
         parts.append(f"<section class='preview'><h3>{e(preview.sequence)}</h3>")
         if preview.video:
             src, caption = e(preview.video), e(_caption("video", preview))
-            parts.append(f"<figure><video controls muted preload='metadata' src='{src}'>"
-                         f"<a href='{src}'>{e(preview.sequence)}.mp4</a></video>"
-                         f"<figcaption>{caption}</figcaption></figure>")  # fmt: skip
+            parts.append(
+                f"<figure><video controls muted preload='metadata' src='{src}'>"
+                f"<a href='{src}'>{e(preview.sequence)}.mp4</a></video>"
+                f"<figcaption>{caption}</figcaption></figure>"
+            )
         if preview.sheet:
             src, caption = e(preview.sheet), e(_caption("sheet", preview))
             parts.append(f"<figure><img src='{src}' alt='{caption}'><figcaption>{caption}</figcaption></figure>")
@@ -424,14 +388,20 @@ def _html_previews(previews: list[Preview]) -> list[str]:
     return parts
 
 
-def _html(dataset: str, tables: list[tuple[str, list[str], list[list[str]]]], figures: list[tuple[str, str]],
-          previews: list[Preview] = ()) -> str:  # fmt: skip
+def _html(
+    dataset: str,
+    tables: list[tuple[str, list[str], list[list[str]]]],
+    figures: list[tuple[str, str]],
+    previews: list[Preview] = (),
+) -> str:
     e = html.escape
-    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{e(dataset)} report</title>",
-             "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;margin-bottom:1.5em}"
-             "td,th{border:1px solid #bbb;padding:3px 8px}figure{margin:1.5em 0}img,video{max-width:100%;height:auto}"
-             "video{background:#000}</style>",
-             f"</head><body><h1>{e(dataset)}: evaluation report</h1>"]  # fmt: skip
+    parts = [
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{e(dataset)} report</title>",
+        "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;margin-bottom:1.5em}"
+        "td,th{border:1px solid #bbb;padding:3px 8px}figure{margin:1.5em 0}img,video{max-width:100%;height:auto}"
+        "video{background:#000}</style>",
+        f"</head><body><h1>{e(dataset)}: evaluation report</h1>",
+    ]
     for title, header, rows in tables:
         parts.append(f"<h2>{e(title)}</h2><table><tr>" + "".join(f"<th>{e(h)}</th>" for h in header) + "</tr>")
         parts += ["<tr>" + "".join(f"<td>{e(c)}</td>" for c in row) + "</tr>" for row in rows]
@@ -445,14 +415,18 @@ def _html(dataset: str, tables: list[tuple[str, list[str], list[list[str]]]], fi
 
 def _body_for(results: Results, smplx_dir: str | None):
     """The body model of the results' heatmaps (the first metrics result's), or None without heatmaps."""
-    from grip.body import load_body_model
-
     models = [results.metrics[k].get("body_model", "anny") for k in results.heatmaps if k in results.metrics]
     return load_body_model(models[0], model_dir=smplx_dir) if models else None
 
 
-def write_report(results_dir: Path, dataset: str, out: Path, failure_files: list[Path] = (),
-                 curves: list[Path] = (), smplx_dir: str | None = None) -> list[Path]:  # fmt: skip
+def write_report(
+    results_dir: Path,
+    dataset: str,
+    out: Path,
+    failure_files: list[Path] = (),
+    curves: list[Path] = (),
+    smplx_dir: str | None = None,
+) -> list[Path]:
     """Write the report into ``out``; returns the written files (``summary.md``, ``summary.html``, the plots,
     the copied curves). The previews under ``results_dir`` are linked, not copied."""
     out = Path(out)

@@ -29,23 +29,24 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from grip.body.base import HANDS, BodyModel
-from grip.data.sequence import Sequence
+from grip.data.input_hands import with_input_hands
+from grip.data.jsonable import json_ready
+from grip.data.posing import sequence_fingers
+from grip.data.sequence import Sequence, read_sequence
 from grip.evaluate.arms import ArmRefiner, arm_benchmark, arm_table, smoothed_arms
 from grip.evaluate.baselines import Predictor
 from grip.evaluate.bootstrap import difference_table
-from grip.evaluate.sequence import (
-    HandEvaluator,
-    SequencePhysics,
-    json_ready,
-    physics_summary,
-    select_frames,
-    sequence_fingers,
-)
+from grip.evaluate.plots import methods_plot, perturbation_plot
+from grip.evaluate.sequence import HandEvaluator
 from grip.geometry.distance import MeshDistance
+from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
 from grip.metrics import DEFAULT_CONFIG, MetricConfig
-from grip.physics import PhysicsConfig
+from grip.physics.sequence import SequencePhysics, physics_summary, select_frames
+from grip.physics.stability import PhysicsConfig
+from grip.synth.noise import add_hand_pose_noise, add_hand_translation_noise
 
 # per-hand mean -> the count it is weighted by when sequences are pooled
 HAND_WEIGHTS = {
@@ -62,8 +63,13 @@ HAND_WEIGHTS = {
     "grasp_timing_error_frames": "grasps_gt",
     "release_timing_error_frames": "releases_gt",
 }
-PHYSICS_WEIGHTED = ("rule_stable_share", "hold_stable_share", "rule_displacement_mm_mean",
-                    "protocol_displacement_mm_mean", "hold_displacement_mm_mean")  # fmt: skip
+PHYSICS_WEIGHTED = (
+    "rule_stable_share",
+    "hold_stable_share",
+    "rule_displacement_mm_mean",
+    "protocol_displacement_mm_mean",
+    "hold_displacement_mm_mean",
+)
 # (label, per-hand key or physics key, format); per-hand columns are shown "R / L" as in the paper
 MAIN_COLUMNS = (
     ("MPVPE R / L (mm)", "mpvpe_mm", "{:.2f}"),
@@ -119,15 +125,13 @@ def mesh_in(mesh_dir: Path, seq: Sequence) -> Path:
     for path in (mesh_dir / Path(seq.object_mesh).name, mesh_dir / f"{seq.object_id}.ply"):
         if path.is_file():
             return path
-    raise ValueError(f"sequence {seq.sequence_id}: no mesh {Path(seq.object_mesh).name} or {seq.object_id}.ply "
-                     f"in {mesh_dir}")  # fmt: skip
+    raise ValueError(
+        f"sequence {seq.sequence_id}: no mesh {Path(seq.object_mesh).name} or {seq.object_id}.ply in {mesh_dir}"
+    )
 
 
 def load_test_items(paths: list[Path], mesh_dir: Path) -> list[EvalItem]:
     """Read the test sequences and their meshes' (cached) distance structures; ValueError if there are none."""
-    from grip.data.sequence import read_sequence
-    from grip.mesh.cleaned import distance_for_mesh
-
     if not paths:
         raise ValueError("no test sequences")
     items, distances = [], {}
@@ -189,17 +193,19 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
 
 def _evaluator(body: BodyModel, item: EvalItem, config: EvaluationConfig) -> tuple[HandEvaluator, Any]:
     """The sequence's evaluator (ground truth from itself) and its cleaned mesh."""
-    from grip.mesh.cleaned import load_clean_mesh
-
     if item.seq.hands_gt is None:
         raise ValueError(f"sequence {item.seq.sequence_id}: the tables need ground-truth hands (hands_gt)")
     mesh = load_clean_mesh(item.mesh_path)
     return HandEvaluator(body, item.seq, mesh, item.distance, item.seq, config.metrics), mesh
 
 
-def evaluate_methods(body: BodyModel, items: list[EvalItem], methods: dict[str, Predictor],
-                     config: EvaluationConfig = EvaluationConfig(),
-                     progress: Callable[[str], None] | None = None) -> dict[str, Any]:  # fmt: skip
+def evaluate_methods(
+    body: BodyModel,
+    items: list[EvalItem],
+    methods: dict[str, Predictor],
+    config: EvaluationConfig = EvaluationConfig(),
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
     """The main table: ``{"rows": {method: pooled}, "per_sequence": {method: [sequence results]}}``.
 
     ``progress``: called with "<sequence>: <method>" after each run."""
@@ -230,12 +236,11 @@ def perturbations(config: EvaluationConfig) -> list[tuple[str, str, float]]:
     ]
 
 
-def perturbed(body: BodyModel, seq: Sequence, kind: str, level: float, rng: np.random.Generator,
-              per_frame: bool = True) -> Sequence:  # fmt: skip
+def perturbed(
+    body: BodyModel, seq: Sequence, kind: str, level: float, rng: np.random.Generator, per_frame: bool = True
+) -> Sequence:
     """A copy of ``seq`` whose input hands are the ground truth perturbed by finger ("pose", rad) or wrist
     ("translation", m; drawn per frame, or once with ``per_frame`` False) noise."""
-    from grip.synth.noise import add_hand_pose_noise, add_hand_translation_noise, with_input_hands
-
     if kind == "pose":
         return add_hand_pose_noise(seq, body, level, rng)
     if kind == "translation":
@@ -243,16 +248,19 @@ def perturbed(body: BodyModel, seq: Sequence, kind: str, level: float, rng: np.r
     raise ValueError(f"perturbation kind is 'pose' or 'translation', got {kind!r}")
 
 
-def perturbation_benchmark(body: BodyModel, items: list[EvalItem], refiner: Predictor,
-                           config: EvaluationConfig = EvaluationConfig(),
-                           arm_refiner: ArmRefiner | None = None, progress: bool = True) -> dict[str, Any]:  # fmt: skip
+def perturbation_benchmark(
+    body: BodyModel,
+    items: list[EvalItem],
+    refiner: Predictor,
+    config: EvaluationConfig = EvaluationConfig(),
+    arm_refiner: ArmRefiner | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
     """``{label: {"kind", "level", "refiner", "before": pooled, "after": pooled}}`` over the test sequences.
 
     Pose noise is refined by ``refiner`` (fingers); translation noise by ``arm_refiner`` (a sequence with
     denoised arms: ANet, as the paper does) when given, else by ``refiner`` too."""
     results: dict[str, dict[str, list]] = {label: {"before": [], "after": []} for label, _, _ in perturbations(config)}
-    from tqdm import tqdm
-
     for s, item in enumerate(tqdm(items, desc="perturbation", unit="seq", disable=not progress)):
         evaluator, _ = _evaluator(body, item, config)
         for p, (label, kind, level) in enumerate(perturbations(config)):
@@ -278,15 +286,19 @@ def perturbation_benchmark(body: BodyModel, items: list[EvalItem], refiner: Pred
     return out
 
 
-def run_evaluation(body: BodyModel, items: list[EvalItem], methods: dict[str, Predictor], refiner: Predictor | None,
-                   out: Path, config: EvaluationConfig = EvaluationConfig(),
-                   models: dict[str, dict[str, Any]] | None = None,
-                   arm_refiner: ArmRefiner | None = None) -> list[Path]:  # fmt: skip
+def run_evaluation(
+    body: BodyModel,
+    items: list[EvalItem],
+    methods: dict[str, Predictor],
+    refiner: Predictor | None,
+    out: Path,
+    config: EvaluationConfig = EvaluationConfig(),
+    models: dict[str, dict[str, Any]] | None = None,
+    arm_refiner: ArmRefiner | None = None,
+) -> list[Path]:
     """Both benchmarks (the perturbation one only with a ``refiner``; ``arm_refiner`` for its translation
     noise), written by ``write_tables`` (``models``: the CNet configs of the model rows, for the ablation
     tables)."""
-    from tqdm import tqdm
-
     with tqdm(total=len(items) * len(methods), desc="evaluate", unit="run") as bar:
 
         def step(label: str) -> None:
@@ -392,10 +404,15 @@ def perturbation_table(results: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def write_tables(out: Path, main: dict[str, Any], perturbation: dict[str, Any] | None,
-                 config: EvaluationConfig, sequences: list[str],
-                 models: dict[str, dict[str, Any]] | None = None,
-                 arms: dict[str, Any] | None = None) -> list[Path]:  # fmt: skip
+def write_tables(
+    out: Path,
+    main: dict[str, Any],
+    perturbation: dict[str, Any] | None,
+    config: EvaluationConfig,
+    sequences: list[str],
+    models: dict[str, dict[str, Any]] | None = None,
+    arms: dict[str, Any] | None = None,
+) -> list[Path]:
     """Write ``tables.md``, ``tables.json``, ``tables.png`` and ``perturbation.png`` into ``out``.
 
     ``models``: CNet configs by row name ("CNet" and the variants); with variants, the ablation table and
@@ -424,70 +441,33 @@ def write_tables(out: Path, main: dict[str, Any], perturbation: dict[str, Any] |
             text += ["", "## Future frames (Table 4, right)", "", _short_table(future, "future frames")]
     pairs = difference_pairs(main["rows"], models or {})
     if pairs:
-        text += ["", "## Paired differences (A - B, 95 % interval of a bootstrap over the test sequences)", "",
-                 "An interval that holds 0: these sequences cannot tell A and B apart (one training seed each).", "",
-                 difference_table(main["per_sequence"], pairs)]  # fmt: skip
+        text += [
+            "",
+            "## Paired differences (A - B, 95 % interval of a bootstrap over the test sequences)",
+            "",
+            "An interval that holds 0: these sequences cannot tell A and B apart (one training seed each).",
+            "",
+            difference_table(main["per_sequence"], pairs),
+        ]
     if perturbation is not None:
         text += ["", "## Perturbation benchmark (before -> after refinement)", "", perturbation_table(perturbation)]
     if arms is not None:
-        text += ["", "## Arm denoising (noise drawn per frame; the input, ANet, a classical filter)", "",
-                 arm_table(arms)]  # fmt: skip
+        text += [
+            "",
+            "## Arm denoising (noise drawn per frame; the input, ANet, a classical filter)",
+            "",
+            arm_table(arms),
+        ]
     (out / "tables.md").write_text("\n".join(text) + "\n")
-    payload = {"sequences": sequences, "config": asdict(config), **main, "perturbation": perturbation,
-               "arms": arms, "models": models or {}}  # fmt: skip
+    payload = {
+        "sequences": sequences,
+        "config": asdict(config),
+        **main,
+        "perturbation": perturbation,
+        "arms": arms,
+        "models": models or {},
+    }
     (out / "tables.json").write_text(json.dumps(json_ready(payload), indent=1))
-    _methods_plot(out / "tables.png", main["rows"])
-    _perturbation_plot(out / "perturbation.png", perturbation)
+    methods_plot(out / "tables.png", main["rows"])
+    perturbation_plot(out / "perturbation.png", perturbation)
     return [out / name for name in ("tables.md", "tables.json", "tables.png", "perturbation.png")]
-
-
-def _bars(ax, labels: list[str], series: dict[str, list[float | None]], ylabel: str) -> None:
-    """Grouped bars: one group per label, one bar per series (missing values drawn as 0)."""
-    width = 0.8 / max(1, len(series))
-    x = np.arange(len(labels))
-    for k, (name, values) in enumerate(series.items()):
-        heights = [0.0 if v is None else v for v in values]
-        ax.bar(x + (k - (len(series) - 1) / 2) * width, heights, width, label=name)
-    ax.set_xticks(x, labels, rotation=20, ha="right")
-    ax.set_ylabel(ylabel)
-    ax.legend(fontsize=8)
-
-
-def _methods_plot(path: Path, rows: dict[str, dict[str, Any]]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = list(rows)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    panels = (("mpvpe_mm", "MPVPE (mm)"), ("penetration_exact_cm3_mean", "penetration, exact (cm^3)"))
-    for ax, (key, ylabel) in zip(axes, panels, strict=True):
-        series = {side: [rows[n]["hands"][side].get(key) for n in names] for side in ("right", "left")}
-        _bars(ax, names, series, ylabel)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
-def _perturbation_plot(path: Path, results: dict[str, dict[str, Any]] | None) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    if results:
-        labels = list(results)
-        series = {
-            f"{stage}, {side}": [results[label][stage]["hands"][side].get("mpjpe_mm") for label in labels]
-            for stage in ("before", "after")
-            for side in ("right", "left")
-        }
-        _bars(ax, labels, series, "MPJPE (mm)")
-    else:
-        ax.text(0.5, 0.5, "no perturbation benchmark (no refiner)", ha="center", va="center")
-        ax.set_axis_off()
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)

@@ -270,28 +270,53 @@ class StabilityChecker:
         p.setGravity(*gravity.tolist(), physicsClientId=cid)
         self.object_id = self._create_object()
         for vertices, faces in meshes:
-            shape = p.createCollisionShape(p.GEOM_MESH, vertices=vertices.tolist(), indices=faces.ravel().tolist(),
-                                           flags=p.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=cid)  # fmt: skip
+            shape = p.createCollisionShape(
+                p.GEOM_MESH,
+                vertices=vertices.tolist(),
+                indices=faces.ravel().tolist(),
+                flags=p.GEOM_FORCE_CONCAVE_TRIMESH,
+                physicsClientId=cid,
+            )
             body = p.createMultiBody(0.0, shape, physicsClientId=cid)
-            p.changeDynamics(body, -1, lateralFriction=STATIC_FRICTION, collisionMargin=c.collision_margin,
-                             physicsClientId=cid)  # fmt: skip
+            p.changeDynamics(
+                body, -1, lateralFriction=STATIC_FRICTION, collisionMargin=c.collision_margin, physicsClientId=cid
+            )
             if c.contact_stiffness > 0:
-                p.changeDynamics(body, -1, contactStiffness=c.contact_stiffness, contactDamping=c.contact_damping,
-                                 physicsClientId=cid)  # fmt: skip
+                p.changeDynamics(
+                    body,
+                    -1,
+                    contactStiffness=c.contact_stiffness,
+                    contactDamping=c.contact_damping,
+                    physicsClientId=cid,
+                )
 
     def _create_object(self) -> int:
         """The dynamic object body: V-HACD hulls, inertial frame at the centre of mass along principal axes."""
         props, c, cid = self.mass_properties, self.config, self.client
         shape = p.createCollisionShape(p.GEOM_MESH, fileName=str(self.decomposition.path), physicsClientId=cid)
-        body = p.createMultiBody(c.mass, shape, baseInertialFramePosition=props.center_of_mass.tolist(),
-                                 baseInertialFrameOrientation=_quaternion(props.principal_axes),
-                                 physicsClientId=cid)  # fmt: skip
-        p.changeDynamics(body, -1, localInertiaDiagonal=props.principal_inertia.tolist(), lateralFriction=c.friction,
-                         restitution=0.0, linearDamping=0.0, angularDamping=0.0, collisionMargin=c.collision_margin,
-                         activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=cid)  # fmt: skip
+        body = p.createMultiBody(
+            c.mass,
+            shape,
+            baseInertialFramePosition=props.center_of_mass.tolist(),
+            baseInertialFrameOrientation=_quaternion(props.principal_axes),
+            physicsClientId=cid,
+        )
+        p.changeDynamics(
+            body,
+            -1,
+            localInertiaDiagonal=props.principal_inertia.tolist(),
+            lateralFriction=c.friction,
+            restitution=0.0,
+            linearDamping=0.0,
+            angularDamping=0.0,
+            collisionMargin=c.collision_margin,
+            activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING,
+            physicsClientId=cid,
+        )
         if c.contact_stiffness > 0:
-            p.changeDynamics(body, -1, contactStiffness=c.contact_stiffness, contactDamping=c.contact_damping,
-                             physicsClientId=cid)  # fmt: skip
+            p.changeDynamics(
+                body, -1, contactStiffness=c.contact_stiffness, contactDamping=c.contact_damping, physicsClientId=cid
+            )
         return body
 
 

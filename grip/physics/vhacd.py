@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 import pybullet as p
+import trimesh
+from scipy.spatial import ConvexHull, QhullError
 
 from grip.paths import cache_dir
 
@@ -108,8 +110,14 @@ def _run_vhacd(vertices: np.ndarray, faces: np.ndarray, settings: VhacdSettings,
             source, log = Path(work) / "input.obj", Path(work) / "vhacd.log"
             source.write_text(_obj_text(vertices, faces))
             with _silenced_stdout():  # V-HACD prints its usage text and progress to the C stdout
-                p.vhacd(str(source), tmp, str(log), resolution=settings.resolution, concavity=settings.concavity,
-                        maxNumVerticesPerCH=settings.max_vertices_per_hull)  # fmt: skip
+                p.vhacd(
+                    str(source),
+                    tmp,
+                    str(log),
+                    resolution=settings.resolution,
+                    concavity=settings.concavity,
+                    maxNumVerticesPerCH=settings.max_vertices_per_hull,
+                )
         if _count_hulls(Path(tmp)) == 0:
             raise ValueError(f"V-HACD produced no convex hull for the object mesh ({len(faces)} faces)")
         if settings.refit:
@@ -138,9 +146,6 @@ def read_hulls(path: Path) -> list[np.ndarray]:
 
 def refit_hull(hull: np.ndarray, vertices: np.ndarray, faces: np.ndarray, tolerance: float = 5e-4) -> np.ndarray:
     """(n, 3) hull vertices -> (m, 3) vertices of the hull tightened onto the mesh (V, 3) / (F, 3)."""
-    import trimesh
-    from scipy.spatial import ConvexHull, QhullError
-
     mesh = trimesh.Trimesh(vertices, faces, process=False)
     closest, _, _ = trimesh.proximity.closest_point(mesh, hull)
     inside = trimesh.proximity.signed_distance(mesh, hull) > 0  # trimesh: positive inside
@@ -156,8 +161,6 @@ def refit_hull(hull: np.ndarray, vertices: np.ndarray, faces: np.ndarray, tolera
 
 def _hulls_text(hulls: list[np.ndarray]) -> str:
     """An OBJ with one ``o`` group (its convex hull's faces) per (n, 3) point set."""
-    from scipy.spatial import ConvexHull
-
     lines, offset = [], 1
     for k, points in enumerate(hulls):
         hull = ConvexHull(points)

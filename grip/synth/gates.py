@@ -31,9 +31,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from grip.body import load_body_model
 from grip.body.base import HANDS
 from grip.data.sequence import PHASES, Sequence
+from grip.geometry.rotations import axis_angle_to_matrix
+from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
+from grip.metrics.penetration import intersection_volume, solid
 from grip.physics.stability import PhysicsConfig
+from grip.synth.grasp import GraspConfig
+from grip.synth.hand import GraspHand
+from grip.synth.library import GraspSource
 
 LIFT_CLEARANCE = 0.005  # m above the table: a frame is carried
 # Soft finger pads: a static rigid hand cannot squeeze, so compliant contacts (3000 N/m, 30 N s/m) stand in
@@ -76,8 +83,6 @@ def hand_surfaces(seq: Sequence, body, poser, frames: np.ndarray | None = None) 
     ``body`` is the sequence's body model, ``poser`` its ``HandPoser`` for the sequence's shape;
     ``frames`` (F,) selects frames (default: all).
     """
-    from grip.geometry.rotations import axis_angle_to_matrix
-
     rot = seq.joint_rotations(body.dtype)
     fingers = axis_angle_to_matrix(torch.as_tensor(seq.hands_gt, dtype=body.dtype))
     transl = torch.as_tensor(seq.root_transl, dtype=body.dtype)
@@ -139,8 +144,6 @@ class SequenceGates:
 
     def check(self, seq: Sequence, hands: dict) -> GateReading:
         """All gates on ``seq`` (its ground-truth hands) for the subject whose hands are ``hands``."""
-        from grip.metrics.penetration import intersection_volume, solid
-
         reading = GateReading()
         held = held_frames(seq)
         reading.held_frames = len(held)
@@ -233,12 +236,6 @@ def check_sequence(
     config: SequenceGateConfig = SequenceGateConfig(),
 ) -> GateReading:
     """The gates on any synthetic sequence (Anny, ground-truth hands, contact and phase labels) and its mesh."""
-    from grip.body import load_body_model
-    from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
-    from grip.synth.grasp import GraspConfig
-    from grip.synth.hand import GraspHand
-    from grip.synth.library import GraspSource
-
     if seq.hands_gt is None:
         raise ValueError(f"{seq.sequence_id}: the gates need the ground-truth hands")
     body = load_body_model(seq.body_model, dtype=torch.float64)

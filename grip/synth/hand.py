@@ -8,24 +8,13 @@ names the vertex groups the grasp loss and gates use: the pads of the five finge
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import torch
 import trimesh
 
 from grip.body.base import FINGERS, HANDS, BodyModel
+from grip.body.hand_meshes import HandGroups, bone_parts, dominant_joints, static_meshes
 from grip.sensors.hemisphere import palm_axes_in_wrist_frame
-
-
-@dataclass
-class HandGroups:
-    """Vertex indices into the closed surface: pads (5 arrays, canonical finger order), palm;
-    ``parts``: the faces split by the bone that moves them (palm, then 15 finger segments)."""
-
-    pads: list[np.ndarray]
-    palm: np.ndarray
-    parts: list[np.ndarray]
 
 
 class GraspHand:
@@ -107,8 +96,7 @@ class GraspHand:
         normals = trimesh.Trimesh(verts, self.faces, process=False).vertex_normals
         facing = normals @ self.volar
         ids = np.asarray(self.spec.surface_vertices)
-        skin = self.body.skinned_points(self.shape, ids)
-        dominant = skin.joint_index.gather(1, skin.weight.argmax(1, keepdim=True))[:, 0].numpy()
+        dominant = dominant_joints(self.body, self.shape, self.spec)
         finger_joints = np.asarray(self.spec.finger_joints).reshape(5, 3)
         pads = []
         for f in range(len(FINGERS)):
@@ -118,24 +106,11 @@ class GraspHand:
         palm_joints = [self.spec.wrist] + [j for j in self.body._descendants(self.spec.wrist) if j not in finger_joints]
         on_palm = np.isin(dominant, palm_joints)
         palm = np.flatnonzero(on_palm & (facing[: len(ids)] > 0.6))
-        segment = np.full(len(ids) + 1, 0)  # 0 = palm (the cap centre too), k + 1 = finger joint k
-        for k, joint in enumerate(finger_joints.reshape(-1)):
-            segment[: len(ids)][dominant == joint] = k + 1
-        face_segment = segment[self.faces].max(1)
-        parts = [np.flatnonzero(face_segment == k) for k in range(16)]
-        return HandGroups(pads=pads, palm=palm, parts=[p for p in parts if len(p)])
+        parts = bone_parts(dominant, finger_joints, self.faces)
+        return HandGroups(pads=pads, palm=palm, parts=parts)
 
     def static_meshes(
         self, vertices: np.ndarray, near: np.ndarray | None = None
     ) -> list[tuple[np.ndarray, np.ndarray]]:
-        """(V + 1, 3) closed surface -> one static mesh per part, for physics.
-
-        Bullet keeps at most four contact points per pair of bodies, so a hand given as one
-        mesh touches an object at four points at most: a grasp of five fingers never holds.
-        One body per bone gives every finger segment its own contacts. ``near``: optional
-        (V + 1,) bool, vertices near the object; parts without one are left out (they cannot touch).
-        """
-        parts = self.groups.parts
-        if near is not None:
-            parts = [part for part in parts if near[self.faces[part]].any()]
-        return [(vertices, self.faces[part]) for part in parts]
+        """(V + 1, 3) closed surface -> one static mesh per bone, for physics (``grip.body.hand_meshes``)."""
+        return static_meshes(vertices, self.faces, self.groups.parts, near)

@@ -25,7 +25,8 @@ import torch
 from grip.body.base import HANDS, BodyModel
 from grip.data.sequence import PHASES, Sequence
 from grip.geometry.rotations import matrix_to_axis_angle
-from grip.synth.grasp import GraspCandidate
+from grip.geometry.trajectory import min_jerk
+from grip.synth.grasp import GraspCandidate, preshape_angles
 from grip.synth.hand import GraspHand
 from grip.synth.ik import ArmIK
 
@@ -71,12 +72,6 @@ class Composed:
     carried: np.ndarray  # (T,) bool: object lifted off the table
     keys: dict[str, int] = field(default_factory=dict)
     tilt: float = 0.0
-
-
-def min_jerk(tau: np.ndarray) -> np.ndarray:
-    """s(tau) = 10 t^3 - 15 t^4 + 6 t^5 on [0, 1]."""
-    t = np.clip(tau, 0.0, 1.0)
-    return t**3 * (10 - 15 * t + 6 * t**2)
 
 
 def _u(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
@@ -324,8 +319,6 @@ def _solve_keys(
 
 def _finger_keys(scene: Scene, rng: np.random.Generator, config: MotionConfig) -> np.ndarray:
     """(len(Timeline.ORDER), 2, 15, 3) finger angles at every key."""
-    from grip.synth.grasp import preshape_angles
-
     body = scene.body
     out = np.zeros((len(Timeline.ORDER), 2, 15, 3))
     for h, side in enumerate(HANDS):

@@ -7,8 +7,8 @@
 * hand-translation noise: the wrist moved by a Gaussian offset (0.01 or 0.02 m) through a
   rotation of the shoulder that displaces the wrist by that much (the body model has no
   free wrist translation), constant over a sequence or per frame;
-* flat-hand and mean-hand inputs: the fingers in ``pose`` replaced by identity or the
-  model's mean hand.
+* flat-hand and mean-hand inputs (``grip.data.input_hands.with_input_hands``): the fingers in
+  ``pose`` replaced by identity or the model's mean hand.
 """
 
 from __future__ import annotations
@@ -20,8 +20,11 @@ import numpy as np
 import torch
 
 from grip.body.base import HANDS, BodyModel
+from grip.data.input_hands import with_fingers
 from grip.data.sequence import Sequence
 from grip.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+
+__all__ = ["ArmNoise", "add_arm_noise", "add_hand_pose_noise", "add_hand_translation_noise"]
 
 
 @dataclass(frozen=True)
@@ -69,7 +72,7 @@ def add_hand_pose_noise(seq: Sequence, body: BodyModel, std: float, rng: np.rand
     if seq.hands_gt is None:
         raise ValueError(f"sequence {seq.sequence_id}: hand-pose noise needs ground-truth hands")
     noisy = _perturb(seq.hands_gt, rng.normal(0.0, std, seq.hands_gt.shape))
-    return _with_fingers(seq, body, noisy, {"hand_pose_noise": f"{std:g}"})
+    return with_fingers(seq, body, noisy, {"hand_pose_noise": f"{std:g}"})
 
 
 def add_hand_translation_noise(
@@ -88,21 +91,3 @@ def add_hand_translation_noise(
         delta = np.broadcast_to(rng.normal(0.0, std / length, (count, 3)), (seq.n_frames, 3)).copy()
         pose[:, arm.shoulder - 1] = _perturb(pose[:, arm.shoulder - 1], delta)
     return dataclasses.replace(seq, pose=pose, provenance=seq.provenance | {"hand_translation_noise": f"{std:g}"})
-
-
-def with_input_hands(seq: Sequence, body: BodyModel, kind: str) -> Sequence:
-    """A copy whose input fingers are "flat" (identity), "mean" (the model's mean hand) or "gt"."""
-    if kind == "gt":
-        if seq.hands_gt is None:
-            raise ValueError(f"sequence {seq.sequence_id}: no ground-truth hands")
-        return _with_fingers(seq, body, seq.hands_gt, {"input_hands": "gt"})
-    template = {"flat": body.flat_hand(), "mean": body.mean_hand()}[kind]
-    rotvec = matrix_to_axis_angle(template.double()).numpy()
-    return _with_fingers(seq, body, np.broadcast_to(rotvec, (seq.n_frames, 2, 15, 3)), {"input_hands": kind})
-
-
-def _with_fingers(seq: Sequence, body: BodyModel, fingers: np.ndarray, note: dict[str, str]) -> Sequence:
-    pose = seq.pose.copy()
-    index = body.finger_joint_index().numpy() - 1  # pose holds joints 1..J-1
-    pose[:, index.reshape(-1)] = np.asarray(fingers).reshape(seq.n_frames, 30, 3)
-    return dataclasses.replace(seq, pose=pose, provenance=seq.provenance | note)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pybullet_data
 import trimesh
 
 from grip.mesh.clean import CleanConfig, clean_mesh
@@ -68,8 +69,6 @@ class ObjectEntry:
 
 
 def pybullet_data_dir() -> Path:
-    import pybullet_data
-
     return Path(pybullet_data.getDataPath())
 
 

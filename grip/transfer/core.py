@@ -9,7 +9,8 @@ would be out of the fingers' reach. It follows the old object's rigid motion (sa
 translation per frame). Everything tied to the old object goes: ground-truth hands and contact labels;
 the phase labels (reach, grasp, release timing of the body motion) stay. The hands are then generated
 for the new object by the inference pipeline (stage-1 sensors recomputed against it, CNet, RNet), and
-scored without ground truth: penetration, contact ratio and physics stability (``grip.evaluate``).
+scored without ground truth: penetration, contact ratio (``grip.evaluate``) and physics stability
+(``grip.physics``).
 
 Files (``run_transfer``): the new mesh (cleaned PLY, in the object frame), the upgraded sequence
 (canonical HDF5, naming that mesh) and a JSON summary: sizes, scale, metrics per hand, physics readings
@@ -28,8 +29,16 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from grip.body.base import BodyModel
+from grip.data.jsonable import json_ready
+from grip.data.posing import HandPosing, signed_distances, to_object_frame
 from grip.data.sequence import Sequence, read_sequence, write_sequence
-from grip.mesh.cleaned import load_clean_mesh
+from grip.evaluate.sequence import HandEvaluator
+from grip.files import atomic_write_bytes
+from grip.geometry.distance import MeshDistance
+from grip.inference import Pipeline, upgraded_sequence
+from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
+from grip.physics.sequence import check_sequence_physics
 
 
 def size_of(mesh: trimesh.Trimesh) -> float:
@@ -56,10 +65,8 @@ def contact_shift(source: trimesh.Trimesh, target: trimesh.Trimesh, point: np.nd
     return (sd_target - sd_source) * normal
 
 
-def closest_hand_point(body, seq: Sequence, distance) -> np.ndarray:
+def closest_hand_point(body: BodyModel, seq: Sequence, distance: MeshDistance) -> np.ndarray:
     """(3,) the vertex of the mean hands closest to the object over the whole sequence, in the object frame."""
-    from grip.evaluate.sequence import HandPosing, signed_distances, to_object_frame
-
     mean = np.broadcast_to(body.mean_hand().double().numpy(), (seq.n_frames, 2, 15, 3, 3))
     surfaces = HandPosing(body, seq.shape)(seq, mean).surfaces  # (T, 2, V + 1, 3)
     sd = signed_distances(distance, seq, surfaces)
@@ -86,10 +93,7 @@ def transfer_sequence(seq: Sequence, object_id: str, mesh_file: str, mesh_sha256
 def _write_ply(mesh: trimesh.Trimesh, path: Path) -> str:
     """Binary PLY written atomically; its sha256."""
     data = trimesh.exchange.ply.export_ply(mesh, encoding="binary", vertex_normal=False, include_attributes=False)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    partial.write_bytes(data)
-    os.replace(partial, path)
+    atomic_write_bytes(path, data)
     return hashlib.sha256(data).hexdigest()
 
 
@@ -100,16 +104,12 @@ def run_transfer(
     object_id: str,
     out_sequence: str | Path,
     out_mesh: str | Path,
-    pipeline,
+    pipeline: Pipeline,
     every: int = 3,
     max_frames: int = 40,
 ) -> dict[str, Any]:
     """Transfer one sequence to ``target_mesh`` (a cleaned mesh), generate its hands with ``pipeline``
     (``grip.inference.Pipeline``), score them; write the mesh and the sequence; return the summary."""
-    from grip.evaluate.sequence import HandEvaluator, check_sequence_physics, json_ready
-    from grip.inference.predict import upgraded_sequence
-    from grip.mesh.cleaned import distance_for_mesh
-
     start = time.perf_counter()
     out_sequence, out_mesh = Path(out_sequence), Path(out_mesh)
     seq = read_sequence(sequence)

@@ -1,15 +1,15 @@
-"""``grip transfer``: grasp transfer to another object (``grip.transfer``), its parser free of heavy imports."""
+"""``grip transfer``: grasp transfer to another object (``grip.transfer.core``), its parser free of heavy imports."""
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
+    """Register ``grip transfer``."""
     p = sub.add_parser(
         "transfer",
         help="grasp transfer: a sequence's body motion with another object of about the same size",
@@ -35,23 +35,24 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def cmd_transfer(args: argparse.Namespace) -> int:
     from grip.data.adapters.base import check_sequence_id
-    from grip.inference.predict import Pipeline, body_for_weights, resolve_weights
-    from grip.transfer import run_transfer
+    from grip.files import atomic_path
+    from grip.inference import Pipeline, body_for_weights, resolve_weights
+    from grip.transfer.core import run_transfer
 
     try:
         object_id = check_sequence_id(args.object_id, "--object-id")
         cnet, rnet = resolve_weights("cnet", args.cnet), resolve_weights("rnet", args.rnet)
         pipeline = Pipeline.from_files(cnet, rnet, body=body_for_weights(cnet, args.smplx_dir))
         out_mesh = args.out_mesh or args.out.with_suffix(".ply")
-        summary = run_transfer(args.sequence, args.mesh, args.object, object_id, args.out, out_mesh, pipeline,
-                               args.every, args.max_frames)  # fmt: skip
+        summary = run_transfer(
+            args.sequence, args.mesh, args.object, object_id, args.out, out_mesh, pipeline, args.every, args.max_frames
+        )
     except (ValueError, OSError, RuntimeError) as exc:
         print(f"grip transfer: error: {exc}", file=sys.stderr)
         return 2
     path = args.summary or args.out.with_suffix(".json")
-    partial = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    partial.write_text(json.dumps(summary, indent=1) + "\n")
-    os.replace(partial, path)
+    with atomic_path(path) as partial:
+        partial.write_text(json.dumps(summary, indent=1) + "\n")
     keys = ("sequence", "from_object", "to_object", "scale", "seconds")
     print(json.dumps({k: summary[k] for k in keys} | {"physics_rule": summary["physics"]["rule_stable_share"]}))
     return 0

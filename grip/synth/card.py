@@ -1,0 +1,195 @@
+"""The synthetic dataset's card: counts, splits, gate statistics, physics of carried frames (``card.json``,
+``card.md``)."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import Counter
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from grip.synth.config import SynthConfig, splits
+from grip.synth.worker import SequenceResult
+
+
+def _summary(values: list[float]) -> dict[str, float]:
+    if not values:
+        return {"count": 0}
+    a = np.asarray(values, dtype=np.float64)
+    return {
+        "count": len(a),
+        "mean": float(a.mean()),
+        "median": float(np.median(a)),
+        "p90": float(np.percentile(a, 90)),
+        "max": float(a.max()),
+    }
+
+
+def dataset_card(
+    config: SynthConfig,
+    results: list[SequenceResult],
+    stats: dict[str, dict],
+    object_errors: dict[str, str],
+    seconds: float,
+) -> dict:
+    """Counts, splits, gate statistics, physics of carried frames, timing, seed and config hash."""
+    ok = [r for r in results if r.ok]
+    gates: dict[str, Any] = Counter()
+    volumes, depths, fingers = [], [], []
+    for s in stats.values():
+        for key in ("candidates", "passed_depth", "passed_volume", "passed_contact", "passed_rule", "passed_hold"):
+            gates[key] += s.get(key, 0)
+        volumes += s.get("volume_cm3", [])
+        depths += s.get("depth_mm", [])
+        fingers += s.get("fingers", [])
+    checked = sum(r.carried_checked for r in ok)
+    held = sum(r.carried_held for r in ok)
+    rule = sum(r.rule_passed for r in ok)
+    frames = sum(r.frames for r in ok)
+    split = splits(config)
+    objects_used = sorted({r.object_id for r in ok})
+    return {
+        "name": config.name,
+        "generator": "grip.synth",
+        "seed": config.seed,
+        "config_hash": config.digest(),
+        "config": json.loads(json.dumps(asdict(config), default=str)),
+        "generation_seconds": round(seconds, 2),
+        "frames_per_second_generated": round(frames / seconds, 2) if seconds > 0 else None,
+        "sequences": len(ok),
+        "frames": frames,
+        "failed_sequences": {r.sequence_id: r.error for r in results if not r.ok},
+        "unusable_objects": object_errors,
+        "per_split": {
+            s: {
+                "sequences": sum(r.split == s for r in ok),
+                "frames": sum(r.frames for r in ok if r.split == s),
+                "objects": sorted(o for o, v in split.items() if v == s),
+            }
+            for s in ("train", "validation", "test")
+        },
+        "objects_used": objects_used,
+        "hands": dict(Counter("+".join(r.sides) for r in ok)),
+        "gates": {
+            **gates,
+            "acceptance_rate": gates["passed_hold"] / gates["candidates"] if gates["candidates"] else None,
+            "accepted_volume_cm3": _summary(volumes),
+            "accepted_depth_mm": _summary(depths),
+            "accepted_fingers_in_contact": _summary(fingers),
+            "contact_ok_share": gates["passed_contact"] / gates["passed_volume"] if gates["passed_volume"] else None,
+        },
+        "written_gates": written_gates(config, results),
+        "carried_physics": {
+            "checked_frames": checked,
+            "held_frames": held,
+            "hold_share": held / checked if checked else None,
+            "rule_passed_frames": rule,
+            "rule_share": rule / checked if checked else None,
+            "failed_frames": {r.sequence_id: r.failed_frames for r in ok if r.failed_frames},
+        },
+        "moved_without_contact_frames": sum(r.moved_without_contact for r in ok),
+        "sequences_list": [asdict(r) for r in results],
+    }
+
+
+def written_gates(config: SynthConfig, results: list[SequenceResult]) -> dict:
+    """What the gates read on the composed sequences: thresholds, readings of the written ones, rejections."""
+    ok = [r for r in results if r.ok]
+    reasons: Counter = Counter()
+    for r in results:
+        for reason in r.rejected:
+            kind, _, detail = reason.partition(": ")
+            for failure in detail.split("; ") if kind == "gates" else ["out of reach or unnatural"]:
+                reasons[_gate_name(failure) if kind == "gates" else f"composition {failure}"] += 1
+    return {
+        "thresholds": {
+            "max_depth_mm": config.grasp.max_depth * 1000,
+            "max_volume_cm3": config.grasp.max_volume_cm3,
+            "min_fingers_besides_thumb": config.grasp.min_fingers,
+            "min_rule_share": config.min_rule_share,
+            "min_hold_share": config.min_hold_share,
+            "carried_checks": config.carried_checks,
+            "volume_frames": config.volume_frames,
+        },
+        "compositions": sum(r.attempts for r in results),
+        "rejected": sum(len(r.rejected) for r in results),
+        "rejected_by": dict(sorted(reasons.items())),
+        "written_depth_mm": _summary([r.depth_mm for r in ok]),
+        "written_volume_cm3": _summary([r.volume_cm3 for r in ok]),
+    }
+
+
+def _gate_name(failure: str) -> str:
+    for key, name in (
+        ("deep", "depth"),
+        ("penetration", "volume"),
+        ("fingers in contact", "contact"),
+        ("5-step", "rule"),
+        ("1 s hold", "hold"),
+        ("never lifted", "not lifted"),
+    ):
+        if key in failure:
+            return name
+    return failure
+
+
+def write_card(card: dict, out: Path) -> None:
+    """``card.json`` and a readable ``card.md`` (both written atomically)."""
+    for name, text in (("card.json", json.dumps(card, indent=1)), ("card.md", card_markdown(card))):
+        tmp = out / f".{name}.tmp"
+        tmp.write_text(text)
+        os.replace(tmp, out / name)
+
+
+def _written_gates_markdown(w: dict) -> str:
+    t = w["thresholds"]
+    return (
+        f"Every written sequence passed, on its own frames: depth <= {t['max_depth_mm']:g} mm and thumb + "
+        f"{t['min_fingers_besides_thumb']} fingers in contact on every held frame, volume <= "
+        f"{t['max_volume_cm3']:g} cm^3 on {t['volume_frames']} held frames (+ the deepest), the 5-step rule on >= "
+        f"{t['min_rule_share']:.0%} and the 1 s hold on >= {t['min_hold_share']:.0%} of {t['carried_checks']} "
+        f"carried frames. Compositions {w['compositions']}, rejected {w['rejected']}: {w['rejected_by']}. "
+        f"Written depth (mm): {w['written_depth_mm']}; volume (cm^3): {w['written_volume_cm3']}."
+    )
+
+
+def card_markdown(card: dict) -> str:
+    g = card["gates"]
+    vol = g["accepted_volume_cm3"]
+    lines = [
+        f"# Synthetic dataset card: {card['name']}",
+        "",
+        f"Generated by grip.synth with seed {card['seed']}, config hash `{card['config_hash']}`, in "
+        f"{card['generation_seconds']} s ({card['frames_per_second_generated']} frames/s of finished sequences).",
+        "",
+        "| split | sequences | frames | objects |",
+        "|---|---|---|---|",
+    ]
+    for name, s in card["per_split"].items():
+        lines.append(f"| {name} | {s['sequences']} | {s['frames']} | {len(s['objects'])} |")
+    lines += [
+        "",
+        f"Hands: {card['hands']}. Failed sequences: {len(card['failed_sequences'])}. "
+        f"Unusable objects: {len(card['unusable_objects'])}.",
+        "",
+        "## Grasp gates",
+        f"Candidates {g['candidates']}: depth <= 5 mm {g['passed_depth']}, volume <= 1 cm^3 {g['passed_volume']}, "
+        f"thumb + 2 fingers {g['passed_contact']}, 5-step rule {g['passed_rule']}, 1 s hold {g['passed_hold']} "
+        f"(acceptance {g['acceptance_rate']}).",
+        f"Accepted grasps' penetration volume: {vol}.",
+        "",
+        "## Gates on the written frames",
+        _written_gates_markdown(card["written_gates"]),
+        "",
+        "## Physics of carried frames",
+        f"{card['carried_physics']}",
+        "",
+        "## Objects per split",
+    ]
+    for name, s in card["per_split"].items():
+        lines.append(f"- {name}: {', '.join(s['objects'])}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,217 @@
+"""``grip synth``'s configuration and plan: ``SynthConfig`` (what to generate) and its jobs (``plan``).
+
+A job is one sequence: its id, object, split, subject and hands. Job ``i`` depends only on the seed and ``i``
+(``default_rng([seed, 2, i])``), so a later batch (``first_sequence``) plans exactly the jobs a config with
+more ``sequences`` would add.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from grip.physics.stability import PhysicsConfig
+from grip.synth.gates import SYNTH_PHYSICS, SequenceGateConfig
+from grip.synth.grasp import GraspConfig
+from grip.synth.motion import MotionConfig
+from grip.synth.objects import catalogue, split_of
+
+PHENOTYPE_KEYS = ("gender", "age", "muscle", "weight", "height", "proportions")
+
+
+LATER_KEYS = ("first_sequence", "volume_frames", "min_rule_share", "min_hold_share")
+
+
+class SynthConfigError(ValueError):
+    """A synth config names an unknown object or asks for something impossible."""
+
+
+@dataclass(frozen=True)
+class PhenotypeRanges:
+    """Anny phenotype ranges subjects are drawn from (each in [0, 1]; age 0.72-0.82 is about 17-40 years)."""
+
+    gender: tuple[float, float] = (0.0, 1.0)
+    age: tuple[float, float] = (0.72, 0.82)
+    muscle: tuple[float, float] = (0.3, 0.7)
+    weight: tuple[float, float] = (0.3, 0.7)
+    height: tuple[float, float] = (0.3, 0.8)
+    proportions: tuple[float, float] = (0.4, 0.6)
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    """What to generate (saved, with its hash, in the dataset card)."""
+
+    name: str = "synth"
+    seed: int = 0
+    sequences: int = 12
+    first_sequence: int = 0  # jobs first_sequence .. sequences - 1: a later batch extends a dataset (same splits)
+    subjects: int = 10
+    objects: tuple[str, ...] = ()  # empty: the whole catalogue
+    random_objects: int = 1000  # how many of random_urdfs/000.. the catalogue holds
+    test_fraction: float = 0.1
+    validation_fraction: float = 0.1
+    test_objects: tuple[str, ...] = ("mug", "bunny", "box_medium")
+    validation_objects: tuple[str, ...] = ("toy_cylinder",)
+    left_share: float = 0.3
+    bimanual_small_share: float = 0.1
+    input_hands: str = "flat"
+    workers: int = 2
+    max_attempts: int = 6
+    carried_checks: int = 8  # carried frames per sequence given the 1 s hold, evenly spaced
+    # gates read on every composed sequence before it is written (grip.synth.gates)
+    volume_frames: int = 4  # held frames whose exact penetration volume is read
+    min_rule_share: float = 0.75  # of the carried frames checked: the 5-step rule
+    min_hold_share: float = 0.875  # of the carried frames checked: the 1 s hold (7 of 8)
+    phenotype: PhenotypeRanges = field(default_factory=PhenotypeRanges)
+    grasp: GraspConfig = field(default_factory=GraspConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    physics: PhysicsConfig = field(default_factory=lambda: SYNTH_PHYSICS)
+
+    def digest(self) -> str:
+        """Hash of everything that changes the output (not ``workers``); keys added later (``first_sequence``,
+        the written-frame gates) count only when set away from their defaults, so older configs keep their hash."""
+        values = {k: v for k, v in asdict(self).items() if k != "workers"}
+        for key in LATER_KEYS:
+            if values[key] == getattr(SynthConfig, key):
+                del values[key]
+        return hashlib.sha256(json.dumps(values, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SynthConfig:
+        """Build from a (YAML) mapping; nested sections ``phenotype``, ``grasp``, ``motion``, ``physics``."""
+        nested = {"phenotype": PhenotypeRanges, "grasp": GraspConfig, "motion": MotionConfig, "physics": PhysicsConfig}
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise SynthConfigError(f"unknown synth config keys {unknown}; known: {sorted(known)}")
+        kwargs = {}
+        for key, value in data.items():
+            if key in nested:
+                kwargs[key] = _section(nested[key], key, value)
+            elif isinstance(value, list):
+                kwargs[key] = tuple(value)
+            else:
+                kwargs[key] = value
+        config = cls(**kwargs)
+        validate(config)
+        return config
+
+
+def _section(kind: type, name: str, value: dict[str, Any]):
+    fields_ = {f.name for f in dataclasses.fields(kind)}
+    unknown = sorted(set(value) - fields_)
+    if unknown:
+        raise SynthConfigError(f"unknown keys {unknown} in synth config section '{name}'")
+    return kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in value.items()})
+
+
+def validate(config: SynthConfig) -> None:
+    """Raise ``SynthConfigError`` for impossible settings."""
+    lo, hi = config.motion.table_height
+    if not 0.5 <= lo <= hi <= 1.1:
+        raise SynthConfigError(
+            f"motion.table_height {config.motion.table_height}: a standing person reaches tables between 0.5 and 1.1 m"
+        )
+    for key in PHENOTYPE_KEYS:
+        a, b = getattr(config.phenotype, key)
+        if not 0.0 <= a <= b <= 1.0:
+            raise SynthConfigError(f"phenotype.{key} {(a, b)} must be a range inside [0, 1]")
+    if config.sequences < 1 or config.subjects < 1 or config.workers < 1:
+        raise SynthConfigError("sequences, subjects and workers must be >= 1")
+    if not 0 <= config.first_sequence < config.sequences:
+        raise SynthConfigError(
+            f"first_sequence {config.first_sequence} must be in 0 .. sequences - 1 ({config.sequences - 1})"
+        )
+    if config.input_hands not in ("flat", "mean", "gt"):
+        raise SynthConfigError(f"input_hands must be flat, mean or gt, got {config.input_hands!r}")
+    for key in ("min_rule_share", "min_hold_share"):
+        if not 0.0 <= getattr(config, key) <= 1.0:
+            raise SynthConfigError(f"{key} {getattr(config, key)} must be in [0, 1]")
+    if config.volume_frames < 1 or config.carried_checks < 1:
+        raise SynthConfigError("volume_frames and carried_checks must be >= 1")
+    if config.test_fraction + config.validation_fraction >= 1.0:
+        raise SynthConfigError("test_fraction + validation_fraction must leave objects for training")
+
+
+@dataclass(frozen=True)
+class Job:
+    index: int
+    sequence_id: str
+    object_id: str
+    split: str
+    subject: int
+    sides: tuple[str, ...]
+
+
+def object_entries(config: SynthConfig) -> dict:
+    """object id -> catalogue entry of every object the config uses; ``SynthConfigError`` for unknown ones."""
+    entries = {e.object_id: e for e in catalogue(config.random_objects)}
+    wanted = list(config.objects) or list(entries)
+    missing = [o for o in (*wanted, *config.test_objects, *config.validation_objects) if o not in entries]
+    if missing:
+        known = ", ".join(sorted(k for k in entries if not k.startswith("random_"))) + ", random_000 .. random_999"
+        raise SynthConfigError(f"unknown object(s) {missing}; known: {known}")
+    return {o: entries[o] for o in wanted}
+
+
+def splits(config: SynthConfig) -> dict[str, str]:
+    """object id -> split for every object the config uses."""
+    pinned = {o: "test" for o in config.test_objects} | {o: "validation" for o in config.validation_objects}
+    fractions = (config.test_fraction, config.validation_fraction)
+    return {o: split_of(o, config.seed, fractions, pinned) for o in object_entries(config)}
+
+
+def plan(config: SynthConfig) -> list[Job]:
+    """The jobs of a config: objects cycle through a seeded permutation, so every object is used.
+
+    Job ``i`` depends only on the seed and ``i``, so ``first_sequence: N`` plans exactly the jobs
+    N.. that a config with more ``sequences`` would add (same objects, subjects, sides, splits).
+    """
+    entries = object_entries(config)
+    split = splits(config)
+    rng = np.random.default_rng([config.seed, 1])
+    order = [list(entries)[i] for i in rng.permutation(len(entries))]
+    jobs = []
+    for i in range(config.first_sequence, config.sequences):
+        object_id = order[i % len(order)]
+        r = np.random.default_rng([config.seed, 2, i])
+        subject = int(r.integers(config.subjects))
+        u = r.uniform()
+        if entries[object_id].large or u < config.bimanual_small_share:
+            sides = ("left", "right")
+        else:
+            sides = ("left",) if u < config.bimanual_small_share + config.left_share else ("right",)
+        jobs.append(Job(i, f"{object_id}_s{subject:02d}_{i:05d}", object_id, split[object_id], subject, sides))
+    return jobs
+
+
+def subject_shape(config: SynthConfig, subject: int) -> np.ndarray:
+    """(6,) the Anny phenotype of subject ``subject``."""
+    rng = np.random.default_rng([config.seed, 3, subject])
+    return np.array([rng.uniform(*getattr(config.phenotype, k)) for k in PHENOTYPE_KEYS])
+
+
+def gate_config(config: SynthConfig) -> SequenceGateConfig:
+    """The written-frame gates' settings of ``config`` (``grip.synth.gates.SequenceGateConfig``)."""
+    return SequenceGateConfig(config.volume_frames, config.carried_checks, config.min_rule_share, config.min_hold_share)
+
+
+def load_config(path: Path, **overrides: Any) -> SynthConfig:
+    """A ``SynthConfig`` from a YAML file, with non-None ``overrides`` applied (validated)."""
+    if not path.is_file():
+        raise SynthConfigError(f"{path}: synth config not found")
+    data = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(data, dict):
+        raise SynthConfigError(f"{path}: a synth config is a mapping of keys to values")
+    config = SynthConfig.from_dict(data)
+    config = dataclasses.replace(config, **{k: v for k, v in overrides.items() if v is not None})
+    validate(config)
+    return config

@@ -1,0 +1,238 @@
+"""``grip synth``'s worker side: one process generates every job of one object (``run_object``).
+
+An ``ObjectWorker`` owns the object's cleaned mesh, distance structure, grasp library and physics checker;
+each job is composed (``grip.synth.motion``), gated on its own frames (``grip.synth.gates``) and written as
+``sequences/<split>/<id>.h5``. Every random draw of job ``i`` comes from ``default_rng([seed, 4, i])``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from grip.body import load_body_model
+from grip.body.base import HANDS
+from grip.data.sequence import write_sequence
+from grip.files import sha256_file
+from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
+from grip.synth.config import Job, SynthConfig, gate_config, object_entries, subject_shape
+from grip.synth.gates import SequenceGates, hand_surfaces
+from grip.synth.hand import GraspHand
+from grip.synth.ik import ArmIK
+from grip.synth.library import GraspSource
+from grip.synth.motion import CompositionError, Scene, compose
+from grip.synth.objects import prepare_mesh
+
+log = logging.getLogger("grip.synth.engine")  # the name synth's log lines have always carried
+
+_BODY = None
+
+
+def _body():
+    global _BODY
+    if _BODY is None:
+        _BODY = load_body_model("anny", dtype=torch.float64)
+    return _BODY
+
+
+@dataclass
+class SequenceResult:
+    sequence_id: str
+    object_id: str
+    split: str
+    subject: int
+    sides: tuple[str, ...]
+    ok: bool
+    error: str = ""
+    frames: int = 0
+    carried_checked: int = 0
+    carried_held: int = 0
+    rule_passed: int = 0
+    failed_frames: list[int] = field(default_factory=list)
+    depth_mm: float = 0.0  # deepest held-frame vertex, as the written-frame gates read it
+    volume_cm3: float = 0.0
+    attempts: int = 0  # compositions tried
+    rejected: list[str] = field(default_factory=list)  # why the compositions before the written one failed
+    contact_frames: int = 0
+    moved_without_contact: int = 0
+    tilt: float = 0.0
+    seconds: float = 0.0
+
+
+class ObjectWorker:
+    """Generates every job of one object."""
+
+    def __init__(self, object_id: str, config: SynthConfig, out: Path) -> None:
+        self.config, self.out, self.object_id = config, out, object_id
+        entry = object_entries(config)[object_id]
+        self.ply = prepare_mesh(entry, out / "meshes")
+        self.mesh = load_clean_mesh(self.ply)
+        self.distance = distance_for_mesh(self.ply)
+        self.source = GraspSource(self.mesh, self.distance, config.grasp, config.physics)
+        self.gates = SequenceGates(self.source, gate_config(config))
+        self.subjects: dict[int, tuple] = {}
+
+    def _subject(self, subject: int):
+        if subject not in self.subjects:
+            body = _body()
+            shape = torch.as_tensor(subject_shape(self.config, subject), dtype=torch.float64)
+            hands = {side: GraspHand(body, shape, side) for side in HANDS}
+            self.subjects[subject] = (shape, hands, ArmIK(body, shape))
+        return self.subjects[subject]
+
+    def run(self, job: Job) -> SequenceResult:
+        """Compose, gate (``grip.synth.gates``, on the composed frames) and write one job's sequence.
+
+        A composition that fails a gate is not written: the next attempt takes another grasp of the
+        library (new candidates once the library's are spent), or, when only a tilted carry's physics
+        failed, the same grasp carried level. After ``max_attempts`` the job fails with the reasons.
+        """
+        start = time.perf_counter()
+        result = SequenceResult(job.sequence_id, job.object_id, job.split, job.subject, job.sides, ok=False)
+        rng = np.random.default_rng([self.config.seed, 4, job.index])
+        shape, hands, ik = self._subject(job.subject)
+        across, forward = self._axes(job, rng)
+        motion = self.config.motion
+        composed, reading, error = None, None, "no grasp passed the gates"
+        tried: set[int] = set()
+        for _attempt in range(self.config.max_attempts):
+            found = self.source.request(hands, job.subject, job.sides, rng, across, forward, tried)
+            if found is None:
+                break
+            position, grasps = found
+            result.attempts += 1
+            scene = Scene(
+                job.sequence_id,
+                _body(),
+                shape,
+                ik,
+                hands,
+                grasps,
+                job.object_id,
+                f"../../meshes/{self.ply.name}",
+                sha256_file(self.ply, chars=16),
+                np.asarray(self.mesh.vertices),
+                across=across,
+                input_hands=self.config.input_hands,
+            )
+            try:
+                composed = compose(scene, rng, motion)
+            except CompositionError as exc:
+                error, composed = str(exc), None
+                result.rejected.append(f"composition: {error}")
+                if "point back" in error:  # this grasp cannot be reached naturally: try another
+                    tried.add(position)
+                continue
+            composed.sequence.contact = self._contact(composed.sequence, hands)
+            reading = self.gates.check(composed.sequence, hands)
+            if reading.ok:
+                break
+            error = "; ".join(reading.failures)
+            result.rejected.append(f"gates: {error}")
+            physics_only = all("carried frames" in f for f in reading.failures)
+            if physics_only and composed.tilt != 0.0:  # the same grasp, carried level
+                motion = dataclasses.replace(motion, tilt_probability=0.0)
+            else:
+                tried.add(position)
+            composed = None
+        if composed is None:
+            result.error, result.seconds = error, time.perf_counter() - start
+            return result
+        seq = composed.sequence
+        contact = seq.contact
+        moved = np.r_[False, np.linalg.norm(np.diff(seq.object_transl, axis=0), axis=1) > 1e-7]
+        seq.provenance |= {
+            "created_utc": "not recorded (reproducible output: same config and seed, same bytes)",
+            "config_hash": self.config.digest(),
+            "split": job.split,
+            "subject": str(job.subject),
+            "seed": str(self.config.seed),
+        }
+        write_sequence(seq, self.out / "sequences" / job.split / f"{job.sequence_id}.h5")
+        result.ok, result.frames, result.tilt = True, seq.n_frames, composed.tilt
+        result.carried_checked, result.carried_held = reading.carried_checked, reading.carried_held
+        result.rule_passed, result.failed_frames = reading.rule_passed, reading.failed_frames
+        result.depth_mm, result.volume_cm3 = round(reading.depth_mm, 3), round(reading.volume_cm3, 4)
+        result.contact_frames = int(contact.any(1).sum())
+        result.moved_without_contact = int((moved & ~contact.any(1)).sum())
+        result.seconds = time.perf_counter() - start
+        return result
+
+    def _axes(self, job: Job, rng: np.random.Generator) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Two hands: the object-frame axis from the right palm to the left, and the fingers' forward."""
+        if len(job.sides) == 1:
+            return None, None
+        extents = self.mesh.extents
+        axis = 0 if extents[0] <= 0.45 and (extents[1] > 0.45 or rng.uniform() < 0.5) else 1
+        across = np.eye(3)[axis] * rng.choice([-1.0, 1.0])
+        yaw = -np.arctan2(across[1], across[0])
+        forward = np.array([-np.sin(yaw), -np.cos(yaw), 0.0])  # R_z(yaw)^T (0, -1, 0): away from the body
+        return across, forward
+
+    def _contact(self, seq, hands) -> np.ndarray:
+        """(T, 2) a hand-surface vertex within the contact threshold of the object."""
+        out = np.zeros((seq.n_frames, 2), dtype=bool)
+        for h, verts in enumerate(hand_surfaces(seq, _body(), hands["left"].poser)):
+            local = np.einsum("tji,tvj->tvi", seq.object_rotation, verts - seq.object_transl[:, None])
+            sd = self.distance.signed_distance(torch.as_tensor(local, dtype=torch.float32)).numpy()
+            out[:, h] = sd.min(1) <= self.config.grasp.contact_threshold
+        return out
+
+    def library_json(self) -> dict:
+        return {
+            "object_id": self.object_id,
+            "grasps": [
+                {"key": [str(k) for k in key], "hands": {s: g.as_json() for s, g in grasps.items()}}
+                for key, options in self.source.library.items()
+                for grasps in options
+            ],
+        }
+
+
+def _run_isolated(worker: ObjectWorker, job: Job) -> SequenceResult:
+    """``worker.run(job)``; an error of this one job (a geometry it cannot handle) is its result, not the run's."""
+    try:
+        return worker.run(job)
+    except (ValueError, RuntimeError, ArithmeticError) as exc:
+        log.error("synth: %s: %s", job.sequence_id, exc)
+        return SequenceResult(
+            job.sequence_id, job.object_id, job.split, job.subject, job.sides, False, f"{type(exc).__name__}: {exc}"
+        )
+
+
+def run_object(args: tuple[str, list[Job], SynthConfig, Path]) -> tuple[str, list[SequenceResult], dict, str]:
+    """Worker entry: all jobs of one object -> results, gate statistics, error (object-level)."""
+    object_id, jobs, config, out = args
+    torch.set_num_threads(1)
+    try:
+        worker = ObjectWorker(object_id, config, out)
+    except (ValueError, OSError) as exc:
+        return (
+            object_id,
+            [
+                SequenceResult(
+                    j.sequence_id, j.object_id, j.split, j.subject, j.sides, False, f"object unusable: {exc}"
+                )
+                for j in jobs
+            ],
+            {},
+            str(exc),
+        )
+    try:
+        results = [_run_isolated(worker, job) for job in jobs]
+        library = out / "grasp_library" / f"{object_id}.json"
+        library.parent.mkdir(parents=True, exist_ok=True)
+        tmp = library.with_name(f".{library.name}.tmp")
+        tmp.write_text(json.dumps(worker.library_json(), indent=1))
+        os.replace(tmp, library)
+        return object_id, results, asdict(worker.source.stats), ""
+    finally:
+        worker.source.close()

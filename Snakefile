@@ -8,6 +8,10 @@ min_version("9.0")
 configfile: "config/config.yaml"
 
 
+# The report's front page (snakemake --report): what the workflow does and where each result comes from.
+report: "workflow/report/workflow.rst"
+
+
 include: "workflow/rules/common.smk"
 include: "workflow/rules/synth.smk"
 include: "workflow/rules/ingest.smk"
@@ -36,5 +40,5 @@ onerror:
     failures = write_failures()
     shell(
         f"grip report --results results/{DATASET} --dataset {DATASET} --out results/{DATASET}/report"
-        f" --failures {failures} > logs/report_on_error.log 2>&1 || true"
+        f" --failures {failures} {BODY_OPTIONS} > logs/report_on_error.log 2>&1 || true"
     )

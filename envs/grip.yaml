@@ -35,4 +35,5 @@ dependencies:
       - pytest==9.2.0
       - hypothesis==6.173.2
       - ruff==0.17.7
+      - snakefmt==2.1.0
       - -e ..

@@ -48,7 +48,7 @@ def _log(run: Path) -> list[dict[str, float]]:
 
 def _source_summary(data: Path, synth_config: Path) -> dict:
     """One synth run: its config hash and per-split counts (its card.json, else read from its files)."""
-    from grip.synth.cli import load_config
+    from grip.synth.config import load_config
 
     config = load_config(synth_config)
     card = data / "card.json"

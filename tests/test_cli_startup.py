@@ -8,12 +8,18 @@ import sys
 
 import pytest
 
-HEAVY = ("torch", "warp", "pybullet", "moderngl", "anny", "smplx", "trimesh", "pymeshlab", "manifold3d", "scipy",
-         "matplotlib", "h5py", "snakemake", "numpy", "safetensors", "yaml", "tqdm")  # fmt: skip
+HEAVY = (
+    *("torch", "warp", "pybullet", "moderngl", "anny", "smplx", "trimesh", "pymeshlab", "manifold3d", "scipy"),
+    *("matplotlib", "h5py", "snakemake", "numpy", "safetensors", "yaml", "tqdm"),
+)
 
-SUBCOMMANDS = ("demo", "body-info", "body-assets", "ingest", "clean-mesh", "sensors", "render", "export", "validate",
-               "synth", "predict", "train", "check-physics", "metrics", "report", "evaluate", "table", "prepare",
-               "predict-stage", "transfer")  # fmt: skip
+# In grip.cli.registrars()'s order: grip.body, data, sensors, render, export, synth, workflow, inference, train,
+# physics, evaluate, transfer.
+SUBCOMMANDS = (
+    *("body-info", "body-assets", "ingest", "validate", "sensors", "render", "export", "synth", "demo"),
+    *("clean-mesh", "table", "prepare", "predict", "predict-stage", "train", "check-physics", "metrics", "report"),
+    *("evaluate", "transfer"),
+)
 NETWORKS = ("cnet", "rnet", "anet")
 
 # Run in a fresh interpreter: build the parser, print each help (top level, every subcommand, every

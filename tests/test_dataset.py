@@ -8,9 +8,9 @@ import trimesh
 
 from grip.data.adapters.base import AdapterError
 from grip.data.sequence import read_sequence, write_sequence
-from grip.dataset import DatasetConfigError, collect_failures, prepare_input, sequence_table, weight_paths
 from grip.demo import BOX_HALF, make_demo_sequence
 from grip.mesh.clean import clean_mesh
+from grip.workflow.dataset import DatasetConfigError, collect_failures, prepare_input, sequence_table, weight_paths
 
 
 def test_synth_table_comes_from_the_plan_without_generating(tmp_path):

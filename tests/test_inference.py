@@ -23,7 +23,14 @@ from grip.geometry.rotations import (
     project_to_rotation,
     sixd_to_matrix,
 )
-from grip.inference import DEFAULT_WEIGHTS, MissingWeightsError, Pipeline, StreamingPredictor, resolve_weights
+from grip.inference import (
+    DEFAULT_WEIGHTS,
+    MissingWeightsError,
+    Pipeline,
+    StreamingPredictor,
+    predict_many,
+    resolve_weights,
+)
 from grip.inference.steps import anet_step, denoise_arms, object_velocity
 from grip.mesh.clean import clean_mesh
 from grip.mesh.cleaned import distance_for_mesh
@@ -87,7 +94,7 @@ def networks(anny, anet: bool = False, current_frame: str = "clean") -> dict[str
 def test_pipeline_writes_the_upgraded_sequence_and_rnet_reads_the_recomputed_proximity(data, anny, tmp_path):
     models = networks(anny)
     pipeline = Pipeline(anny, models["cnet"], models["rnet"], sensor_config=SENSOR, batch_size=16)
-    report = pipeline.predict_many([data / "demo.h5"], tmp_path / "out", progress=False)
+    report = predict_many(pipeline, [data / "demo.h5"], tmp_path / "out", progress=False)
     assert report.failed == {} and report.frames == N_FRAMES
     assert {"sensors", "cnet", "recompute", "rnet", "total"} <= set(report.timings)
     seq = read_sequence(data / "demo.h5")
@@ -213,7 +220,7 @@ def test_a_bad_file_fails_only_itself(data, anny, tmp_path):
     fast.object_mesh = str(data / "box.ply")
     write_sequence(fast, tmp_path / "fast.h5")
     paths = [corrupt, data / "demo.h5", tmp_path / "fast.h5", data / "shifted.h5"]
-    report = pipeline.predict_many(paths, tmp_path / "out", progress=False)
+    report = predict_many(pipeline, paths, tmp_path / "out", progress=False)
     assert sorted(report.written) == sorted(str(p) for p in (data / "demo.h5", data / "shifted.h5"))
     assert "not a readable HDF5 file" in report.failed[str(corrupt)]
     assert "resample" in report.failed[str(tmp_path / "fast.h5")]

@@ -115,9 +115,7 @@ def test_stage_two_uses_the_same_function_with_given_hands(anny, demo, box_dista
     given = compute_sensors(anny, demo, box_distance, SensorConfig(), fingers=gt)
     with_gt = dataclasses.replace(
         demo,
-        pose=matrix_to_axis_angle(
-            anny.set_fingers(demo.joint_rotations(), gt)
-        ).numpy()[:, 1:],
+        pose=matrix_to_axis_angle(anny.set_fingers(demo.joint_rotations(), gt)).numpy()[:, 1:],
     )
     from_file = compute_sensors(anny, with_gt, box_distance, SensorConfig(hand_input="sequence"))
     assert np.allclose(given.proximity_sd, from_file.proximity_sd, atol=1e-6)

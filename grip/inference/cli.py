@@ -29,9 +29,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     _add_predict_stage(sub)
 
 
-add_parsers = register  # TEMPORARY alias of the old name; grip.cli calls register now
-
-
 def _add_predict_stage(sub: argparse._SubParsersAction) -> None:
     """``grip predict-stage anet|cnet|rnet`` (``grip.inference.stages``)."""
     p = sub.add_parser("predict-stage", help="one pipeline stage, file to file (anet, cnet or rnet): the workflow's")
@@ -93,7 +90,7 @@ def _add_predict(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from grip.inference import Pipeline, body_for_weights, resolve_weights
+    from grip.inference import Pipeline, body_for_weights, predict_many, resolve_weights
 
     try:
         cnet = resolve_weights("cnet", args.cnet)
@@ -109,8 +106,8 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if rnet is None and not args.no_rnet:
         print(f"grip predict: no RNet weights ({DEFAULT_WEIGHTS['rnet']} absent): CNet's hands only", file=sys.stderr)
-    report = pipeline.predict_many(
-        args.sequences, args.out, args.mesh, stream=args.stream, progress=not args.no_progress
+    report = predict_many(
+        pipeline, args.sequences, args.out, args.mesh, stream=args.stream, progress=not args.no_progress
     )
     for path, error in report.failed.items():
         print(f"FAIL  {path}: {error}", file=sys.stderr)

@@ -18,8 +18,8 @@ then right; F = ANet's ``n_frames``):
 
 Each stage is a method (``denoise``, ``stage1_features``, ``cnet_hands``, ``recomputed_proximity``,
 ``refine_hands``) that ``predict_sequence`` chains and the workflow's one-stage commands
-(``grip.inference.stages``) call alone. ``Pipeline.predict_many`` runs this over sequence files and
-writes each upgraded sequence (``grip.inference.upgrade``).
+(``grip.inference.stages``) call alone. ``grip.inference.upgrade.predict_many(pipeline, paths, out)``
+runs it over sequence files and writes each upgraded sequence.
 """
 
 from __future__ import annotations
@@ -27,7 +27,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +48,6 @@ from grip.inference.steps import (
     timed,
     with_rotvec,
 )
-from grip.inference.upgrade import PredictReport, predict_many
 from grip.inference.weights import body_for_weights, sensor_config_of, state_digest
 from grip.models import ANet, CNet, RNet, load_model
 from grip.models.config import InputSpec, check_equal, to_json
@@ -249,14 +247,3 @@ class Pipeline:
         if source is not None:
             out |= {"predict_source_file": str(source), "predict_source_sha256": sha256_file(source)}
         return out
-
-    def predict_many(
-        self,
-        paths: Iterable[str | Path],
-        out_dir: str | Path,
-        mesh: str | Path | None = None,
-        stream: bool = False,
-        progress: bool = True,
-    ) -> PredictReport:
-        """Upgrade sequence files into ``out_dir/<input file name>`` (``grip.inference.upgrade.predict_many``)."""
-        return predict_many(self, paths, out_dir, mesh, stream, progress)

@@ -14,7 +14,6 @@ import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from tqdm import tqdm
 
@@ -22,13 +21,11 @@ from grip.body.base import BodyModel
 from grip.data.sequence import Sequence, read_sequence, write_sequence
 from grip.files import sha256_file
 from grip.geometry.distance import MeshDistance
+from grip.inference.pipeline import Pipeline
 from grip.inference.steps import Prediction, replace_joints, with_rotvec
 from grip.inference.streaming import stream_sequence
 from grip.mesh.cleaned import distance_for_mesh
 from grip.sensors.precompute import resolve_mesh
-
-if TYPE_CHECKING:
-    from grip.inference.pipeline import Pipeline
 
 log = logging.getLogger(__name__)
 

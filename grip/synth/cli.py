@@ -7,7 +7,8 @@ import json
 from pathlib import Path
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
+    """Register ``grip synth``."""
     p = sub.add_parser(
         "synth",
         help="generate synthetic sequences with ground-truth hands (Anny + pybullet_data objects) and a dataset card",
@@ -15,7 +16,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "pybullet_data objects with one or both hands. Writes sequences/<split>/<id>.h5, meshes/, grasp_library/ "
         "and card.json / card.md into --out.",
     )
-    p.add_argument("config", type=Path, help="YAML synth config (keys of grip.synth.engine.SynthConfig)")
+    p.add_argument("config", type=Path, help="YAML synth config (keys of grip.synth.config.SynthConfig)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--workers", type=int, default=None, help="processes (default: the config's, 2)")
     p.add_argument("--sequences", type=int, default=None, help="override the number of sequences")
@@ -25,27 +26,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def load_config(path: Path, **overrides):
-    """A ``SynthConfig`` from a YAML file, with non-None ``overrides`` applied (validated)."""
-    import dataclasses
-
-    import yaml
-
-    from grip.synth.engine import SynthConfig, SynthConfigError, validate
-
-    if not path.is_file():
-        raise SynthConfigError(f"{path}: synth config not found")
-    data = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(data, dict):
-        raise SynthConfigError(f"{path}: a synth config is a mapping of keys to values")
-    config = SynthConfig.from_dict(data)
-    config = dataclasses.replace(config, **{k: v for k, v in overrides.items() if v is not None})
-    validate(config)
-    return config
-
-
 def run(args: argparse.Namespace) -> int:
-    from grip.synth.engine import SynthConfigError, generate
+    from grip.synth.config import SynthConfigError, load_config
+    from grip.synth.engine import generate
 
     try:
         config = load_config(args.config, workers=args.workers, sequences=args.sequences, seed=args.seed)

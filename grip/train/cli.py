@@ -64,9 +64,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         q.set_defaults(func=run, network=kind)
 
 
-add_parser = register  # TEMPORARY alias until grip.cli calls register
-
-
 def _add_common(q: argparse.ArgumentParser) -> None:
     q.add_argument("--shards", type=Path, required=True, help="shard folder (grip sensors)")
     q.add_argument("--out", type=Path, required=True, help="run folder")

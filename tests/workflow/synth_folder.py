@@ -13,8 +13,7 @@ import trimesh
 from grip.data.sequence import write_sequence
 from grip.demo import BOX_HALF, make_demo_sequence
 from grip.files import sha256_file
-from grip.synth.cli import load_config
-from grip.synth.engine import plan
+from grip.synth.config import load_config, plan
 
 
 def write_synth_folder(folder: Path, synth_config: Path, body, failed: dict[str, str] = {}, n_frames: int = 20):  # noqa: B006
@@ -29,9 +28,18 @@ def write_synth_folder(folder: Path, synth_config: Path, body, failed: dict[str,
     results = []
     for job in jobs:
         ok = job.sequence_id not in failed
-        results.append({"sequence_id": job.sequence_id, "object_id": job.object_id, "split": job.split,
-                        "subject": job.subject, "sides": list(job.sides), "ok": ok,
-                        "error": "" if ok else failed[job.sequence_id], "frames": n_frames if ok else 0})  # fmt: skip
+        results.append(
+            {
+                "sequence_id": job.sequence_id,
+                "object_id": job.object_id,
+                "split": job.split,
+                "subject": job.subject,
+                "sides": list(job.sides),
+                "ok": ok,
+                "error": "" if ok else failed[job.sequence_id],
+                "frames": n_frames if ok else 0,
+            }
+        )
         if not ok:
             continue
         mesh = folder / "meshes" / f"{job.object_id}.ply"
@@ -42,9 +50,13 @@ def write_synth_folder(folder: Path, synth_config: Path, body, failed: dict[str,
         out = folder / "sequences" / job.split / f"{job.sequence_id}.h5"
         out.parent.mkdir(parents=True, exist_ok=True)
         write_sequence(seq, out)
-    card = {"name": "test", "generator": "grip.synth", "sequences": sum(r["ok"] for r in results),
-            "failed_sequences": {r["sequence_id"]: r["error"] for r in results if not r["ok"]},
-            "sequences_list": results}  # fmt: skip
+    card = {
+        "name": "test",
+        "generator": "grip.synth",
+        "sequences": sum(r["ok"] for r in results),
+        "failed_sequences": {r["sequence_id"]: r["error"] for r in results if not r["ok"]},
+        "sequences_list": results,
+    }
     (folder / "card.json").write_text(json.dumps(card, indent=1))
     stamp = folder / ".snakemake_timestamp"  # where Snakemake reads a directory output's time
     stamp.touch()

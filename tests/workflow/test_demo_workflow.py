@@ -1,4 +1,4 @@
-"""The embedded demo config: its DAG plans every stage; lint; config validation; the real run (slow)."""
+"""The embedded demo config: its DAG plans every stage; lint and snakefmt; config validation; the real run (slow)."""
 
 import os
 import re
@@ -12,15 +12,38 @@ import yaml
 from tests.workflow.synth_folder import write_synth_folder
 
 ROOT = Path(__file__).resolve().parents[2]
-STAGES = ("synth", "clean_mesh", "ingest", "sensors", "predict_hands", "refine_hands", "check_physics",
-          "compute_metrics", "render_preview", "export", "report")  # fmt: skip
+STAGES = (
+    "synth",
+    "clean_mesh",
+    "ingest",
+    "sensors",
+    "predict_hands",
+    "refine_hands",
+    "check_physics",
+    "compute_metrics",
+    "render_preview",
+    "export",
+    "report",
+)
 
 
 def _snakemake(workdir: Path, *args: str, configfile: Path = ROOT / "config" / "config.yaml", timeout: int = 900):
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"), "--directory", str(workdir),
-           "--configfile", str(configfile), "--cores", "2", *args]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "snakemake",
+        "--snakefile",
+        str(ROOT / "Snakefile"),
+        "--directory",
+        str(workdir),
+        "--configfile",
+        str(configfile),
+        "--cores",
+        "2",
+        *args,
+    ]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
@@ -80,6 +103,14 @@ def test_lint_is_clean():
         cwd=ROOT,
     )
     assert out.returncode == 0 and "Congratulations" in out.stdout + out.stderr, out.stdout + out.stderr
+
+
+def test_snakefmt_leaves_the_workflow_unchanged():
+    """The workflow is formatted (snakefmt, pinned in envs/requirements.txt): Snakefile and workflow/."""
+    snakefmt = Path(sys.executable).parent / "snakefmt"
+    cmd = [str(snakefmt), "--check", "Snakefile", "workflow"]
+    out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, (out.stdout + out.stderr)[-3000:]
 
 
 def test_invalid_config_is_rejected(tmp_path):

@@ -53,9 +53,25 @@ def run_snakemake(workdir: Path, config: Path, target: str) -> subprocess.Comple
     """snakemake --profile workflow/profiles/slurm under ``timeout -k``, the venv's bin first on PATH."""
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"
-    cmd = ["timeout", "-k", "10", str(TIMEOUT_S), sys.executable, "-m", "snakemake", "--profile", str(PROFILE),
-           "--snakefile", str(ROOT / "Snakefile"), "--directory", str(workdir), "--configfile", str(config),
-           "--slurm-keep-successful-logs", target]  # fmt: skip
+    cmd = [
+        "timeout",
+        "-k",
+        "10",
+        str(TIMEOUT_S),
+        sys.executable,
+        "-m",
+        "snakemake",
+        "--profile",
+        str(PROFILE),
+        "--snakefile",
+        str(ROOT / "Snakefile"),
+        "--directory",
+        str(workdir),
+        "--configfile",
+        str(config),
+        "--slurm-keep-successful-logs",
+        target,
+    ]
     return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=TIMEOUT_S + 30, cwd=workdir)
 
 

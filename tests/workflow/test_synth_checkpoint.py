@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from grip.data.adapters.base import AdapterError
-from grip.dataset import synth_failures, written_synth_entries
+from grip.workflow.dataset import synth_failures, written_synth_entries
 from tests.workflow.synth_folder import write_synth_folder
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -29,8 +29,20 @@ ERROR = "no grasp passed the gates in 6 attempts"
 
 def snakemake(workdir: Path, *args: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"), "--directory", str(workdir),
-           "--configfile", str(workdir / "config.yaml"), "--cores", "2", *args]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "snakemake",
+        "--snakefile",
+        str(ROOT / "Snakefile"),
+        "--directory",
+        str(workdir),
+        "--configfile",
+        str(workdir / "config.yaml"),
+        "--cores",
+        "2",
+        *args,
+    ]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
 
 
@@ -64,8 +76,10 @@ def test_written_entries_are_the_cards_ok_jobs_with_a_file_and_the_rest_are_synt
     assert entries[0].source == f"{folder}/sequences/train/a.h5"
     failures = synth_failures("d", "results/d/synth", ["a", "b", "c"], root=tmp_path)
     log = str(tmp_path / "logs" / "synth" / "d.log")
-    assert failures == {"b": {"stage": "synth", "log": log, "error": "no grasp"},
-                        "c": {"stage": "synth", "log": log, "error": "synth wrote no file for it"}}  # fmt: skip
+    assert failures == {
+        "b": {"stage": "synth", "log": log, "error": "no grasp"},
+        "c": {"stage": "synth", "log": log, "error": "synth wrote no file for it"},
+    }
 
     (folder / "card.json").unlink()  # synth did not finish: nothing written, every planned id failed with its log
     (tmp_path / "logs" / "synth").mkdir(parents=True)
@@ -95,8 +109,7 @@ def project(tmp_path_factory, anny):
     """A synth dataset of 3 planned sequences of 3 objects: one written, one synth failed (in its card, no
     file), one written but corrupt (its stages fail); the synth folder finished before the workflow runs.
     Returns the work folder and the three jobs."""
-    from grip.synth.cli import load_config
-    from grip.synth.engine import plan
+    from grip.synth.config import load_config, plan
 
     work = tmp_path_factory.mktemp("synth_checkpoint")
     (work / "synth.yaml").write_text(yaml.safe_dump(SYNTH))
@@ -116,8 +129,16 @@ def test_the_plan_after_a_finished_synth_is_the_sequences_it_wrote(project):
     assert dry.returncode == 0, text[-3000:]
     planned = job_stats(text)
     assert "synth" not in planned, planned  # the pre-populated checkpoint output counts as done: not rerun
-    for rule in ("ingest", "sensors", "predict_hands", "refine_hands", "check_physics", "compute_metrics",
-                 "render_preview", "export"):  # fmt: skip
+    for rule in (
+        "ingest",
+        "sensors",
+        "predict_hands",
+        "refine_hands",
+        "check_physics",
+        "compute_metrics",
+        "render_preview",
+        "export",
+    ):
         assert planned[rule] == 2, (rule, planned)
     assert planned["clean_mesh"] == 2 and planned["report"] == 1, planned
     assert written.sequence_id in text and corrupt.sequence_id in text

@@ -43,11 +43,15 @@ def trained_project(tmp_path_factory, anny):
         dataset="te",
         source={"adapter": "canonical", "root": str(data)},
         physics={"every": 8, "max_frames": 2},
-        train={**{k: str(work / f"{k}.yaml") for k in ("cnet", "rnet", "anet")}, "epochs": 1,
-               "split_file": str(work / "split.json"), "variants": {"no_ltc": str(work / "no_ltc.yaml")}},
+        train={
+            **{k: str(work / f"{k}.yaml") for k in ("cnet", "rnet", "anet")},
+            "epochs": 1,
+            "split_file": str(work / "split.json"),
+            "variants": {"no_ltc": str(work / "no_ltc.yaml")},
+        },
         evaluate={"weights": "trained", "split": "test", "perturbation": False},
         transfer={"pairs": [{"sequence": "c", "object": "box_small"}]},
-    )  # fmt: skip
+    )
     (work / "config.yaml").write_text(yaml.safe_dump(config))
     out = snakemake(work, "train", "evaluate", "transfer")
     assert out.returncode == 0, out.stderr[-4000:]
@@ -83,10 +87,13 @@ def test_a_changed_variant_config_retrains_that_variant_and_reevaluates_only(tra
     assert jobs == {"train_variant": 1, "train": 1, "evaluate": 1}, jobs
 
 
-@pytest.mark.parametrize(("section", "value", "message"), [
-    ("split_file", {"train": ["a", "zzz"], "val": ["b"]}, "'zzz' is not in the dataset"),
-    ("transfer", [{"sequence": "a", "object": "teapot"}], "object 'teapot' is not an object of dataset"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("section", "value", "message"),
+    [
+        ("split_file", {"train": ["a", "zzz"], "val": ["b"]}, "'zzz' is not in the dataset"),
+        ("transfer", [{"sequence": "a", "object": "teapot"}], "object 'teapot' is not an object of dataset"),
+    ],
+)
 def test_unknown_ids_in_the_config_are_refused(trained_project, tmp_path, section, value, message):
     config = yaml.safe_load((trained_project / "config.yaml").read_text())
     if section == "split_file":

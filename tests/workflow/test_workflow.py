@@ -26,17 +26,21 @@ from grip.models.config import CNetConfig, InputSpec, RNetConfig
 from grip.sensors import SensorConfig
 
 ROOT = Path(__file__).resolve().parents[2]
-OUTPUTS = (("input", ".h5"), ("cnet", ".h5"), ("hands", ".h5"), ("physics", ".json"), ("metrics", ".json"),
-           ("previews", ".mp4"), ("previews", ".png"), ("export", ".h5"))  # fmt: skip
-PER_SEQUENCE = ("ingest", "sensors", "predict_hands", "refine_hands", "check_physics", "compute_metrics",
-                "render_preview", "export")  # fmt: skip
+OUTPUTS = (
+    *(("input", ".h5"), ("cnet", ".h5"), ("hands", ".h5"), ("physics", ".json"), ("metrics", ".json")),
+    *(("previews", ".mp4"), ("previews", ".png"), ("export", ".h5")),
+)
+PER_SEQUENCE = (
+    *("ingest", "sensors", "predict_hands", "refine_hands", "check_physics", "compute_metrics", "render_preview"),
+    "export",
+)
 
 
 def snakemake(workdir: Path, *args: str, timeout: int = 900) -> subprocess.CompletedProcess:
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"), "--directory", str(workdir),
-           "--configfile", str(workdir / "config.yaml"), "--cores", "2", *args]  # fmt: skip
+    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"), "--directory", str(workdir)]
+    cmd += ["--configfile", str(workdir / "config.yaml"), "--cores", "2", *args]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
@@ -59,8 +63,10 @@ def write_weights(folder: Path, body, seed: int) -> dict[str, str]:
     cnet = CNet(CNetConfig(encoder_widths=(32,), latent=16, decoder_width=32, decoder_blocks=1), spec)
     rnet = RNet(RNetConfig(width=32, blocks=1), spec)
     folder.mkdir(parents=True, exist_ok=True)
-    return {"cnet": str(save_model(cnet, folder / "cnet.safetensors")),
-            "rnet": str(save_model(rnet, folder / "rnet.safetensors"))}  # fmt: skip
+    return {
+        "cnet": str(save_model(cnet, folder / "cnet.safetensors")),
+        "rnet": str(save_model(rnet, folder / "rnet.safetensors")),
+    }
 
 
 def write_sequence_file(data: Path, body, name: str, object_id: str, scale: float, n_frames: int = 24) -> None:
@@ -71,6 +77,16 @@ def write_sequence_file(data: Path, body, name: str, object_id: str, scale: floa
     write_sequence(seq, data / f"{name}.h5")
 
 
+def write_tiny_config(work: Path, data: Path, anny) -> None:
+    """work/config.yaml: the tiny test config (.test/config/config.yaml over config/config.yaml, as Snakemake
+    merges them) on the canonical files in ``data``, with tiny random weights."""
+    config = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+    config |= yaml.safe_load((ROOT / ".test" / "config" / "config.yaml").read_text())
+    weights = write_weights(work / "weights", anny, seed=0)
+    config |= {"dataset": "wt", "source": {"adapter": "canonical", "root": str(data)}, "weights": weights}
+    (work / "config.yaml").write_text(yaml.safe_dump(config))
+
+
 @pytest.fixture(scope="module")
 def project(tmp_path_factory, anny):
     """A finished first run of the whole DAG."""
@@ -79,11 +95,7 @@ def project(tmp_path_factory, anny):
     data.mkdir()
     write_sequence_file(data, anny, "a", "box_small", 1.0)
     write_sequence_file(data, anny, "b", "box_large", 1.2)
-    config = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
-    config.update(dataset="wt", source={"adapter": "canonical", "root": str(data)},
-                  weights=write_weights(work / "weights", anny, seed=0),
-                  physics={"every": 8, "max_frames": 2}, preview={"width": 128, "height": 96})  # fmt: skip
-    (work / "config.yaml").write_text(yaml.safe_dump(config))
+    write_tiny_config(work, data, anny)
     first = snakemake(work)
     assert first.returncode == 0, first.stderr[-4000:]
     return work
@@ -182,15 +194,22 @@ def test_a_killed_run_finished_with_rerun_incomplete_equals_an_uninterrupted_one
         data.mkdir()
         write_sequence_file(data, anny, "a", "box_small", 1.0)
         write_sequence_file(data, anny, "b", "box_large", 1.2)
-        config = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
-        config.update(dataset="wt", source={"adapter": "canonical", "root": str(data)},
-                      weights=write_weights(work / "weights", anny, seed=0),
-                      physics={"every": 8, "max_frames": 2}, preview={"width": 128, "height": 96})  # fmt: skip
-        (work / "config.yaml").write_text(yaml.safe_dump(config))
+        write_tiny_config(work, data, anny)
         runs[name] = work
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"), "--directory",
-           str(runs["killed"]), "--configfile", str(runs["killed"] / "config.yaml"), "--cores", "2"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "snakemake",
+        "--snakefile",
+        str(ROOT / "Snakefile"),
+        "--directory",
+        str(runs["killed"]),
+        "--configfile",
+        str(runs["killed"] / "config.yaml"),
+        "--cores",
+        "2",
+    ]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     target = runs["killed"] / "results" / "wt" / "cnet" / "a.h5"
     deadline = time.time() + 600

@@ -1,13 +1,13 @@
 # Shared workflow pieces: config validation, the sequence table, wildcard constraints, input functions.
 import grip
 from functools import lru_cache
-from grip.dataset import sequence_table
-from grip.dataset import weight_paths
+from grip.workflow.dataset import sequence_table
+from grip.workflow.dataset import weight_paths
 from types import SimpleNamespace
 from snakemake.utils import validate
 
-
 validate(config, "../schemas/config.schema.yaml")
+
 
 def resolve_path(path):
     """A config path: as given if it exists (or is absolute), else relative to the workflow's folder."""
@@ -28,6 +28,10 @@ CONDA_ENV = "../../envs/grip.yaml"
 # The parse-time table; for synth, its plan: what runs is table() (input functions only).
 PLANNED = sequence_table(config)
 WEIGHTS = weight_paths(config["weights"])
+# The body-model options of every command that loads a body (params.body): the SMPL-X model folder when one is
+# set. A sequence file names its own body model and gender; grip train is also told them (training_options).
+BODY = config["body_model"]
+BODY_OPTIONS = f"--smplx-dir {BODY['smplx_dir']}" if BODY.get("smplx_dir") else ""
 
 
 wildcard_constraints:
@@ -38,7 +42,8 @@ wildcard_constraints:
 
 def table():
     """sequence id -> TableEntry of the sequences the workflow runs, for input functions (and params): the
-    parse-time table, or for synth the planned sequences synth really wrote (after its checkpoint)."""
+    parse-time table, or for synth the planned sequences synth really wrote (after its checkpoint).
+    """
     if ADAPTER != "synth":
         return PLANNED
     return written_table(checkpoints.synth.get(dataset=DATASET).output[0])
@@ -54,7 +59,7 @@ def written_table(synth_dir):
 
 @lru_cache
 def _written_table(synth_dir, card_mtime):
-    from grip.dataset import written_synth_entries
+    from grip.workflow.dataset import written_synth_entries
 
     written = {e.sequence_id: e for e in written_synth_entries(synth_dir)}
     return {s: written[s] for s in PLANNED if s in written}
@@ -140,36 +145,48 @@ def final_outputs(wildcards):
     ]
 
 
-STAGES = [
-    "clean_mesh:results/{dataset}/meshes/{object}.ply",
-    "ingest:results/{dataset}/input/{sequence}.h5",
-    "sensors:results/{dataset}/sensors/{sequence}",
-    "predict_hands:results/{dataset}/cnet/{sequence}.h5",
-    "refine_hands:results/{dataset}/hands/{sequence}.h5",
-    "check_physics:results/{dataset}/physics/{sequence}.json",
-    "compute_metrics:results/{dataset}/metrics/{sequence}.json",
-]
+# The per-sequence stages in DAG order: the first whose output (the rule's first) is missing is where a
+# sequence failed (grip.workflow.dataset.collect_failures).
+FAILURE_STAGES = (
+    "clean_mesh",
+    "ingest",
+    "sensors",
+    "predict_hands",
+    "refine_hands",
+    "check_physics",
+    "compute_metrics",
+)
+
+
+def failure_stages():
+    """``rule:output pattern`` of each of FAILURE_STAGES, from the rules' own outputs (once every rule is defined)."""
+    return [f"{name}:{getattr(rules, name).output[0]}" for name in FAILURE_STAGES]
 
 
 def write_failures():
     """results/<dataset>/report/failures.json: the sequences without outputs, their failed stage and error."""
     import json
     import os
-    from grip.dataset import collect_failures
+    from grip.workflow.dataset import collect_failures
 
     path = f"results/{DATASET}/report/failures.json"
     os.makedirs(os.path.dirname(path), exist_ok=True)
     partial = f"{path}.tmp"
     failures = {}
     entries = PLANNED
-    if ADAPTER == "synth":  # no checkpoint here: read what the synth folder holds (nothing if synth failed)
-        from grip.dataset import synth_failures
+    # no checkpoint here: read what the synth folder holds (nothing if synth failed)
+    if ADAPTER == "synth":
+        from grip.workflow.dataset import synth_failures
 
         entries = written_table(SYNTH_DIR)
         failures = synth_failures(DATASET, SYNTH_DIR, list(PLANNED))
     object_of = {s: e.object_id for s, e in entries.items()}
     with open(partial, "w") as handle:
-        json.dump(failures | collect_failures(DATASET, object_of, STAGES), handle, indent=1)
+        json.dump(
+            failures | collect_failures(DATASET, object_of, failure_stages()),
+            handle,
+            indent=1,
+        )
     os.replace(partial, path)
     return path
 
@@ -185,7 +202,7 @@ VALIDATION_SPLITS = ("val", "validation")
 
 def _split_file():
     """sequence id -> split from train.split_file (checked at parse time against the planned table), or None."""
-    from grip.dataset import read_split_file
+    from grip.workflow.dataset import read_split_file
 
     split_file = resolve_path(config["train"].get("split_file"))
     return read_split_file(split_file, PLANNED) if split_file else None
@@ -220,7 +237,8 @@ def train_sequences():
 
 def folder_above(name, key):
     """A params function: the path up to ``/<name>`` of the job's first ``key`` input
-    (results/<dataset>/sensors from a sequence's shard folder), derived from the input."""
+    (results/<dataset>/sensors from a sequence's shard folder), derived from the input.
+    """
 
     def parent(wildcards, input):
         first = str(input[key][0] if isinstance(input[key], list) else input[key])
@@ -257,14 +275,23 @@ def variant_outputs():
 
 
 def training_options(wildcards):
-    """grip train flags shared by every network: epochs, split file, seed, device, no progress bar in logs."""
+    """grip train flags shared by every network: seed, device, no progress bar in logs, the body model, epochs,
+    split file."""
     train = config["train"]
-    options = [f"--seed {config['seed']}", f"--device {train['device']}", "--no-progress"]
+    options = [
+        f"--seed {config['seed']}",
+        f"--device {train['device']}",
+        "--no-progress",
+    ]
+    options += [
+        f"--model {BODY['name']} --gender {BODY['gender']}",
+        BODY_OPTIONS,
+    ]  # the shards' body model
     if train.get("epochs"):
         options.append(f"--epochs {train['epochs']}")
     if train.get("split_file"):
         options.append(f"--train-split {resolve_path(train['split_file'])}")
-    return " ".join(options)
+    return " ".join(o for o in options if o)
 
 
 # -- the evaluate target --------------------------------------------------------------------------

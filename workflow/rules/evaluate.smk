@@ -10,17 +10,28 @@ rule evaluate:
         md=f"results/{DATASET}/evaluate/tables.md",
         json=f"results/{DATASET}/evaluate/tables.json",
         methods=report(
-            f"results/{DATASET}/evaluate/tables.png", caption="../report/tables.rst", category="Evaluation"
+            f"results/{DATASET}/evaluate/tables.png",
+            caption="../report/tables.rst",
+            category="Evaluation",
         ),
         perturbation=report(
-            f"results/{DATASET}/evaluate/perturbation.png", caption="../report/tables.rst", category="Evaluation"
+            f"results/{DATASET}/evaluate/perturbation.png",
+            caption="../report/tables.rst",
+            category="Evaluation",
         ),
     log:
         f"logs/evaluate/{DATASET}.log",
     benchmark:
         f"benchmarks/evaluate/{DATASET}.tsv"
+    conda:
+        CONDA_ENV
+    threads: 2
+    resources:
+        mem_mb=8000,
+        runtime=240,
     params:
         grip_version=GRIP_VERSION,
+        body=BODY_OPTIONS,
         options=evaluate_options,
         shards=folder_above("sensors", "train_sensors"),
         mesh_dir=folder_above("meshes", "meshes"),
@@ -28,15 +39,9 @@ rule evaluate:
         every=config["physics"]["every"],
         max_frames=config["physics"]["max_frames"],
         seed=config["seed"],
-    threads: 2
-    resources:
-        mem_mb=8000,
-        runtime=240,
-    conda:
-        CONDA_ENV
     shell:
         "grip evaluate --sequences {input.sequences} --mesh-dir {params.mesh_dir} --cnet {input.cnet}"
         " --rnet {input.rnet} --anet {input.anet} --train-shards {params.shards} --train-split train"
         " --out {params.out}"
         " --every {params.every} --max-frames {params.max_frames} --seed {params.seed} {params.options}"
-        " > {log} 2>&1"
+        " {params.body} > {log} 2>&1"

@@ -8,14 +8,15 @@ rule export:
         "results/{dataset}/export/{sequence}.h5",
     log:
         "logs/export/{dataset}/{sequence}.log",
-    params:
-        grip_version=GRIP_VERSION,
-        format=config["export"]["format"],
+    conda:
+        CONDA_ENV
     threads: 1
     resources:
         mem_mb=2000,
         runtime=10,
-    conda:
-        CONDA_ENV
+    params:
+        grip_version=GRIP_VERSION,
+        body=BODY_OPTIONS,
+        format=config["export"]["format"],
     shell:
-        "grip export {input.sequence} --format {params.format} --out {output} > {log} 2>&1"
+        "grip export {input.sequence} --format {params.format} --out {output} {params.body} > {log} 2>&1"

@@ -13,14 +13,14 @@ rule denoise_arms:
         "logs/denoise_arms/{dataset}/{sequence}.log",
     benchmark:
         "benchmarks/denoise_arms/{dataset}/{sequence}.tsv"
-    params:
-        grip_version=GRIP_VERSION,
+    conda:
+        CONDA_ENV
     threads: 1
     resources:
         mem_mb=3000,
         runtime=20,
-    conda:
-        CONDA_ENV
+    params:
+        grip_version=GRIP_VERSION,
     shell:
         "grip predict-stage anet {input.sequence} --mesh {input.mesh} --anet {input.anet} --out {output} > {log} 2>&1"
 
@@ -36,14 +36,14 @@ rule predict_hands:
         "logs/predict_hands/{dataset}/{sequence}.log",
     benchmark:
         "benchmarks/predict_hands/{dataset}/{sequence}.tsv"
-    params:
-        grip_version=GRIP_VERSION,
+    conda:
+        CONDA_ENV
     threads: 1
     resources:
         mem_mb=4000,
         runtime=20,
-    conda:
-        CONDA_ENV
+    params:
+        grip_version=GRIP_VERSION,
     shell:
         "grip predict-stage cnet {input.sequence} --shards {input.sensors} --cnet {input.cnet} --out {output}"
         " > {log} 2>&1"
@@ -60,13 +60,13 @@ rule refine_hands:
         "logs/refine_hands/{dataset}/{sequence}.log",
     benchmark:
         "benchmarks/refine_hands/{dataset}/{sequence}.tsv"
-    params:
-        grip_version=GRIP_VERSION,
+    conda:
+        CONDA_ENV
     threads: 1
     resources:
         mem_mb=4000,
         runtime=20,
-    conda:
-        CONDA_ENV
+    params:
+        grip_version=GRIP_VERSION,
     shell:
         "grip predict-stage rnet {input.sequence} --mesh {input.mesh} --rnet {input.rnet} --out {output} > {log} 2>&1"

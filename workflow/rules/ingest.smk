@@ -6,23 +6,22 @@ rule convert:
         "results/{dataset}/raw/{sequence}.h5",
     log:
         "logs/convert/{dataset}/{sequence}.log",
-    params:
-        grip_version=GRIP_VERSION,
-        adapter=ADAPTER,
-        root=config["source"].get("root"),
-        smplx=config["body_model"].get("smplx_dir") or "",
-        outdir=lambda wildcards: f"results/{wildcards.dataset}/raw",
-        options=" ".join(f"--option {k}={v}" for k, v in (config["source"].get("options") or {}).items()),
+    conda:
+        CONDA_ENV
     threads: 1
     resources:
         mem_mb=3000,
         runtime=10,
-    conda:
-        CONDA_ENV
+    params:
+        grip_version=GRIP_VERSION,
+        body=BODY_OPTIONS,
+        adapter=ADAPTER,
+        root=config["source"].get("root"),
+        outdir=lambda wildcards: f"results/{wildcards.dataset}/raw",
+        options=" ".join(f"--option {k}={v}" for k, v in (config["source"].get("options") or {}).items()),
     shell:
         "grip ingest --adapter {params.adapter} --root {params.root} --only {wildcards.sequence:q}"
-        " --out {params.outdir} {params.options} $( [ -n '{params.smplx}' ] && echo --smplx-dir {params.smplx} )"
-        " > {log} 2>&1"
+        " --out {params.outdir} {params.options} {params.body} > {log} 2>&1"
 
 
 rule ingest:
@@ -33,16 +32,17 @@ rule ingest:
         "results/{dataset}/input/{sequence}.h5",
     log:
         "logs/ingest/{dataset}/{sequence}.log",
-    params:
-        grip_version=GRIP_VERSION,
-        source=raw_sequence_file,
-        input_hands=config["input_hands"],
+    conda:
+        CONDA_ENV
     threads: 1
     resources:
         mem_mb=3000,
         runtime=10,
-    conda:
-        CONDA_ENV
+    params:
+        grip_version=GRIP_VERSION,
+        body=BODY_OPTIONS,
+        source=raw_sequence_file,
+        input_hands=config["input_hands"],
     shell:
         "grip prepare {params.source} --out {output} --mesh {input.mesh} --input-hands {params.input_hands}"
-        " > {log} 2>&1"
+        " {params.body} > {log} 2>&1"

@@ -13,17 +13,17 @@ rule clean_mesh:
         ),
     log:
         "logs/clean_mesh/{dataset}/{object}.log",
+    conda:
+        CONDA_ENV
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
     params:
         grip_version=GRIP_VERSION,
         source=object_raw_file,
         scale=mesh_setting("scale"),
         face_budget=mesh_setting("face_budget"),
-    threads: 1
-    resources:
-        mem_mb=2000,
-        runtime=10,
-    conda:
-        CONDA_ENV
     shell:
         "grip clean-mesh --from-sequence {params.source} --out {output.mesh} --report {output.report}"
         " --scale {params.scale} --face-budget {params.face_budget} > {log} 2>&1"

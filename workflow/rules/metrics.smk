@@ -12,13 +12,14 @@ rule compute_metrics:
         "logs/compute_metrics/{dataset}/{sequence}.log",
     benchmark:
         "benchmarks/compute_metrics/{dataset}/{sequence}.tsv"
-    params:
-        grip_version=GRIP_VERSION,
+    conda:
+        CONDA_ENV
     threads: 1
     resources:
         mem_mb=3000,
         runtime=20,
-    conda:
-        CONDA_ENV
+    params:
+        grip_version=GRIP_VERSION,
+        body=BODY_OPTIONS,
     shell:
-        "grip metrics {input.sequence} --mesh {input.mesh} --out {output.summary} --npz {output.arrays} > {log} 2>&1"
+        "grip metrics {input.sequence} --mesh {input.mesh} --out {output.summary} --npz {output.arrays} {params.body} > {log} 2>&1"

@@ -12,16 +12,17 @@ rule check_physics:
         "logs/check_physics/{dataset}/{sequence}.log",
     benchmark:
         "benchmarks/check_physics/{dataset}/{sequence}.tsv"
-    params:
-        grip_version=GRIP_VERSION,
-        every=config["physics"]["every"],
-        max_frames=config["physics"]["max_frames"],
+    conda:
+        CONDA_ENV
     threads: 1
     resources:
         mem_mb=3000,
         runtime=30,
-    conda:
-        CONDA_ENV
+    params:
+        grip_version=GRIP_VERSION,
+        body=BODY_OPTIONS,
+        every=config["physics"]["every"],
+        max_frames=config["physics"]["max_frames"],
     shell:
         "grip check-physics {input.sequence} --mesh {input.mesh} --out {output.summary}"
-        " --frames-npz {output.frames} --every {params.every} --max-frames {params.max_frames} > {log} 2>&1"
+        " --frames-npz {output.frames} --every {params.every} --max-frames {params.max_frames} {params.body} > {log} 2>&1"

@@ -23,16 +23,17 @@ rule render_preview:
         "logs/render_preview/{dataset}/{sequence}.log",
     benchmark:
         "benchmarks/render_preview/{dataset}/{sequence}.tsv"
-    params:
-        grip_version=GRIP_VERSION,
-        width=config["preview"]["width"],
-        height=config["preview"]["height"],
+    conda:
+        CONDA_ENV
     threads: 1
     resources:
         mem_mb=3000,
         runtime=20,
-    conda:
-        CONDA_ENV
+    params:
+        grip_version=GRIP_VERSION,
+        body=BODY_OPTIONS,
+        width=config["preview"]["width"],
+        height=config["preview"]["height"],
     shell:
         "grip render {input.sequence} --upgraded {input.upgraded} --mesh {input.mesh} --mp4 {output.mp4}"
-        " --png {output.png} --width {params.width} --height {params.height} > {log} 2>&1"
+        " --png {output.png} --width {params.width} --height {params.height} {params.body} > {log} 2>&1"

@@ -9,7 +9,11 @@ rule report:
         previews=lambda wildcards: results("previews", ".mp4"),
         synth=synth_folder,
     output:
-        html="results/{dataset}/report/summary.html",
+        html=report(
+            "results/{dataset}/report/summary.html",
+            caption="../report/summary.rst",
+            category="Summary",
+        ),
         md="results/{dataset}/report/summary.md",
         metrics=report(
             "results/{dataset}/report/metrics.png",
@@ -33,17 +37,18 @@ rule report:
         ),
     log:
         "logs/report/{dataset}.log",
-    params:
-        grip_version=GRIP_VERSION,
-        results=lambda wildcards: f"results/{wildcards.dataset}",
-        outdir=subpath(output.html, parent=True),
-        failures=lambda wildcards, input: f"--failures {input.synth}/card.json" if input.synth else "",
+    conda:
+        CONDA_ENV
     threads: 1
     resources:
         mem_mb=3000,
         runtime=10,
-    conda:
-        CONDA_ENV
+    params:
+        grip_version=GRIP_VERSION,
+        body=BODY_OPTIONS,
+        results=lambda wildcards: f"results/{wildcards.dataset}",
+        outdir=subpath(output.html, parent=True),
+        failures=lambda wildcards, input: (f"--failures {input.synth}/card.json" if input.synth else ""),
     shell:
         "grip report --results {params.results} --dataset {wildcards.dataset} --out {params.outdir} {params.failures}"
-        " > {log} 2>&1"
+        " {params.body} > {log} 2>&1"

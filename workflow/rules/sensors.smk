@@ -11,16 +11,17 @@ rule sensors:
         "logs/sensors/{dataset}/{sequence}.log",
     benchmark:
         "benchmarks/sensors/{dataset}/{sequence}.tsv"
-    params:
-        grip_version=GRIP_VERSION,
-        hand_input=config["sensors"]["hand_input"],
-        future=config["sensors"]["n_future"],
+    conda:
+        CONDA_ENV
     threads: 1
     resources:
         mem_mb=3000,
         runtime=20,
-    conda:
-        CONDA_ENV
+    params:
+        grip_version=GRIP_VERSION,
+        body=BODY_OPTIONS,
+        hand_input=config["sensors"]["hand_input"],
+        future=config["sensors"]["n_future"],
     shell:
         "grip sensors {input.sequence} --mesh {input.mesh} --out {output}"
-        " --hand-input {params.hand_input} --future {params.future} > {log} 2>&1"
+        " --hand-input {params.hand_input} --future {params.future} {params.body} > {log} 2>&1"

@@ -12,13 +12,13 @@ checkpoint synth:
         "logs/synth/{dataset}.log",
     benchmark:
         "benchmarks/synth/{dataset}.tsv"
-    params:
-        grip_version=GRIP_VERSION,
+    conda:
+        CONDA_ENV
     threads: 2
     resources:
         mem_mb=6000,
         runtime=120,
-    conda:
-        CONDA_ENV
+    params:
+        grip_version=GRIP_VERSION,
     shell:
         "grip synth {input.config} --out {output} --workers {threads} --no-progress > {log} 2>&1"

@@ -21,29 +21,32 @@ rule train_cnet:
         state=f"results/{DATASET}/train/cnet/train_state.safetensors",
         log_csv=f"results/{DATASET}/train/cnet/log.csv",
         curves=report(
-            f"results/{DATASET}/train/cnet/curves.png", caption="../report/training.rst", category="Training"
+            f"results/{DATASET}/train/cnet/curves.png",
+            caption="../report/training.rst",
+            category="Training",
         ),
     log:
         f"logs/train_cnet/{DATASET}.log",
     benchmark:
         f"benchmarks/train_cnet/{DATASET}.tsv"
+    conda:
+        CONDA_ENV
+    threads: 2
+    resources:
+        mem_mb=12000,
+        runtime=240,
     params:
         grip_version=GRIP_VERSION,
         options=training_options,
         shards=folder_above("sensors", "sensors"),
         out=subpath(output.model, parent=True),
-    threads: 2
-    resources:
-        mem_mb=12000,
-        runtime=240,
-    conda:
-        CONDA_ENV
     shell:
         "grip train cnet --shards {params.shards} --out {params.out}"
         " --config {input.config} {params.options} > {log} 2>&1"
 
 
-rule train_variant:
+# A CNet ablation (train.variants): train_cnet with the variant's config, into train/variants/<variant>/.
+use rule train_cnet as train_variant with:
     input:
         sensors=training_sensors,
         config=lambda wildcards: resolve_path(config["train"]["variants"][wildcards.variant]),
@@ -56,20 +59,6 @@ rule train_variant:
         f"logs/train_variant/{DATASET}/{{variant}}.log",
     benchmark:
         f"benchmarks/train_variant/{DATASET}/{{variant}}.tsv"
-    params:
-        grip_version=GRIP_VERSION,
-        options=training_options,
-        shards=folder_above("sensors", "sensors"),
-        out=subpath(output.model, parent=True),
-    threads: 2
-    resources:
-        mem_mb=12000,
-        runtime=240,
-    conda:
-        CONDA_ENV
-    shell:
-        "grip train cnet --shards {params.shards} --out {params.out}"
-        " --config {input.config} {params.options} > {log} 2>&1"
 
 
 rule train_rnet:
@@ -82,24 +71,26 @@ rule train_rnet:
         state=f"results/{DATASET}/train/rnet/train_state.safetensors",
         log_csv=f"results/{DATASET}/train/rnet/log.csv",
         curves=report(
-            f"results/{DATASET}/train/rnet/curves.png", caption="../report/training.rst", category="Training"
+            f"results/{DATASET}/train/rnet/curves.png",
+            caption="../report/training.rst",
+            category="Training",
         ),
         inputs=directory(f"results/{DATASET}/train/rnet_inputs"),
     log:
         f"logs/train_rnet/{DATASET}.log",
     benchmark:
         f"benchmarks/train_rnet/{DATASET}.tsv"
+    conda:
+        CONDA_ENV
+    threads: 2
+    resources:
+        mem_mb=12000,
+        runtime=240,
     params:
         grip_version=GRIP_VERSION,
         options=training_options,
         shards=folder_above("sensors", "sensors"),
         out=subpath(output.model, parent=True),
-    threads: 2
-    resources:
-        mem_mb=12000,
-        runtime=240,
-    conda:
-        CONDA_ENV
     shell:
         "grip train rnet --shards {params.shards} --cnet {input.cnet} --rnet-inputs {output.inputs}"
         " --out {params.out} --config {input.config} {params.options} > {log} 2>&1"
@@ -114,23 +105,25 @@ rule train_anet:
         state=f"results/{DATASET}/train/anet/train_state.safetensors",
         log_csv=f"results/{DATASET}/train/anet/log.csv",
         curves=report(
-            f"results/{DATASET}/train/anet/curves.png", caption="../report/training.rst", category="Training"
+            f"results/{DATASET}/train/anet/curves.png",
+            caption="../report/training.rst",
+            category="Training",
         ),
     log:
         f"logs/train_anet/{DATASET}.log",
     benchmark:
         f"benchmarks/train_anet/{DATASET}.tsv"
+    conda:
+        CONDA_ENV
+    threads: 2
+    resources:
+        mem_mb=8000,
+        runtime=120,
     params:
         grip_version=GRIP_VERSION,
         options=training_options,
         shards=folder_above("sensors", "sensors"),
         out=subpath(output.model, parent=True),
-    threads: 2
-    resources:
-        mem_mb=8000,
-        runtime=120,
-    conda:
-        CONDA_ENV
     shell:
         "grip train anet --shards {params.shards} --out {params.out}"
         " --config {input.config} {params.options} > {log} 2>&1"

@@ -23,17 +23,18 @@ rule transfer_grasp:
         "logs/transfer_grasp/{dataset}/{sequence}/{object}.log",
     benchmark:
         "benchmarks/transfer_grasp/{dataset}/{sequence}/{object}.tsv"
-    params:
-        grip_version=GRIP_VERSION,
-        every=config["physics"]["every"],
-        max_frames=config["physics"]["max_frames"],
+    conda:
+        CONDA_ENV
     threads: 1
     resources:
         mem_mb=4000,
         runtime=20,
-    conda:
-        CONDA_ENV
+    params:
+        grip_version=GRIP_VERSION,
+        body=BODY_OPTIONS,
+        every=config["physics"]["every"],
+        max_frames=config["physics"]["max_frames"],
     shell:
         "grip transfer {input.sequence} --mesh {input.mesh} --object {input.target} --object-id {wildcards.object}"
         " --out {output.sequence} --out-mesh {output.mesh} --summary {output.summary} --cnet {input.cnet}"
-        " --rnet {input.rnet} --every {params.every} --max-frames {params.max_frames} > {log} 2>&1"
+        " --rnet {input.rnet} --every {params.every} --max-frames {params.max_frames} {params.body} > {log} 2>&1"

@@ -13,24 +13,27 @@ properties:
         type: string
         enum: [synth, canonical, generic, grab, intercap, mogaze, behave]
         default: synth
+        description: how the dataset is read (synth generates it; canonical is a folder of canonical .h5 files)
       config:
         type: [string, "null"]
         default: null
-        description: synth config YAML (adapter synth)
+        description: "synth only: what to generate, a synth config YAML (config/datasets/synth.yaml)"
       root:
         type: [string, "null"]
         default: null
-        description: the dataset's folder (every adapter but synth)
+        description: the dataset's folder (every adapter but synth); relative paths also from the workflow's folder
       only:
         type: array
         items: {type: string}
         default: []
+        description: restrict the dataset to these sequence ids
       options:
         type: object
         description: adapter options (mogaze mesh_dir, objects, scene_file; behave smplh_dir, smplh_as_smplx, objects_dir; ...)
         default: {}
     additionalProperties: false
     default: {}
+    description: the dataset to upgrade
   body_model:
     type: object
     properties:
@@ -38,6 +41,7 @@ properties:
         type: string
         enum: [anny, smplx]
         default: anny
+        description: the body model of the dataset's sequences (anny, or smplx with the user's model files)
       smplx_dir:
         type: [string, "null"]
         default: null
@@ -46,16 +50,21 @@ properties:
         type: string
         enum: [neutral, male, female]
         default: neutral
+        description: body-model gender (smplx)
     additionalProperties: false
     default: {}
   input_hands:
     type: string
     enum: [flat, mean, keep]
     default: flat
+    description: "fingers the upgrade starts from: flat, the body model's mean hand, or keep the file's own"
   arms:
     type: object
     properties:
-      denoise: {type: boolean, default: false}
+      denoise:
+        type: boolean
+        default: false
+        description: "run ANet on noisy arms first (clean mocap: leave off; see the model card)"
     additionalProperties: false
     default: {}
   meshes:
@@ -65,13 +74,15 @@ properties:
         type: number
         exclusiveMinimum: 0
         default: 1.0
+        description: scale of every object mesh (after unit conversion)
       face_budget:
         type: integer
         minimum: 100
         default: 20000
+        description: decimate each cleaned mesh to at most this many faces
       objects:
         type: object
-        description: per-object overrides of scale and face_budget
+        description: "per-object overrides of scale and face_budget, e.g. {duck: {scale: 0.5}}"
         additionalProperties:
           type: object
           properties:
@@ -88,14 +99,17 @@ properties:
         type: string
         enum: [flat, mean, sequence]
         default: mean
+        description: "stage-1 hands for the sensors: flat, the model's mean hand, or the sequence's own"
       n_future:
         type: integer
         minimum: 0
         default: 10
+        description: future frames of the future cues
     additionalProperties: false
     default: {}
   weights:
     type: object
+    description: "the networks' weights files; null: the shipped default weights (grip/models/weights/)"
     properties:
       cnet: {type: [string, "null"], default: null}
       rnet: {type: [string, "null"], default: null}
@@ -104,13 +118,15 @@ properties:
     default: {}
   physics:
     type: object
+    description: the physics checks (pybullet) at contact frames
     properties:
-      every: {type: integer, minimum: 1, default: 3}
-      max_frames: {type: integer, minimum: 1, default: 24}
+      every: {type: integer, minimum: 1, default: 3, description: check every N-th contact frame ...}
+      max_frames: {type: integer, minimum: 1, default: 24, description: ... and at most this many per sequence}
     additionalProperties: false
     default: {}
   preview:
     type: object
+    description: size of the rendered previews (pixels)
     properties:
       width: {type: integer, minimum: 64, default: 480}
       height: {type: integer, minimum: 64, default: 360}
@@ -123,6 +139,7 @@ properties:
         type: string
         enum: [hdf5, grab, intercap, generic]
         default: hdf5
+        description: "hdf5 (canonical), or the source format: grab, intercap, generic (next to the raw data)"
     additionalProperties: false
     default: {}
   train:
@@ -137,7 +154,7 @@ properties:
         minimum: 1
         default: null
         description: at most this many epochs for every network (null = each training config's)
-      device: {type: string, pattern: "^(cpu|cuda(:[0-9]+)?)$", default: cpu}
+      device: {type: string, pattern: "^(cpu|cuda(:[0-9]+)?)$", default: cpu, description: "cpu | cuda | cuda:N"}
       split_file:
         type: [string, "null"]
         default: null
@@ -159,8 +176,8 @@ properties:
         enum: [configured, trained]
         default: configured
         description: configured = weights (shipped by default); trained = the `train` target's networks
-      split: {type: string, default: test}
-      perturbation: {type: boolean, default: true}
+      split: {type: string, default: test, description: the split evaluated}
+      perturbation: {type: boolean, default: true, description: the perturbation benchmark}
       optimisation:
         type: boolean
         default: true
@@ -187,5 +204,6 @@ properties:
   seed:
     type: integer
     default: 0
+    description: the seed of training and evaluation
 required: [dataset]
 additionalProperties: false

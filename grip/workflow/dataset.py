@@ -17,16 +17,23 @@ the workflow's cleaned mesh, validated, written atomically.
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import h5py
+import yaml
 
+from grip.body import load_body_model
+from grip.data.adapters import get_adapter
 from grip.data.adapters.base import check_sequence_id
+from grip.data.input_hands import with_input_hands
 from grip.data.sequence import SequenceFormatError, read_sequence, write_sequence
+from grip.files import sha256_file
 from grip.paths import DEFAULT_WEIGHTS
+from grip.synth.config import load_config, plan
 
 NETWORKS = ("cnet", "rnet", "anet")
 ADAPTERS = ("synth", "canonical", "generic", "grab", "intercap", "mogaze", "behave")
@@ -91,20 +98,17 @@ def _root(source: dict[str, Any]) -> Path:
 
 
 def _synth_entries(source: dict[str, Any], synth_dir: str) -> list[TableEntry]:
-    from grip.synth.cli import load_config
-    from grip.synth.engine import plan
-
     if not source.get("config"):
         raise DatasetConfigError("source.config is not set: give the synth YAML (e.g. config/synth/demo.yaml)")
     jobs = plan(load_config(Path(source["config"])))
-    return [TableEntry(j.sequence_id, j.object_id, f"{synth_dir}/sequences/{j.split}/{j.sequence_id}.h5", j.split)
-            for j in jobs]  # fmt: skip
+    return [
+        TableEntry(j.sequence_id, j.object_id, f"{synth_dir}/sequences/{j.split}/{j.sequence_id}.h5", j.split)
+        for j in jobs
+    ]
 
 
 def _synth_card(synth_dir: str | Path) -> dict[str, Any] | None:
     """``card.json`` of a ``grip synth`` output folder, or None when it has none (synth did not finish)."""
-    import json
-
     card = Path(synth_dir) / "card.json"
     if not card.is_file():
         return None
@@ -163,8 +167,6 @@ def _canonical_entries(root: Path) -> list[TableEntry]:
 
 
 def _adapter_entries(adapter: str, source: dict[str, Any], config: dict[str, Any]) -> list[TableEntry]:
-    from grip.data.adapters import get_adapter
-
     if adapter not in ADAPTERS:
         raise DatasetConfigError(f"source.adapter {adapter!r}: one of {ADAPTERS}")
     root = _root(source)
@@ -179,12 +181,10 @@ def _adapter_options(adapter: str, config: dict[str, Any]) -> dict[str, Any]:
     return options | dict(config.get("source", {}).get("options") or {})
 
 
-def prepare_input(src: str | Path, out: str | Path, mesh: str | Path, input_hands: str = "flat",
-                  smplx_dir: str | None = None) -> Path:  # fmt: skip
+def prepare_input(
+    src: str | Path, out: str | Path, mesh: str | Path, input_hands: str = "flat", smplx_dir: str | None = None
+) -> Path:
     """Write ``src`` (canonical) to ``out`` with ``input_hands`` fingers and ``mesh`` as its object mesh."""
-    from grip.body import load_body_model
-    from grip.files import sha256_file
-    from grip.synth.noise import with_input_hands
 
     seq = read_sequence(src)
     if input_hands != "keep":
@@ -211,8 +211,6 @@ def read_split_file(path: str | Path, table: dict[str, TableEntry]) -> dict[str,
 
     DatasetConfigError for an unreadable file, an id in two splits, or an id the table does not have.
     """
-    import yaml
-
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())  # JSON is YAML

@@ -5,10 +5,11 @@
 Every file must exist in both. A file passes when its bytes are equal; otherwise an HDF5 file passes when
 every dataset (dtype, shape, bytes) and every attribute is equal except the wall-clock ones, and a JSON
 file passes when it is equal after dropping wall-clock keys. Wall-clock values are the only ones two runs
-of the same code may differ in: ``created_utc``/``exported_utc`` and the file hashes that cover them (``*source_sha256``,
-``*sequence_sha256``, ``input_sha256`` of an input written in another run), and timings (``elapsed_s``,
-``seconds``). The checkout folders (``--root-a``/``--root-b``, default: each results folder's grandparent)
-are replaced by one placeholder in strings. Prints one line per differing file and exits 1 when any differs.
+of the same code may differ in: ``created_utc``/``exported_utc`` and the file hashes that cover them
+(``*source_sha256``, ``*sequence_sha256``, ``input_sha256`` of an input written in another run), and timings
+(``elapsed_s``, ``seconds``). The checkout folders (``--root-a``/``--root-b``, default: each results
+folder's grandparent) are replaced by one placeholder in strings. Prints one line per differing file and
+exits 1 when any differs.
 """
 
 from __future__ import annotations

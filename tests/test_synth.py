@@ -220,7 +220,6 @@ def test_the_shipped_object_split_is_the_configs_split():
     """config/synth/train_split.json (what the default weights were trained on) is what the config computes."""
     from pathlib import Path
 
-
     root = Path(__file__).resolve().parents[1]
     shipped = json.loads((root / "config" / "synth" / "train_split.json").read_text())
     config = load_config(root / shipped["config"])

@@ -157,3 +157,14 @@ def test_corrupt_and_missing_files(tmp_path):
         f.attrs["schema"] = "something.else"
     with pytest.raises(SequenceFormatError, match="'schema'"):
         read_sequence(other)
+
+
+def test_check_body_model_names_every_mismatch() -> None:
+    """A sequence is for a body model when name, joint count and (gendered models) gender agree."""
+    seq = make_sequence(n_joints=104)
+    anny = type("Body", (), {"name": seq.body_model, "n_joints": 104})()
+    seq.check_body_model(anny)  # no gender attribute: the sequence's own is accepted
+    for name, n_joints, gender in [("smplx", 104, None), (seq.body_model, 55, None), (seq.body_model, 104, "female")]:
+        body = type("Body", (), {"name": name, "n_joints": n_joints, **({"gender": gender} if gender else {})})()
+        with pytest.raises(ValueError, match=f"sequence {seq.sequence_id!r} is a {seq.body_model}"):
+            seq.check_body_model(body)

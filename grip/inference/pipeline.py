@@ -153,13 +153,8 @@ class Pipeline:
         return self._rigs[key]
 
     def check_sequence(self, seq: Sequence) -> None:
-        """ValueError unless ``seq`` is for this body model (and gender) and at the networks' 30 fps."""
-        gender = getattr(self.body, "gender", seq.gender)
-        if seq.body_model != self.body.name or seq.gender != gender:
-            raise ValueError(
-                f"sequence {seq.sequence_id!r} is for body model {seq.body_model} ({seq.gender}); "
-                f"the networks are for {self.spec.body_model}"
-            )
+        """ValueError unless ``seq`` is for this body model (name, joints, gender) and at the networks' 30 fps."""
+        seq.check_body_model(self.body)
         if abs(seq.fps - FPS) > 1e-6:
             raise ValueError(
                 f"sequence {seq.sequence_id!r} is at {seq.fps:g} fps; the networks run at {FPS:g} fps: "

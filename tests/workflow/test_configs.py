@@ -5,15 +5,11 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
 import yaml
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.workflow.run import ROOT, snakemake
+
 # config folder -> (targets, rules the dry run must plan)
 MATRIX = {
     "config": (("all", "transfer"), {"convert", "clean_mesh", "ingest", "sensors", "report", "transfer_grasp"}),
@@ -33,10 +29,7 @@ def test_every_test_config_is_in_the_matrix():
 def test_a_test_config_plans_its_targets(name, tmp_path):
     targets, rules = MATRIX[name]
     configfile = ROOT / ".test" / name / "config.yaml"
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"), "--directory", str(tmp_path)]
-    cmd += [*targets, "--dry-run", "--printshellcmds", "--configfile", str(configfile), "--cores", "2"]
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+    out = snakemake(tmp_path, *targets, "--dry-run", "--printshellcmds", configfile=configfile, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     text = out.stdout + out.stderr
     planned = {line.split()[0] for line in text.split("Job stats:", 1)[1].split("\n\n", 1)[0].splitlines()[3:]}

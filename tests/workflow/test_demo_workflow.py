@@ -1,6 +1,5 @@
 """The embedded demo config: its DAG plans every stage; lint and snakefmt; config validation; the real run (slow)."""
 
-import os
 import re
 import subprocess
 import sys
@@ -9,9 +8,9 @@ from pathlib import Path
 import pytest
 import yaml
 
+from tests.workflow.run import ROOT, snakemake
 from tests.workflow.synth_folder import write_synth_folder
 
-ROOT = Path(__file__).resolve().parents[2]
 STAGES = (
     "synth",
     "clean_mesh",
@@ -27,26 +26,6 @@ STAGES = (
 )
 
 
-def _snakemake(workdir: Path, *args: str, configfile: Path = ROOT / "config" / "config.yaml", timeout: int = 900):
-    env = dict(os.environ)
-    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"
-    cmd = [
-        sys.executable,
-        "-m",
-        "snakemake",
-        "--snakefile",
-        str(ROOT / "Snakefile"),
-        "--directory",
-        str(workdir),
-        "--configfile",
-        str(configfile),
-        "--cores",
-        "2",
-        *args,
-    ]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
-
-
 def _jobs(text: str) -> dict[str, int]:
     table = text.split("Job stats:", 1)[1].split("\n\n", 1)[0]
     return {m.group(1): int(m.group(2)) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.M)}
@@ -54,6 +33,11 @@ def _jobs(text: str) -> dict[str, int]:
 
 def _demo_is_synth() -> bool:
     return yaml.safe_load((ROOT / "config" / "config.yaml").read_text())["source"]["adapter"] == "synth"
+
+
+def run_demo(workdir: Path, *args: str, configfile: Path = ROOT / "config" / "config.yaml", timeout: int = 900):
+    """Snakemake on the shipped config (or ``configfile``) in ``workdir``."""
+    return snakemake(workdir, *args, configfile=configfile, timeout=timeout)
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +55,7 @@ def demo_work(tmp_path_factory, request):
 
 
 def test_the_demo_plans_every_stage_for_its_six_sequences(demo_work):
-    out = _snakemake(demo_work, "--dry-run")
+    out = run_demo(demo_work, "--dry-run")
     assert out.returncode == 0, out.stderr[-3000:]
     jobs = _jobs(out.stdout + out.stderr)
     assert "synth" not in jobs and jobs["report"] == 1 and jobs["clean_mesh"] == 6
@@ -83,7 +67,7 @@ def test_the_demo_plans_every_stage_for_its_six_sequences(demo_work):
 def test_the_slurm_profile_groups_four_sequences_post_sensor_stages_per_job(demo_work):
     if _demo_is_synth():
         pytest.xfail("after a finished synth checkpoint Snakemake merges the groups again (test_synth_checkpoint.py)")
-    out = _snakemake(demo_work, "--dry-run", "--profile", str(ROOT / "workflow" / "profiles" / "slurm"))
+    out = run_demo(demo_work, "--dry-run", "--profile", str(ROOT / "workflow" / "profiles" / "slurm"))
     assert out.returncode == 0, out.stderr[-3000:]
     text = out.stdout + out.stderr
     groups = text.split("Group job hands")[1:]
@@ -116,19 +100,19 @@ def test_snakefmt_leaves_the_workflow_unchanged():
 def test_invalid_config_is_rejected(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("dataset: ../escape\n")
-    out = _snakemake(tmp_path, "--dry-run", configfile=bad, timeout=300)
+    out = run_demo(tmp_path, "--dry-run", configfile=bad, timeout=300)
     assert out.returncode != 0 and "dataset" in out.stdout + out.stderr
 
 
 @pytest.mark.slow
 def test_the_demo_runs_end_to_end_and_its_report_has_the_previews(tmp_path):
-    first = _snakemake(tmp_path, timeout=1800)
+    first = run_demo(tmp_path, timeout=1800)
     assert first.returncode == 0, first.stderr[-4000:]
     results = tmp_path / "results" / "demo"
     assert len(list((results / "hands").glob("*.h5"))) == 6
     assert len(list((results / "previews").glob("*.mp4"))) == 6
-    assert "Nothing to be done" in (lambda o: o.stdout + o.stderr)(_snakemake(tmp_path, "--dry-run"))
-    report = _snakemake(tmp_path, "--report", str(tmp_path / "report.html"))
+    assert "Nothing to be done" in (lambda o: o.stdout + o.stderr)(run_demo(tmp_path, "--dry-run"))
+    report = run_demo(tmp_path, "--report", str(tmp_path / "report.html"))
     assert report.returncode == 0, report.stderr[-2000:]
     html = (tmp_path / "report.html").read_text(errors="replace")
     for item in ("Previews", "Summary", "Meshes", ".mp4", "heatmaps.png"):

@@ -8,10 +8,7 @@ takes it as done; real Snakemake then plans and runs the stages after it.
 from __future__ import annotations
 
 import json
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -19,31 +16,12 @@ import yaml
 
 from grip.data.adapters.base import AdapterError
 from grip.workflow.dataset import synth_failures, written_synth_entries
+from tests.workflow.run import ROOT, snakemake
 from tests.workflow.synth_folder import write_synth_folder
 
-ROOT = Path(__file__).resolve().parents[2]
 DATASET = "st"
 SYNTH = {"name": "st", "seed": 7, "sequences": 3, "subjects": 2, "objects": ["box_large", "duck", "random_001"]}
 ERROR = "no grasp passed the gates in 6 attempts"
-
-
-def snakemake(workdir: Path, *args: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
-    cmd = [
-        sys.executable,
-        "-m",
-        "snakemake",
-        "--snakefile",
-        str(ROOT / "Snakefile"),
-        "--directory",
-        str(workdir),
-        "--configfile",
-        str(workdir / "config.yaml"),
-        "--cores",
-        "2",
-        *args,
-    ]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
 
 
 def write_config(work: Path, dataset: str, synth_config: Path) -> None:

@@ -15,7 +15,8 @@ import yaml
 
 from grip.models import load_model
 from grip.sensors import SensorConfig
-from tests.workflow.test_workflow import ROOT, planned, snakemake, write_sequence_file
+from tests.workflow.run import ROOT, snakemake
+from tests.workflow.test_workflow import planned, write_sequence_file
 
 pytestmark = pytest.mark.slow  # about 3 min: the train and evaluate targets run for real
 

@@ -12,7 +12,6 @@ import os
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -24,8 +23,8 @@ from grip.demo import BOX_HALF, make_demo_sequence
 from grip.models import CNet, RNet, save_model
 from grip.models.config import CNetConfig, InputSpec, RNetConfig
 from grip.sensors import SensorConfig
+from tests.workflow.run import ROOT, snakemake, snakemake_command, snakemake_env
 
-ROOT = Path(__file__).resolve().parents[2]
 OUTPUTS = (
     *(("input", ".h5"), ("cnet", ".h5"), ("hands", ".h5"), ("physics", ".json"), ("metrics", ".json")),
     *(("previews", ".mp4"), ("previews", ".png"), ("export", ".h5")),
@@ -34,14 +33,6 @@ PER_SEQUENCE = (
     *("ingest", "sensors", "predict_hands", "refine_hands", "check_physics", "compute_metrics", "render_preview"),
     "export",
 )
-
-
-def snakemake(workdir: Path, *args: str, timeout: int = 900) -> subprocess.CompletedProcess:
-    env = dict(os.environ)
-    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"), "--directory", str(workdir)]
-    cmd += ["--configfile", str(workdir / "config.yaml"), "--cores", "2", *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
 def planned(workdir: Path, *targets: str) -> dict[str, int]:
@@ -196,21 +187,13 @@ def test_a_killed_run_finished_with_rerun_incomplete_equals_an_uninterrupted_one
         write_sequence_file(data, anny, "b", "box_large", 1.2)
         write_tiny_config(work, data, anny)
         runs[name] = work
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
-    cmd = [
-        sys.executable,
-        "-m",
-        "snakemake",
-        "--snakefile",
-        str(ROOT / "Snakefile"),
-        "--directory",
-        str(runs["killed"]),
-        "--configfile",
-        str(runs["killed"] / "config.yaml"),
-        "--cores",
-        "2",
-    ]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    proc = subprocess.Popen(
+        snakemake_command(runs["killed"]),
+        env=snakemake_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     target = runs["killed"] / "results" / "wt" / "cnet" / "a.h5"
     deadline = time.time() + 600
     while not target.exists() and time.time() < deadline and proc.poll() is None:

@@ -1,0 +1,42 @@
+"""The project's real Snakemake run from a test: one command line for every workflow test."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def snakemake_env() -> dict[str, str]:
+    """This environment with the test interpreter's folder first on PATH (the rules call ``grip``)."""
+    return dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+
+
+def snakemake_command(workdir: Path, *args: str, configfile: Path | None = None) -> list[str]:
+    """``python -m snakemake`` on the project's Snakefile in ``workdir`` (config: ``workdir/config.yaml``)."""
+    config = configfile if configfile is not None else workdir / "config.yaml"
+    return [
+        sys.executable,
+        "-m",
+        "snakemake",
+        "--snakefile",
+        str(ROOT / "Snakefile"),
+        "--directory",
+        str(workdir),
+        "--configfile",
+        str(config),
+        "--cores",
+        "2",
+        *args,
+    ]
+
+
+def snakemake(
+    workdir: Path, *args: str, configfile: Path | None = None, timeout: int = 900
+) -> subprocess.CompletedProcess:
+    """Run Snakemake to the end; stdout and stderr captured."""
+    cmd = snakemake_command(workdir, *args, configfile=configfile)
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=snakemake_env())

@@ -72,9 +72,8 @@ def _h5_items(path: Path, root: str) -> dict[str, object]:
     return items
 
 
-def same(a: Path, b: Path, root_a: str, root_b: str) -> bool:
-    if a.read_bytes() == b.read_bytes():
-        return True
+def equal_but_for_wall_clock(a: Path, b: Path, root_a: str, root_b: str) -> bool:
+    """Two files whose bytes differ: equal once their wall-clock values are left out (HDF5, JSON)."""
     if a.suffix == ".h5":
         return _h5_items(a, root_a) == _h5_items(b, root_b)
     if a.suffix == ".json":
@@ -99,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     for rel in sorted(files_a & files_b):
         if (args.a / rel).read_bytes() == (args.b / rel).read_bytes():
             identical += 1
-        elif not same(args.a / rel, args.b / rel, root_a, root_b):
+        elif not equal_but_for_wall_clock(args.a / rel, args.b / rel, root_a, root_b):
             problems.append(f"differs: {rel}")
     print("\n".join(problems))
     common = len(files_a & files_b)

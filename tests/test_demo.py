@@ -6,7 +6,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from grip.demo import BOX_HALF, box_signed_distance, min_jerk, run_demo
+from grip.demo import BOX_HALF, box_signed_distance, run_demo
+from grip.geometry.trajectory import min_jerk
 
 
 def test_box_distance_geometric_truths():

@@ -17,8 +17,8 @@ import pytest
 import trimesh
 from scipy.spatial import ConvexHull
 
+from grip import files as files_module
 from grip.mesh import CleanConfig, MeshError, clean_mesh, load_clean_mesh
-from grip.mesh import clean as clean_module
 
 DATA = Path(pybullet_data.getDataPath())
 RANDOM_000 = DATA / "random_urdfs" / "000" / "000.obj"
@@ -258,7 +258,7 @@ def test_output_is_written_atomically(tmp_path, monkeypatch):
     def fail(_fd: int) -> None:
         raise OSError("disk full")
 
-    monkeypatch.setattr(clean_module.os, "fsync", fail)  # fails after the temporary file is partly written
+    monkeypatch.setattr(files_module.os, "fsync", fail)  # fails after the temporary file is partly written
     with pytest.raises(OSError, match="disk full"):
         clean_mesh(src, out)
     monkeypatch.undo()

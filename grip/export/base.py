@@ -24,7 +24,7 @@ import numpy as np
 
 import grip
 from grip.data.sequence import SCHEMA, Sequence
-from grip.files import sha256_file
+from grip.files import atomic_path, sha256_file
 
 NETWORKS = ("cnet", "rnet", "anet")
 MAX_SOURCE_HOPS = 8
@@ -111,14 +111,8 @@ def atomic_write(path: Path, write: Callable[[BinaryIO], None]) -> Path:
     """Call ``write(file)`` on a temporary file next to ``path``, then rename it to ``path``."""
     if path.is_dir():
         raise ExportError(f"{path} is a folder; give a file name")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "wb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        write(fh)
     return path
 
 

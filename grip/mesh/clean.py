@@ -15,8 +15,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -28,6 +26,7 @@ import pymeshlab
 import scipy.spatial
 import trimesh
 
+from grip.files import atomic_write_bytes
 from grip.mesh.cleaned import MeshError
 
 log = logging.getLogger(__name__)
@@ -82,7 +81,7 @@ def clean_mesh(
     metres = (verts * (UNITS_TO_METRES[config.units] * config.scale)).astype(np.float32)  # as the PLY stores them
     mesh = trimesh.Trimesh(metres.astype(np.float64), faces, process=False)
     data = trimesh.exchange.ply.export_ply(mesh, encoding="binary", vertex_normal=False, include_attributes=False)
-    _atomic_write(out_ply, data)
+    atomic_write_bytes(out_ply, data)
     report["after"] = _counts(_meshset(mesh.vertices, mesh.faces))
     report["repairs"] = repairs
     report["decimation_broke_watertightness"] = broke
@@ -91,7 +90,7 @@ def clean_mesh(
     report["mesh_sha256"] = hashlib.sha256(data).hexdigest()
     report["elapsed_s"] = round(time.perf_counter() - start, 4)
     if report_json is not None:
-        _atomic_write(Path(report_json), (json.dumps(report, indent=2) + "\n").encode())
+        atomic_write_bytes(Path(report_json), (json.dumps(report, indent=2) + "\n").encode())
     log.info("cleaned %s -> %s in %.2f s (%s)", src, out_ply, report["elapsed_s"], report["after"])
     return report
 
@@ -522,18 +521,3 @@ def _measure(mesh: trimesh.Trimesh, warnings: list[str]) -> dict[str, Any]:
         "extents_m": extents,
         "largest_extent_m": largest,
     }
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to a temporary file in ``path``'s folder, then rename it over ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -40,3 +41,11 @@ def snakemake(
     """Run Snakemake to the end; stdout and stderr captured."""
     cmd = snakemake_command(workdir, *args, configfile=configfile)
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=snakemake_env())
+
+
+def job_stats(text: str) -> dict[str, int]:
+    """rule -> jobs in Snakemake's "Job stats" table of ``text`` (no "total"; {} when there is nothing to do)."""
+    if "Nothing to be done" in text:
+        return {}
+    table = text.split("Job stats:", 1)[1].split("\n\n", 1)[0]
+    return {m.group(1): int(m.group(2)) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.M) if m.group(1) != "total"}

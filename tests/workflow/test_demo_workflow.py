@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from tests.workflow.run import ROOT, snakemake
+from tests.workflow.run import ROOT, job_stats, snakemake
 from tests.workflow.synth_folder import write_synth_folder
 
 STAGES = (
@@ -24,11 +24,6 @@ STAGES = (
     "export",
     "report",
 )
-
-
-def _jobs(text: str) -> dict[str, int]:
-    table = text.split("Job stats:", 1)[1].split("\n\n", 1)[0]
-    return {m.group(1): int(m.group(2)) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.M)}
 
 
 def _demo_is_synth() -> bool:
@@ -57,7 +52,7 @@ def demo_work(tmp_path_factory, request):
 def test_the_demo_plans_every_stage_for_its_six_sequences(demo_work):
     out = run_demo(demo_work, "--dry-run")
     assert out.returncode == 0, out.stderr[-3000:]
-    jobs = _jobs(out.stdout + out.stderr)
+    jobs = job_stats(out.stdout + out.stderr)
     assert "synth" not in jobs and jobs["report"] == 1 and jobs["clean_mesh"] == 6
     for rule in STAGES[2:-1]:
         assert jobs[rule] == 6, (rule, jobs)

@@ -7,7 +7,6 @@ does not run as root (see tests/cluster/slurm.py).
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys
@@ -16,8 +15,8 @@ from pathlib import Path
 import pytest
 
 from tests.cluster.slurm import LocalSlurm, squeue_jobs
+from tests.workflow.run import ROOT, snakemake_env
 
-ROOT = Path(__file__).resolve().parents[2]
 PROFILE = ROOT / "workflow" / "profiles" / "slurm"
 DATASET = "slurmtest"
 RULES = ("clean_mesh", "ingest", "sensors")
@@ -51,8 +50,6 @@ def write_config(workdir: Path, data: Path) -> Path:
 
 def run_snakemake(workdir: Path, config: Path, target: str) -> subprocess.CompletedProcess:
     """snakemake --profile workflow/profiles/slurm under ``timeout -k``, the venv's bin first on PATH."""
-    env = dict(os.environ)
-    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"
     cmd = [
         "timeout",
         "-k",
@@ -72,7 +69,7 @@ def run_snakemake(workdir: Path, config: Path, target: str) -> subprocess.Comple
         "--slurm-keep-successful-logs",
         target,
     ]
-    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=TIMEOUT_S + 30, cwd=workdir)
+    return subprocess.run(cmd, capture_output=True, text=True, env=snakemake_env(), timeout=TIMEOUT_S + 30, cwd=workdir)
 
 
 def submitted_job_ids(output: str) -> list[str]:

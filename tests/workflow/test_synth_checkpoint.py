@@ -16,7 +16,7 @@ import yaml
 
 from grip.data.adapters.base import AdapterError
 from grip.workflow.dataset import synth_failures, written_synth_entries
-from tests.workflow.run import ROOT, snakemake
+from tests.workflow.run import ROOT, job_stats, snakemake
 from tests.workflow.synth_folder import write_synth_folder
 
 DATASET = "st"
@@ -29,13 +29,6 @@ def write_config(work: Path, dataset: str, synth_config: Path) -> None:
     config = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
     config.update(dataset=dataset, source={"adapter": "synth", "config": str(synth_config)}, transfer={"pairs": []})
     (work / "config.yaml").write_text(yaml.safe_dump(config))
-
-
-def job_stats(text: str) -> dict[str, int]:
-    if "Nothing to be done" in text:
-        return {}
-    table = text.split("Job stats:", 1)[1].split("\n\n", 1)[0]
-    return {m.group(1): int(m.group(2)) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.M) if m.group(1) != "total"}
 
 
 def test_written_entries_are_the_cards_ok_jobs_with_a_file_and_the_rest_are_synth_failures(tmp_path):

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -23,7 +22,7 @@ from grip.demo import BOX_HALF, make_demo_sequence
 from grip.models import CNet, RNet, save_model
 from grip.models.config import CNetConfig, InputSpec, RNetConfig
 from grip.sensors import SensorConfig
-from tests.workflow.run import ROOT, snakemake, snakemake_command, snakemake_env
+from tests.workflow.run import ROOT, job_stats, snakemake, snakemake_command, snakemake_env
 
 OUTPUTS = (
     *(("input", ".h5"), ("cnet", ".h5"), ("hands", ".h5"), ("physics", ".json"), ("metrics", ".json")),
@@ -39,11 +38,7 @@ def planned(workdir: Path, *targets: str) -> dict[str, int]:
     """rule -> number of jobs a dry run (of ``targets``, default: all) plans ({} when there is nothing to do)."""
     out = snakemake(workdir, "--dry-run", *targets)
     assert out.returncode == 0, out.stderr[-3000:]
-    text = out.stdout + out.stderr
-    if "Nothing to be done" in text:
-        return {}
-    table = text.split("Job stats:", 1)[1].split("\n\n", 1)[0]
-    return {m.group(1): int(m.group(2)) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.M) if m.group(1) != "total"}
+    return job_stats(out.stdout + out.stderr)
 
 
 def write_weights(folder: Path, body, seed: int) -> dict[str, str]:

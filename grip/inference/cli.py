@@ -6,9 +6,13 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from grip.inference import DEFAULT_WEIGHTS, WEIGHTS_DIR
 from grip.paths import PACKAGE_DIR
+
+if TYPE_CHECKING:
+    from grip.inference.weights import WeightsCheck
 
 DESCRIPTION = f"""\
 Generate both hands' finger poses for canonical sequence files (body motion + rigid object
@@ -20,7 +24,17 @@ config hash and the source file. Stages: [ANet: arm denoising] -> stage-1 sensor
 skipped; the exit status is 1 if any failed.
 
 Packaged weights, in {WEIGHTS_DIR.relative_to(PACKAGE_DIR.parent)}/: cnet.safetensors (the default --cnet),
-rnet.safetensors (used when present, unless --no-rnet), anet.safetensors (only with --anet)."""
+rnet.safetensors (used when present, unless --no-rnet), anet.safetensors (only with --anet).
+
+Every model file is verified before it is used: against the sha256 that a card.json beside it
+lists (the packaged weights' card), else against the content digest its own header holds (what
+`grip train` writes). A file that fails, or that nothing can verify, stops the run naming the
+expected and the actual hash, unless --allow-unverified-weights: then it is used with a warning
+and the provenance says predict_weights_verified=false."""
+ALLOW_HELP = (
+    "use model files that do not match their card.json sha256 or header digest, or that nothing can verify "
+    "(a warning; the provenance records weights_verified false)"
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -40,6 +54,7 @@ def _add_predict_stage(sub: argparse._SubParsersAction) -> None:
     for kind in ("anet", "cnet", "rnet"):
         p.add_argument(f"--{kind}", type=Path, default=None, help=f"{kind.upper()} model file")
     p.add_argument("--batch", type=int, default=1024)
+    p.add_argument("--allow-unverified-weights", action="store_true", help=ALLOW_HELP)
     p.set_defaults(func=run_stage)
 
 
@@ -84,6 +99,7 @@ def _add_predict(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (weights trained for SMPL-X only)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--allow-unverified-weights", action="store_true", help=ALLOW_HELP)
     p.set_defaults(func=run)
 
 
@@ -91,15 +107,20 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from grip.inference import Pipeline, body_for_weights, predict_many, resolve_weights
+    from grip.inference.weights import verify_weights
 
+    allow = args.allow_unverified_weights
     try:
         cnet = resolve_weights("cnet", args.cnet)
         rnet = None if args.no_rnet else resolve_weights("rnet", args.rnet, required=args.rnet is not None)
         anet = None if args.anet is None else resolve_weights("anet", None if args.anet == "default" else args.anet)
+        for path in (cnet, rnet, anet):  # before any header is read: a tampered file fails on its hash
+            if path is not None:
+                _warn_unverified("grip predict", verify_weights(path, allow_unverified=allow))
         body = body_for_weights(cnet, args.smplx_dir)
         dtype = torch.bfloat16 if args.bf16 else torch.float32
         pipeline = Pipeline.from_files(
-            cnet, rnet, anet, body=body, device=args.device, batch_size=args.batch, dtype=dtype
+            cnet, rnet, anet, body=body, device=args.device, batch_size=args.batch, dtype=dtype, allow_unverified=allow
         )
     except (ValueError, OSError, RuntimeError) as exc:  # missing or wrong model files, spec mismatches, no CUDA
         print(f"grip predict: {exc}", file=sys.stderr)
@@ -118,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
         "frames_per_s": round(report.frames_per_s, 1),
         "seconds_per_stage": {k: round(v, 3) for k, v in report.timings.items()},
         "weights": {k: str(v) for k, v in (("cnet", cnet), ("rnet", rnet), ("anet", anet)) if v is not None},
+        "weights_verified": pipeline.weights_verified,
         "out": str(args.out),
     }
     print(json.dumps(summary, indent=1))
@@ -133,16 +155,25 @@ def run_stage(args: argparse.Namespace) -> int:
         return 2
     from grip.data.sequence import SequenceFormatError
     from grip.inference.stages import run_anet, run_cnet, run_rnet
+    from grip.inference.weights import verify_weights
 
+    allow = args.allow_unverified_weights
     try:
+        _warn_unverified("grip predict-stage", verify_weights(getattr(args, args.stage), allow_unverified=allow))
         if args.stage == "cnet":
-            out = run_cnet(args.sequence, args.shards, args.cnet, args.out, args.batch)
+            out = run_cnet(args.sequence, args.shards, args.cnet, args.out, args.batch, allow)
         elif args.stage == "rnet":
-            out = run_rnet(args.sequence, args.mesh, args.rnet, args.out, args.batch)
+            out = run_rnet(args.sequence, args.mesh, args.rnet, args.out, args.batch, allow)
         else:
-            out = run_anet(args.sequence, args.mesh, args.anet, args.out)
+            out = run_anet(args.sequence, args.mesh, args.anet, args.out, allow)
     except (SequenceFormatError, ValueError, OSError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(json.dumps({"stage": args.stage, "out": str(out)}))
     return 0
+
+
+def _warn_unverified(command: str, check: WeightsCheck) -> None:
+    """One stderr line for a model file used unverified (``--allow-unverified-weights``)."""
+    if not check.verified:
+        print(f"{command}: warning: using UNVERIFIED weights: {check.problem}", file=sys.stderr)

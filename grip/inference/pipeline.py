@@ -35,7 +35,7 @@ import torch
 import grip
 from grip.body.base import BodyModel
 from grip.data.sequence import Sequence
-from grip.files import sha256_file
+from grip.files import portable_path, sha256_file
 from grip.geometry.distance import MeshDistance
 from grip.geometry.rotations import sixd_to_matrix
 from grip.inference.steps import (
@@ -48,7 +48,7 @@ from grip.inference.steps import (
     timed,
     with_rotvec,
 )
-from grip.inference.weights import body_for_weights, sensor_config_of, state_digest
+from grip.inference.weights import body_for_weights, sensor_config_of, state_digest, verify_weights
 from grip.models import ANet, CNet, RNet, load_model
 from grip.models.config import InputSpec, check_equal, to_json
 from grip.models.inputs import cnet_features, cnet_inputs, sequence_windows
@@ -67,7 +67,9 @@ class Pipeline:
     and RNet at once. The networks run in ``dtype``: float32 (the default), or bfloat16 (opt-in: fast
     on CPUs with AMX and on GPUs, at bfloat16's ~3 significant digits; the networks are then copies,
     the given ones unchanged). ``step_threads``: torch threads for per-frame work (ANet's steps;
-    ``StreamingPredictor``'s default), see ``grip.runtime.torch_threads``.
+    ``StreamingPredictor``'s default), see ``grip.runtime.torch_threads``. ``verified_by``: network ->
+    how its file was verified (``WeightsCheck.verified_by``: "card" or "header"); a network missing
+    there (built in memory, or a file allowed unverified) counts as unverified in the provenance.
     """
 
     def __init__(
@@ -82,6 +84,7 @@ class Pipeline:
         weights_sha256: dict[str, str] | None = None,
         dtype: torch.dtype = torch.float32,
         step_threads: int | None = 1,
+        verified_by: dict[str, str] | None = None,
     ) -> None:
         given = {k: m for k, m in (("anet", anet), ("cnet", cnet), ("rnet", rnet)) if m is not None}
         if not given:
@@ -97,6 +100,7 @@ class Pipeline:
             check_equal(where, model.spec.to_json(), self.spec.to_json())
         hashes = weights_sha256 or {}
         self.weights_sha256 = {k: hashes.get(k) or state_digest(m) for k, m in given.items()}
+        self.verified_by = {k: (verified_by or {}).get(k, "") for k in given}
         copied = dtype != torch.float32  # cast copies, so the given networks stay float32
         self.models = {k: (copy.deepcopy(m) if copied else m).eval().to(self.device, dtype) for k, m in given.items()}
         self.cnet, self.rnet, self.anet = (self.models.get(k) for k in ("cnet", "rnet", "anet"))
@@ -113,28 +117,43 @@ class Pipeline:
         device: str = "cpu",
         batch_size: int = 1024,
         dtype: torch.dtype = torch.float32,
+        allow_unverified: bool = False,
     ) -> Pipeline:
-        """Load model files (each checked against ``body`` and CNet's sensor config); their sha256 go
-        into the provenance of what the pipeline writes."""
-        sensor = sensor_config_of(cnet_path)
+        """Load model files, each first verified (``verify_weights``: its card's sha256, else its header
+        digest; ``WeightsVerificationError`` unless ``allow_unverified``) and checked against ``body`` and
+        CNet's sensor config; their sha256 and whether they were verified go into the provenance."""
         paths = {k: Path(p) for k, p in (("cnet", cnet_path), ("rnet", rnet_path), ("anet", anet_path)) if p}
+        checks = {kind: verify_weights(path, allow_unverified) for kind, path in paths.items()}
+        sensor = sensor_config_of(cnet_path)
         models = {kind: load_model(path, body, sensor, kind=kind) for kind, path in paths.items()}
-        hashes = {kind: sha256_file(path) for kind, path in paths.items()}
+        hashes = {kind: check.sha256 for kind, check in checks.items()}
+        verified = {kind: check.verified_by for kind, check in checks.items()}
         rnet, anet = models.get("rnet"), models.get("anet")
-        return cls(body, models["cnet"], rnet, anet, sensor, device, batch_size, hashes, dtype)
+        return cls(body, models["cnet"], rnet, anet, sensor, device, batch_size, hashes, dtype, verified_by=verified)
 
     @classmethod
-    def for_stage(cls, kind: str, path: str | Path, batch_size: int = 1024) -> Pipeline:
+    def for_stage(cls, kind: str, path: str | Path, batch_size: int = 1024, allow_unverified: bool = False) -> Pipeline:
         """The pipeline of one model file (``kind`` "anet", "cnet" or "rnet") for running its stage alone
-        (``grip.inference.stages``): the body model and sensor config its header names, on the CPU in
-        float32, per-frame work on the caller's torch threads."""
+        (``grip.inference.stages``): verified first as in ``from_files``, then the body model and sensor
+        config its header names, on the CPU in float32, per-frame work on the caller's torch threads."""
+        check = verify_weights(path, allow_unverified)
         body, sensor = body_for_weights(path), sensor_config_of(path)
         model = load_model(path, body, sensor, kind=kind)
         models = {k: model if k == kind else None for k in ("cnet", "rnet", "anet")}
-        hashes = {kind: sha256_file(path)}
         return cls(
-            body, **models, sensor_config=sensor, batch_size=batch_size, weights_sha256=hashes, step_threads=None
+            body,
+            **models,
+            sensor_config=sensor,
+            batch_size=batch_size,
+            weights_sha256={kind: check.sha256},
+            step_threads=None,
+            verified_by={kind: check.verified_by},
         )
+
+    @property
+    def weights_verified(self) -> bool:
+        """True when every network's file was verified (``verify_weights``)."""
+        return all(self.verified_by.values())
 
     @property
     def config_hash(self) -> str:
@@ -239,6 +258,8 @@ class Pipeline:
             "predict_grip_version": grip.__version__,
         }
         out |= {f"predict_{kind}_sha256": digest for kind, digest in self.weights_sha256.items()}
+        out["predict_weights_verified"] = "true" if self.weights_verified else "false"
+        out |= {f"predict_{kind}_verified_by": by or "unverified" for kind, by in self.verified_by.items()}
         if source is not None:
-            out |= {"predict_source_file": str(source), "predict_source_sha256": sha256_file(source)}
+            out |= {"predict_source_file": portable_path(source), "predict_source_sha256": sha256_file(source)}
         return out

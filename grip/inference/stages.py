@@ -18,7 +18,6 @@ The command (parser and handler) is in ``grip.inference.cli``, so ``grip --help`
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +25,7 @@ import numpy as np
 from grip.body.base import BodyModel
 from grip.data.sequence import Sequence, read_sequence, write_sequence
 from grip.data.shards import iter_sequence
+from grip.files import portable_path
 from grip.geometry.rotations import matrix_to_6d, sixd_to_matrix
 from grip.inference.pipeline import Pipeline
 from grip.inference.steps import Prediction
@@ -37,7 +37,8 @@ from grip.sensors.precompute import sensor_config_from_shards
 def _provenance(stage: str, pipeline: Pipeline, source: Path) -> dict[str, str]:
     return {
         f"stage_{stage}_sha256": pipeline.weights_sha256[stage],
-        f"stage_{stage}_source": str(source),
+        f"stage_{stage}_weights_verified": "true" if pipeline.weights_verified else "false",
+        f"stage_{stage}_source": portable_path(source),
         "hands": "grip-predicted",
     }
 
@@ -48,13 +49,15 @@ def _write(
     """The upgraded sequence at ``out``, its object mesh path made relative to ``out``'s folder."""
     mesh = Path(seq.object_mesh)
     mesh = mesh if mesh.is_absolute() else source.parent / mesh
-    relative = os.path.relpath(mesh.resolve(), out.resolve().parent)
+    relative = portable_path(mesh, out.parent)  # absolute when outside the checkout: the same in any checkout
     return write_sequence(upgraded_sequence(seq, prediction, body, provenance, relative), out)
 
 
-def run_cnet(sequence: Path, shards: Path, cnet_path: Path, out: Path, batch_size: int = 1024) -> Path:
-    """CNet's hands for ``sequence`` from its shard folder -> ``out``."""
-    pipeline = Pipeline.for_stage("cnet", cnet_path, batch_size)
+def run_cnet(
+    sequence: Path, shards: Path, cnet_path: Path, out: Path, batch_size: int = 1024, allow_unverified: bool = False
+) -> Path:
+    """CNet's hands for ``sequence`` from its shard folder -> ``out`` (``allow_unverified``: see ``for_stage``)."""
+    pipeline = Pipeline.for_stage("cnet", cnet_path, batch_size, allow_unverified)
     wanted, stored = pipeline.sensor_config, sensor_config_from_shards(shards)
     if wanted.digest() != stored.digest():
         raise ValueError(f"{shards}: sensors computed with {stored}, but {cnet_path} was trained on {wanted}")
@@ -65,9 +68,11 @@ def run_cnet(sequence: Path, shards: Path, cnet_path: Path, out: Path, batch_siz
     return _write(seq, sequence, prediction, pipeline.body, _provenance("cnet", pipeline, sequence), out)
 
 
-def run_rnet(sequence: Path, mesh: Path, rnet_path: Path, out: Path, batch_size: int = 1024) -> Path:
+def run_rnet(
+    sequence: Path, mesh: Path, rnet_path: Path, out: Path, batch_size: int = 1024, allow_unverified: bool = False
+) -> Path:
     """RNet's refinement of the hands in ``sequence`` (CNet's), proximity recomputed on them -> ``out``."""
-    pipeline = Pipeline.for_stage("rnet", rnet_path, batch_size)
+    pipeline = Pipeline.for_stage("rnet", rnet_path, batch_size, allow_unverified)
     body, seq = pipeline.body, read_sequence(sequence)
     rot = seq.joint_rotations(body.dtype)
     fingers = body.get_fingers(rot)  # (T, 2, 15, 3, 3): CNet's hands
@@ -78,9 +83,9 @@ def run_rnet(sequence: Path, mesh: Path, rnet_path: Path, out: Path, batch_size:
     return _write(seq, sequence, prediction, body, _provenance("rnet", pipeline, sequence), out)
 
 
-def run_anet(sequence: Path, mesh: Path, anet_path: Path, out: Path) -> Path:
+def run_anet(sequence: Path, mesh: Path, anet_path: Path, out: Path, allow_unverified: bool = False) -> Path:
     """ANet's denoised arms for ``sequence`` (fingers untouched) -> ``out``."""
-    pipeline = Pipeline.for_stage("anet", anet_path)
+    pipeline = Pipeline.for_stage("anet", anet_path, allow_unverified=allow_unverified)
     body, seq = pipeline.body, read_sequence(sequence)
     denoised = pipeline.denoise(seq, distance_for_mesh(mesh), pipeline.rig(seq.shape))
     fingers = body.get_fingers(seq.joint_rotations(body.dtype)).float()

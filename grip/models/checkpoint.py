@@ -8,9 +8,12 @@ as "not a safetensors file".
 
 * Model file (``grip.model`` v1): tensors = the module's ``state_dict`` (optionally float16,
   cast back to float32 on load); header = kind, model config, input spec (body model id,
-  joints, shape size, the full sensor config), the sensor config's digest, stored dtype and
-  free ``info``. ``load_model`` rebuilds the network and refuses a file whose spec differs from
-  the given body model and sensor config, naming the field.
+  joints, shape size, the full sensor config), the sensor config's digest, stored dtype,
+  free ``info`` and ``content_sha256`` (``content_digest``: sha256 of the rest of the header and
+  of every tensor's name, dtype, shape and bytes; files written before it have none), which
+  ``grip.inference.weights.verify_weights`` checks where no ``card.json`` lists the file.
+  ``load_model`` rebuilds the network and refuses a file whose spec differs from the given body
+  model and sensor config, naming the field.
 * Training state (``grip.train_state`` v1): tensors = ``model.*`` (state dict, float32),
   ``optim.<param>.<key>`` (Adam's per-parameter tensors, ``step`` included) and the RNG
   states as uint8: ``rng.torch`` (global: dropout), ``rng.generator`` (the trainer's: epoch
@@ -20,6 +23,7 @@ as "not a safetensors file".
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import random
@@ -53,6 +57,7 @@ MODEL_FORMAT = "grip.model"
 STATE_FORMAT = "grip.train_state"
 FORMAT_VERSION = 1
 HEADER_KEY = "grip"
+CONTENT_KEY = "content_sha256"  # the model header's digest of itself and the tensors (``content_digest``)
 MODEL_KINDS: dict[str, tuple[type[nn.Module], type]] = {
     "cnet": (CNet, CNetConfig),
     "rnet": (RNet, RNetConfig),
@@ -101,6 +106,26 @@ def read_header(path: str | Path, expected_format: str = MODEL_FORMAT) -> dict[s
     return header
 
 
+def content_digest(header: dict[str, Any], tensors: dict[str, torch.Tensor]) -> str:
+    """sha256 of a model file's content: its header (without ``CONTENT_KEY``, keys sorted) and every tensor's
+    name, dtype, shape and bytes (as stored: a float16 file's float16 bytes), in name order."""
+    rest = json.loads(json.dumps({k: v for k, v in header.items() if k != CONTENT_KEY}))  # as a reader parses it
+    digest = hashlib.sha256(json.dumps(rest, sort_keys=True).encode())
+    for name in sorted(tensors):
+        tensor = tensors[name].detach().cpu().contiguous().reshape(-1)
+        digest.update(f"\n{name}:{tensor.dtype}:{tuple(tensors[name].shape)}\n".encode())
+        digest.update(tensor.view(torch.uint8).numpy().tobytes())
+    return digest.hexdigest()
+
+
+def stored_content_digest(path: str | Path) -> tuple[str | None, str]:
+    """(the ``content_sha256`` a model file's header holds, None if it holds none; the digest of its content now)."""
+    path = Path(path)
+    header = read_header(path)
+    stored = header.get(CONTENT_KEY)
+    return (stored if isinstance(stored, str) else None), content_digest(header, _load_tensors(path))
+
+
 def _load_tensors(path: Path) -> dict[str, torch.Tensor]:
     try:
         return load_file(str(path))
@@ -114,7 +139,10 @@ def _load_tensors(path: Path) -> dict[str, torch.Tensor]:
 def save_model(model: nn.Module, path: str | Path, half: bool = False, info: dict[str, Any] | None = None) -> Path:
     """Write a model file: weights (float16 when ``half``) and the header (kind, config, spec)."""
     tensors = {
-        k: v.half() if half and v.is_floating_point() else v.float() if v.is_floating_point() else v
+        k: (v.half() if half and v.is_floating_point() else v.float() if v.is_floating_point() else v)
+        .detach()
+        .cpu()
+        .contiguous()
         for k, v in model.state_dict().items()
     }
     header = {
@@ -128,6 +156,7 @@ def save_model(model: nn.Module, path: str | Path, half: bool = False, info: dic
         "grip_version": grip.__version__,
         "info": info or {},
     }
+    header[CONTENT_KEY] = content_digest(header, tensors)
     return _atomic_save(tensors, header, Path(path))
 
 

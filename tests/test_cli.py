@@ -61,3 +61,22 @@ def test_ingest_lists_and_converts_a_generic_dataset_and_reports_bad_files(tmp_p
     assert out.returncode == 1 and "fps" in out.stderr  # take2 lacks its frame rate; take1 is still written
     seq = read_sequence(tmp_path / "canonical" / "subject1" / "take1.h5")
     assert seq.n_frames == 6 and seq.sequence_id == "subject1/take1"
+
+
+def test_ingest_refuses_a_mesh_outside_the_root_and_writes_mesh_paths_relative_in_the_checkout(tmp_path):
+    from grip.data.sequence import read_sequence
+    from tests.adapters.formats import generic_fields, write_box_ply, write_generic
+
+    root, outside = tmp_path / "raw", tmp_path / "outside"
+    write_box_ply(outside / "box.ply")
+    write_generic(root / "take.npz", generic_fields(n_frames=6) | {"object_mesh": "../outside/box.ply"})
+    args = ("ingest", "--adapter", "generic", "--root", str(root), "--out", str(tmp_path / "canonical"))
+    refused = _grip(*args)
+    assert refused.returncode == 1 and "field 'object_mesh'" in refused.stderr and "outside" in refused.stderr
+    assert not (tmp_path / "canonical" / "take.h5").exists()
+    done = subprocess.run(  # run in the checkout tmp_path: the mesh path is written relative to the file
+        [str(GRIP), *args, "--mesh-root", str(outside)], capture_output=True, text=True, timeout=300, cwd=tmp_path
+    )
+    assert done.returncode == 0, done.stderr
+    seq = read_sequence(tmp_path / "canonical" / "take.h5")
+    assert seq.object_mesh == "../outside/box.ply" and seq.provenance["source_file"] == "raw/take.npz"

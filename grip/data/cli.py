@@ -19,7 +19,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--root", required=True, help="the dataset's root folder")
     p.add_argument("--out", default=None, help="output folder for <sequence id>.h5 files")
+    p.add_argument(
+        "--mesh-root",
+        action="append",
+        metavar="FOLDER",
+        help="a folder outside --root that object meshes named by the data files may be in (repeatable); "
+        "a mesh path elsewhere is refused",
+    )
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (GRAB, InterCap: hand PCA basis)")
+    p.add_argument(
+        "--units",
+        default="m",
+        choices=["m", "cm", "mm"],
+        help="units of the adapter's translations (body root, object), converted to metres (default m); "
+        "the object mesh is converted by `grip clean-mesh --units`",
+    )
+    p.add_argument(
+        "--up-axis",
+        default="z",
+        choices=["z", "y", "-y"],
+        help="the up axis of the adapter's world, rotated to +z (default z; a y-up SMPL-X body needs --smplx-dir "
+        "or GRIP_SMPLX_DIR for its rest pelvis). Every sequence is checked: likely mm, cm or y-up data is warned "
+        "about with the fix",
+    )
     p.add_argument("--only", nargs="*", default=None, help="sequence ids to convert (default: all)")
     p.add_argument("--list", action="store_true", help="only list the sequences (id, object, subject, split, path)")
     p.set_defaults(func=cmd_ingest)
@@ -36,6 +58,7 @@ def cmd_ingest(args: argparse.Namespace) -> int:
     from grip.body.smplx_backend import SmplxModelError
     from grip.data.adapters import get_adapter, sequence_path
     from grip.data.sequence import SequenceFormatError, write_sequence
+    from grip.files import portable_path
 
     options = {"smplx_dir": args.smplx_dir} if args.adapter in ("grab", "intercap", "behave") else {}
     for item in args.option or []:
@@ -52,10 +75,16 @@ def cmd_ingest(args: argparse.Namespace) -> int:
         for e in entries:
             print(f"{e.id}\t{e.object_id or ''}\t{e.subject or ''}\t{e.split or ''}\t{e.path}")
         return 0
+    mesh_roots = [args.root, *(args.mesh_root or [])]
     failed = {}
     for entry in tqdm(entries, desc=f"ingest {args.adapter}", unit="seq"):
         try:
-            write_sequence(adapter.read(entry), sequence_path(args.out, entry.id))
+            seq = adapter.read(
+                entry, units=args.units, up_axis=args.up_axis, smplx_dir=args.smplx_dir, mesh_roots=mesh_roots
+            )
+            out = sequence_path(args.out, entry.id)
+            seq.object_mesh = portable_path(seq.object_mesh, out.parent)  # relative to the file when in the checkout
+            write_sequence(seq, out)
         except (SequenceFormatError, SmplxModelError, ValueError, OSError) as exc:
             failed[entry.id] = str(exc)
             print(f"FAIL  {exc}", file=sys.stderr)

@@ -205,13 +205,35 @@ def gate_config(config: SynthConfig) -> SequenceGateConfig:
 
 
 def load_config(path: Path, **overrides: Any) -> SynthConfig:
-    """A ``SynthConfig`` from a YAML file, with non-None ``overrides`` applied (validated)."""
+    """A ``SynthConfig`` from a YAML file, with non-None ``overrides`` applied (validated).
+
+    The file is parsed with ``yaml.safe_load`` (plain YAML only: a ``!!python/...`` tag is never
+    constructed, let alone run); any problem with the file is one line of ``SynthConfigError`` naming it.
+    """
     if not path.is_file():
         raise SynthConfigError(f"{path}: synth config not found")
-    data = yaml.safe_load(path.read_text()) or {}
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SynthConfigError(f"{path}: synth config cannot be read ({exc})") from None
+    except yaml.YAMLError as exc:
+        raise SynthConfigError(f"{path}: not a plain YAML synth config ({_yaml_problem(exc)})") from None
     if not isinstance(data, dict):
         raise SynthConfigError(f"{path}: a synth config is a mapping of keys to values")
-    config = SynthConfig.from_dict(data)
+    try:
+        config = SynthConfig.from_dict(data)
+    except SynthConfigError as exc:
+        raise SynthConfigError(f"{path}: {exc}") from None
+    except (TypeError, ValueError) as exc:  # e.g. a section that is not a mapping, a value of the wrong kind
+        raise SynthConfigError(f"{path}: {type(exc).__name__}: {exc}") from None
     config = dataclasses.replace(config, **{k: v for k, v in overrides.items() if v is not None})
     validate(config)
     return config
+
+
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """A YAML error in one line: what is wrong and where (line, column)."""
+    problem = getattr(exc, "problem", None) or str(exc)
+    mark = getattr(exc, "problem_mark", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    return " ".join(f"{problem}{where}".split())

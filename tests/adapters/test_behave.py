@@ -218,6 +218,34 @@ def test_mismatched_frames(adapter, tmp_path):
     _expect(adapter, tmp_path, content, "object_fit_all.npz", "frame_times", "differ")
 
 
+def _names(*seconds: int) -> list[str]:
+    return [f"t{t:04d}.000" for t in seconds]
+
+
+@pytest.mark.parametrize(
+    ("times", "match"),
+    [
+        (_names(0, 1, 1, 3, 4, 5), r"frame 2 \(t0001\.000\) repeats frame 1"),
+        (_names(0, 2, 1, 3, 4, 5), r"frame 2 \(t0001\.000\) is earlier than frame 1 \(t0002\.000\)"),
+        ([0.0, 0.1, 0.2, 0.2, 0.4, 0.5], r"frame 3 \(0\.2\) repeats frame 2"),
+        ([*_names(0, 1), "noon", *_names(3, 4, 5)], "'noon' is not a time"),
+        (_names(0, 1), r"expected \(6,\): one per frame"),
+    ],
+)
+def test_frame_times_must_strictly_increase(adapter, tmp_path, times, match):
+    content = behave_content()
+    content["body"]["frame_times"] = content["object"]["frame_times"] = np.asarray(times)
+    _expect(adapter, tmp_path, content, "smpl_fit_all.npz", "frame_times", match)
+    del content["body"]["frame_times"]  # the object's own times are checked too
+    _expect(adapter, tmp_path, content, "object_fit_all.npz", "frame_times", match)
+
+
+def test_increasing_frame_times_are_read(adapter, tmp_path):
+    content = behave_content()
+    content["body"]["frame_times"] = content["object"]["frame_times"] = np.arange(6) / 30.0 + 2.0
+    assert adapter.read(write_behave(tmp_path, content)).n_frames == 6
+
+
 def test_bad_betas(adapter, tmp_path):
     content = behave_content()
     content["body"]["betas"] = np.zeros((3, 10))

@@ -349,3 +349,22 @@ def test_any_accepted_id_stays_inside_the_folder(raw):
     except AdapterError:
         return
     assert path.resolve().is_relative_to(folder.resolve()) and ".." not in Path(raw).parts
+
+
+@pytest.mark.parametrize("where", ["parent", "absolute", "symlink"])
+def test_a_mesh_outside_the_dataset_folders_is_refused(tmp_path, where):
+    root, outside = tmp_path / "dataset", tmp_path / "outside"
+    mesh = write_box_ply(outside / "box.ply")
+    fields = generic_fields(n_frames=6)
+    if where == "symlink":
+        root.mkdir()
+        (root / "box.ply").symlink_to(mesh)  # inside by name, outside once followed
+        fields["object_mesh"] = "box.ply"
+    else:
+        fields["object_mesh"] = "../outside/box.ply" if where == "parent" else str(mesh)
+    path = write_generic(root / "seq.npz", fields)
+    with pytest.raises(AdapterError, match=r"seq\.npz: field 'object_mesh': object mesh .* is outside the dataset"):
+        GenericAdapter().read(path, mesh_roots=[root])
+    seq = GenericAdapter().read(path, mesh_roots=[root, outside])  # a configured mesh folder
+    assert seq.object_mesh == str(mesh.resolve())
+    assert GenericAdapter().read(path).object_mesh == str(mesh.resolve())  # the API without roots: no check

@@ -27,7 +27,7 @@ from __future__ import annotations
 import logging
 import re
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any, ClassVar
@@ -43,10 +43,12 @@ from grip.body.smplx_backend import (
     read_model_arrays,
     resolve_model_file,
 )
+from grip.data.adapters.units import UNITS, UP_AXES, frame_warnings, to_metres_z_up
+from grip.data.adapters.units import up_axis_rotation as up_axis_rotation  # re-exported: its old home
 from grip.data.resample import TARGET_FPS, resample_sequence
 from grip.data.safe_pickle import PickleDataError
 from grip.data.sequence import Sequence, SequenceFormatError, validate_sequence
-from grip.files import sha256_file
+from grip.files import portable_path, sha256_file
 
 log = logging.getLogger(__name__)
 
@@ -84,9 +86,14 @@ class SequenceEntry:
 
 
 class Adapter(ABC):
-    """A dataset reader: list sequences by name, read one into a canonical ``Sequence``."""
+    """A dataset reader: list sequences by name, read one into a canonical ``Sequence``.
+
+    ``MESH_FROM_FILE``: the object mesh path is a field of the (untrusted) data file (generic), not built from
+    the adapter's configured folders and a checked object name; ``read(mesh_roots=...)`` then keeps it inside.
+    """
 
     name: ClassVar[str]
+    MESH_FROM_FILE: ClassVar[bool] = False
 
     @abstractmethod
     def list_sequences(self, root: str | Path) -> list[SequenceEntry]:
@@ -100,13 +107,33 @@ class Adapter(ABC):
     def _read(self, path: Path, sequence_id: str, **options: Any) -> Sequence:
         """The sequence at ``path`` in canonical conventions, at its source frame rate."""
 
-    def read(self, source: SequenceEntry | str | Path, sequence_id: str | None = None, **options: Any) -> Sequence:
-        """Read one sequence: canonical conventions, 30 fps, validated.
+    def read(
+        self,
+        source: SequenceEntry | str | Path,
+        sequence_id: str | None = None,
+        *,
+        units: str = "m",
+        up_axis: str = "z",
+        smplx_dir: str | Path | None = None,
+        mesh_roots: Iterable[str | Path] | None = None,
+        **options: Any,
+    ) -> Sequence:
+        """Read one sequence: canonical conventions, 30 fps, validated, its units and up axis checked.
 
         ``source`` is a ``SequenceEntry`` (its id is used) or a path (the id is
         derived from it unless ``sequence_id`` is given); ``options`` are the
-        adapter's per-sequence options (e.g. GRAB's ``betas_path``).
+        adapter's per-sequence options (e.g. GRAB's ``betas_path``). ``units``
+        (``m``, ``cm``, ``mm``) and ``up_axis`` (``z``, ``y``, ``-y``) say what the
+        adapter's output is in, converted to metres and z-up
+        (``grip.data.adapters.units.to_metres_z_up``; ``grip ingest --units / --up-axis``);
+        a y-up SMPL-X body rotates about its rest pelvis, read from ``smplx_dir``
+        (default: the adapter's own, else ``GRIP_SMPLX_DIR``). Then every sequence
+        is checked (``frame_warnings``): likely millimetres, centimetres or a y-up
+        world are logged as warnings naming the file and the fix. ``mesh_roots``: the folders a mesh path that a
+        data file names must resolve inside (``grip ingest``: the dataset root and ``--mesh-root``); None: no check.
         """
+        if units not in UNITS or up_axis not in UP_AXES:
+            raise ValueError(f"units must be one of {list(UNITS)} and up_axis one of {list(UP_AXES)}")
         if isinstance(source, SequenceEntry):
             path, sequence_id = Path(source.path), sequence_id or source.id
         else:
@@ -116,17 +143,31 @@ class Adapter(ABC):
         sequence_id = check_sequence_id(sequence_id or self.sequence_id_for(path), path)
         try:
             seq = self._read(path, sequence_id, **options)
+            if self.MESH_FROM_FILE and mesh_roots is not None:
+                check_inside(Path(seq.object_mesh), mesh_roots, path, "object_mesh")
+            pivot = None if up_axis == "z" else self._root_pivot(seq, smplx_dir)
         except SmplxModelError as exc:  # same type (callers ask for the download), but say which sequence needs it
             raise SmplxModelError(f"{path}: {exc}") from exc
+        seq = to_metres_z_up(seq, units, up_axis, pivot)
         if not FPS_RANGE[0] <= seq.fps <= FPS_RANGE[1]:
             raise AdapterError(path, "fps", f"{seq.fps:g} is outside the accepted {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g}")
         seq = resample_sequence(seq, TARGET_FPS)
         seq.provenance.setdefault("adapter", self.name)
-        seq.provenance.setdefault("source_file", str(path))
+        seq.provenance.setdefault("source_file", portable_path(path))
         if isinstance(source, SequenceEntry) and source.split:
             seq.provenance.setdefault("split", source.split)  # what training and evaluation select by
         validate_sequence(seq, path)
+        for warning in frame_warnings(seq):
+            log.warning("%s: %s", path, warning)
         return seq
+
+    def _root_pivot(self, seq: Sequence, smplx_dir: str | Path | None) -> np.ndarray:
+        """(3,) the rest root joint the body rotates about: SMPL-X's pelvis of the sequence's betas (from the
+        model file: ``smplx_dir``, else the adapter's ``smplx_dir``, else ``GRIP_SMPLX_DIR``); Anny's origin."""
+        if seq.body_model != "smplx":
+            return np.zeros(3)
+        model_dir = smplx_dir if smplx_dir is not None else getattr(self, "smplx_dir", None)
+        return SmplxModelInfo.load(model_dir, seq.gender).pelvis(np.asarray(seq.shape, dtype=np.float64))
 
 
 # -- ids ---------------------------------------------------------------------------------------------------------------
@@ -275,6 +316,20 @@ def existing_mesh(path: Path, source: Path, field: str) -> tuple[str, str]:
     return str(path.resolve()), sha256_file(path, chars=16)
 
 
+def check_inside(mesh: Path, roots: Iterable[str | Path], source: Path, field: str) -> None:
+    """``AdapterError`` unless ``mesh`` (symlinks followed) lies inside one of ``roots``: a data file may not make
+    grip read a file elsewhere on the machine (``/etc/passwd``, ``../other``)."""
+    roots = [Path(root).resolve() for root in roots]
+    resolved = mesh.resolve()
+    if not any(resolved.is_relative_to(root) for root in roots):
+        raise AdapterError(
+            source,
+            field,
+            f"object mesh {str(mesh)!r} is outside the dataset's folders {[str(r) for r in roots]}; a mesh kept "
+            "elsewhere needs its folder given as source.mesh_root (grip ingest --mesh-root)",
+        )
+
+
 def pickle_error(exc: PickleDataError) -> AdapterError:
     """The adapter-level error for unreadable pickled / npz data."""
     return AdapterError(exc.source, exc.member, exc.problem)
@@ -378,18 +433,6 @@ def assemble_smplx_pose(
     """(T, 63), (T, 3) x 3, (T, 45) x 2 -> (T, 54, 3): SMPL-X joints 1..54."""
     flat = np.concatenate([body_pose, jaw, leye, reye, left_hand, right_hand], axis=1)
     return flat.reshape(-1, N_SMPLX_JOINTS - 1, 3)
-
-
-def up_axis_rotation(up_axis: str) -> np.ndarray:
-    """(3, 3) proper rotation taking the source's up axis (``z``, ``y``, ``-y``) to +z."""
-    table = {
-        "z": np.eye(3),
-        "y": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),  # +90 deg about x: y -> z
-        "-y": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),  # -90 deg about x: -y -> z
-    }
-    if up_axis not in table:
-        raise ValueError(f"up_axis must be one of {sorted(table)}, got {up_axis!r}")
-    return table[up_axis]
 
 
 def rotate_smplx_world(

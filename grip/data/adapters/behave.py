@@ -9,7 +9,8 @@ Layout (the 30 fps parameter release ``behave-30fps-params-v1`` and ``objects.zi
 
 * ``smpl_fit_all.npz``: ``poses`` (T, 156) SMPL-H axis-angles (root 3, body 21 x 3, left
   hand 15 x 3, right hand 15 x 3), ``betas`` (T, 10) or (10,), ``trans`` (T, 3),
-  optionally ``gender`` and ``frame_times``.
+  optionally ``gender`` and ``frame_times`` (one per frame, ``t0003.000`` names or seconds, strictly
+  increasing: a repeated or earlier time is refused).
 * ``object_fit_all.npz``: ``angles`` (T, 3) axis-angle, ``trans`` (T, 3), optionally
   ``frame_times``. The object is posed as ``v_cam = (v - mean(v)) R^T + t`` (row
   vectors; ``mean(v)``: the template's vertex mean) = ``R (v - c) + t`` for columns.
@@ -63,6 +64,7 @@ from grip.data.adapters.base import (
     SmplxModelInfo,
     assemble_smplx_pose,
     canonical_hands,
+    check_finite,
     existing_mesh,
     float_array,
     input_hand_poses,
@@ -72,8 +74,8 @@ from grip.data.adapters.base import (
     rotate_smplx_world,
     same_frames,
     text_value,
-    up_axis_rotation,
 )
+from grip.data.adapters.units import up_axis_rotation
 from grip.data.safe_pickle import PickleDataError, load_npz_objects
 from grip.data.sequence import Sequence
 
@@ -154,7 +156,7 @@ def load_record(folder: Path) -> BehaveRecord:
     same_frames({"angles": angles, "trans": obj_trans}, object_file)
     if len(angles) != len(poses):
         raise AdapterError(object_file, "angles", f"has {len(angles)} frames, {BODY_FILE} has {len(poses)}")
-    _check_frame_times(body, obj, body_file, object_file)
+    _check_frame_times(body, obj, body_file, object_file, len(poses))
     return BehaveRecord(poses, _betas(body, body_file, len(poses)), trans, _gender(body, folder), angles, obj_trans)
 
 
@@ -201,13 +203,50 @@ def _gender(body: dict[str, Any], folder: Path) -> str:
     return gender
 
 
-def _check_frame_times(body: dict[str, Any], obj: dict[str, Any], body_file: Path, object_file: Path) -> None:
-    """When both files name their frames, the names must agree (the two tracks are paired frame by frame)."""
-    if "frame_times" not in body or "frame_times" not in obj:
-        return
-    ours, theirs = np.asarray(body["frame_times"]), np.asarray(obj["frame_times"])
-    if ours.shape != theirs.shape or not np.array_equal(ours, theirs):
-        raise AdapterError(object_file, "frame_times", f"differ from those of {body_file.name}")
+def _check_frame_times(
+    body: dict[str, Any], obj: dict[str, Any], body_file: Path, object_file: Path, n_frames: int
+) -> None:
+    """When both files name their frames, the names must agree (the tracks are paired frame by frame); each
+    file's ``frame_times`` (where present) must name its ``n_frames`` frames in strictly increasing time."""
+    if "frame_times" in body and "frame_times" in obj:
+        ours, theirs = np.asarray(body["frame_times"]), np.asarray(obj["frame_times"])
+        if ours.shape != theirs.shape or not np.array_equal(ours, theirs):
+            raise AdapterError(object_file, "frame_times", f"differ from those of {body_file.name}")
+    for data, source in ((body, body_file), (obj, object_file)):
+        if "frame_times" in data:
+            frame_seconds(data["frame_times"], source, n_frames)
+
+
+def frame_seconds(value: object, source: Path, n_frames: int) -> np.ndarray:
+    """(T,) seconds of BEHAVE ``frame_times``: numbers, or frame folder names ``t0003.000`` (seconds after
+    the ``t``); ``AdapterError`` unless there is one per frame and they strictly increase."""
+    array = np.asarray(value)
+    if array.ndim != 1 or len(array) != n_frames:
+        raise AdapterError(source, "frame_times", f"has shape {array.shape}, expected ({n_frames},): one per frame")
+    if array.dtype.kind in "USO":
+        seconds = np.array([_seconds(item, source) for item in array.tolist()])
+    else:
+        seconds = numeric_array(array, source, "frame_times")
+    check_finite(seconds, source, "frame_times")
+    back = np.flatnonzero(np.diff(seconds) <= 0)
+    if back.size:
+        frame = int(back[0]) + 1
+        relation = "repeats" if seconds[frame] == seconds[frame - 1] else "is earlier than"
+        raise AdapterError(
+            source,
+            "frame_times",
+            f"must strictly increase: frame {frame} ({array[frame]}) {relation} frame {frame - 1} ({array[frame - 1]})",
+        )
+    return seconds
+
+
+def _seconds(item: str | bytes, source: Path) -> float:
+    """``t0003.000`` (or ``3.0``) -> 3.0; ``AdapterError`` naming the entry otherwise."""
+    text = item.decode("utf-8", "replace") if isinstance(item, bytes) else str(item)
+    try:
+        return float(text[1:] if text[:1] in ("t", "T") else text)
+    except ValueError:
+        raise AdapterError(source, "frame_times", f"{text!r} is not a time (expected e.g. 't0003.000')") from None
 
 
 def template_mean(path: Path, source: Path) -> np.ndarray:

@@ -71,8 +71,8 @@ from grip.data.adapters.base import (
     pickle_error,
     rotate_smplx_world,
     same_frames,
-    up_axis_rotation,
 )
+from grip.data.adapters.units import up_axis_rotation
 from grip.data.safe_pickle import PickleDataError, safe_load
 from grip.data.sequence import Sequence
 

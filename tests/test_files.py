@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import hashlib
+import json
 import os
+import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from grip.files import atomic_path, atomic_write_bytes, sha256_file
+from grip.files import atomic_path, atomic_write_bytes, portable_path, sha256_file, write_json, write_npz
 
 
 def test_sha256_file_is_hashlib_of_the_bytes(tmp_path: Path) -> None:
@@ -36,3 +39,40 @@ def test_atomic_path_gives_the_usual_file_mode(tmp_path: Path) -> None:
     with atomic_path(tmp_path / "atomic.bin") as tmp:
         tmp.write_bytes(b"x")
     assert (tmp_path / "atomic.bin").stat().st_mode == plain.stat().st_mode
+
+
+@pytest.mark.parametrize("compressed", [True, False])
+def test_write_npz_reads_back_with_numpy_and_carries_no_clock(tmp_path: Path, compressed: bool) -> None:
+    arrays = {"a": np.arange(12.0).reshape(3, 4), "b": np.array("text"), "c": np.zeros((0, 2), np.int8)}
+    path = write_npz(tmp_path / "x.npz", arrays, compressed=compressed)
+    with np.load(path, allow_pickle=False) as back:
+        assert list(back.files) == ["a", "b", "c"]
+        for key, value in arrays.items():
+            assert back[key].dtype == value.dtype and np.array_equal(back[key], value)
+    with zipfile.ZipFile(path) as archive:
+        assert {info.date_time for info in archive.infolist()} == {(1980, 1, 1, 0, 0, 0)}
+        want = zipfile.ZIP_DEFLATED if compressed else zipfile.ZIP_STORED
+        assert {info.compress_type for info in archive.infolist()} == {want}
+    os.utime(path, (0, 0))  # another time of writing, another folder: the same bytes
+    assert write_npz(tmp_path / "other" / "x.npz", arrays, compressed=compressed).read_bytes() == path.read_bytes()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["other", "x.npz"]
+
+
+def test_write_npz_refuses_object_arrays_unless_asked(tmp_path: Path) -> None:
+    holder = np.empty((), dtype=object)
+    holder[()] = {"k": 1}
+    with pytest.raises(ValueError):
+        write_npz(tmp_path / "x.npz", {"a": holder})
+    assert list(tmp_path.iterdir()) == []
+    write_npz(tmp_path / "x.npz", {"a": holder}, allow_pickle=True)
+    with np.load(tmp_path / "x.npz", allow_pickle=True) as back:
+        assert back["a"][()] == {"k": 1}
+
+
+def test_write_json_and_portable_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    path = write_json(tmp_path / "a" / "s.json", {"x": [1, 2]})
+    assert json.loads(path.read_text()) == {"x": [1, 2]} and path.read_text().endswith("\n")
+    monkeypatch.chdir(tmp_path)
+    assert portable_path(tmp_path / "a" / "s.json") == "a/s.json"
+    assert portable_path("a/../a/s.json") == "a/s.json"
+    assert portable_path(tmp_path.parent / "elsewhere") == (tmp_path.parent / "elsewhere").as_posix()

@@ -8,10 +8,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from grip.data.sequence import Sequence, SequenceFormatError, read_sequence, write_sequence
+from grip.data.sequence import MODEL_JOINTS, Sequence, SequenceFormatError, read_sequence, write_sequence
 
 
-def make_sequence(n_frames: int = 12, n_joints: int = 104, seed: int = 0, optional: bool = True) -> Sequence:
+def make_sequence(
+    n_frames: int = 12, n_joints: int = 104, seed: int = 0, optional: bool = True, body_model: str = "anny"
+) -> Sequence:
     rng = np.random.default_rng(seed)
     angles = rng.uniform(-np.pi, np.pi, n_frames)
     rot = np.zeros((n_frames, 3, 3))
@@ -24,7 +26,7 @@ def make_sequence(n_frames: int = 12, n_joints: int = 104, seed: int = 0, option
     rot[:, 2, 2] = 1
     return Sequence(
         sequence_id="s1_mug_drink_1",
-        body_model="anny",
+        body_model=body_model,
         shape=rng.uniform(0, 1, 6),
         root_orient=rng.normal(size=(n_frames, 3)),
         root_transl=rng.normal(size=(n_frames, 3)),
@@ -69,9 +71,14 @@ def test_round_trip_without_optional_fields(tmp_path):
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(n_frames=st.integers(1, 40), n_joints=st.integers(2, 60), seed=st.integers(0, 10_000), optional=st.booleans())
-def test_round_trip_property(tmp_path, n_frames, n_joints, seed, optional):
-    seq = make_sequence(n_frames, n_joints, seed, optional)
+@given(
+    n_frames=st.integers(1, 40),
+    model=st.sampled_from(sorted(MODEL_JOINTS)),
+    seed=st.integers(0, 10_000),
+    optional=st.booleans(),
+)
+def test_round_trip_property(tmp_path, n_frames, model, seed, optional):
+    seq = make_sequence(n_frames, MODEL_JOINTS[model], seed, optional, body_model=model)
     _assert_same(seq, read_sequence(write_sequence(seq, tmp_path / f"{seed}.h5")))
 
 
@@ -168,3 +175,28 @@ def test_check_body_model_names_every_mismatch() -> None:
         body = type("Body", (), {"name": name, "n_joints": n_joints, **({"gender": gender} if gender else {})})()
         with pytest.raises(ValueError, match=f"sequence {seq.sequence_id!r} is a {seq.body_model}"):
             seq.check_body_model(body)
+
+
+def test_a_value_that_float32_cannot_hold_fails_at_writing_not_at_reading(tmp_path):
+    seq = make_sequence()
+    seq.shape = np.array([0.5, 1e39, 0.5, 0.5, 0.5, 0.5])  # finite in float64, inf once stored as float32
+    with pytest.raises(SequenceFormatError, match=r"field 'body/shape': has non-finite values"):
+        write_sequence(seq, tmp_path / "a.h5")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_reader_checks_the_joint_count_against_the_body_model(tmp_path):
+    path = write_sequence(make_sequence(), tmp_path / "a.h5")
+    with h5py.File(path, "a") as f:
+        del f["body/pose"]
+        f["body/pose"] = np.zeros((12, 10, 3), np.float32)
+    with pytest.raises(SequenceFormatError, match=r"field 'body/pose': has 10 joints, a anny pose has 103"):
+        read_sequence(path)
+
+
+def test_the_same_sequence_gives_the_same_bytes(tmp_path):
+    a = write_sequence(make_sequence(), tmp_path / "one" / "a.h5")
+    b = write_sequence(make_sequence(), tmp_path / "two" / "a.h5")
+    assert a.read_bytes() == b.read_bytes()
+    with h5py.File(a) as f:
+        assert "created_utc" not in f.attrs

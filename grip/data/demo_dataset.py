@@ -11,10 +11,8 @@ under ``synth_dir/sequences/<split>/<id>.h5`` and writes
 * ``out/README.md``: the sequences (id, object, split, frames, grasping hands), how
   the data was made (``made_with``) and the total size.
 
-The output is deterministic: the same input gives the same bytes. ``write_npz``
-writes the zip itself with the members in a fixed order, a fixed date and a fixed
-"made on" system (``np.savez_compressed`` is byte-stable only through a detail of
-``zipfile``, and its bytes differ between Windows and POSIX). The folder is built
+The output is deterministic: the same input gives the same bytes (``grip.files.write_npz``
+writes the zip itself with the members in a fixed order, a fixed date and a fixed "made on" system). The folder is built
 beside ``out`` and renamed into place.
 """
 
@@ -22,7 +20,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -30,9 +27,8 @@ import numpy as np
 from grip.data.adapters.base import is_safe_id, sequence_path
 from grip.data.adapters.generic import FIELDS, SPLITS
 from grip.data.sequence import Sequence, read_sequence
-from grip.files import sha256_file
+from grip.files import sha256_file, write_npz
 
-ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # the earliest date a zip entry can hold
 FIELD_ORDER = tuple(f for f in FIELDS if f != "object_rotvec")  # rotations as matrices
 
 
@@ -123,18 +119,6 @@ def generic_arrays(seq: Sequence, mesh: str) -> dict[str, np.ndarray]:
         "split": seq.provenance.get("split"),
     }
     return {key: np.asarray(fields[key]) for key in FIELD_ORDER if fields[key] is not None}
-
-
-def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> Path:
-    """An ``.npz`` (deflated) whose bytes depend only on ``arrays`` and their order (fixed zip dates)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
-        for name, array in arrays.items():
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_DATE)
-            info.compress_type, info.create_system, info.external_attr = zipfile.ZIP_DEFLATED, 3, 0o644 << 16
-            with archive.open(info, "w", force_zip64=True) as member:
-                np.lib.format.write_array(member, array, allow_pickle=False)
-    return path
 
 
 def readme(sequences: list[tuple[Sequence, Path]], made_with: str, total_bytes: int) -> str:

@@ -13,9 +13,8 @@ the file and the field.
 
 from __future__ import annotations
 
-import os
+import dataclasses
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -24,11 +23,14 @@ import numpy as np
 import torch
 
 import grip
+from grip.data.untrusted_hdf5 import open_untrusted
+from grip.files import atomic_hdf5
 from grip.geometry.rotations import axis_angle_to_matrix
 
 SCHEMA = "grip.sequence"
 SCHEMA_VERSION = 1
 BODY_MODELS = ("anny", "smplx")
+MODEL_JOINTS = {"anny": 104, "smplx": 55}  # joints of each body model, root included: pose is (T, J - 1, 3)
 PHASES = ("rest", "approach", "grasp", "manipulation", "release", "retreat")
 ROTATION_TOLERANCE = 1e-3
 
@@ -125,18 +127,21 @@ _OPTIONAL = {
 }
 
 
+_FIELD_OF = {  # file field -> Sequence attribute
+    "body/shape": "shape",
+    "body/root_orient": "root_orient",
+    "body/root_transl": "root_transl",
+    "body/pose": "pose",
+    "object/rotation": "object_rotation",
+    "object/transl": "object_transl",
+    "hands_gt/finger_rotvec": "hands_gt",
+    "contact/in_contact": "contact",
+    "contact/phase": "phase",
+}
+
+
 def _arrays_of(seq: Sequence) -> dict[str, np.ndarray | None]:
-    return {
-        "body/shape": seq.shape,
-        "body/root_orient": seq.root_orient,
-        "body/root_transl": seq.root_transl,
-        "body/pose": seq.pose,
-        "object/rotation": seq.object_rotation,
-        "object/transl": seq.object_transl,
-        "hands_gt/finger_rotvec": seq.hands_gt,
-        "contact/in_contact": seq.contact,
-        "contact/phase": seq.phase,
-    }
+    return {name: getattr(seq, attribute) for name, attribute in _FIELD_OF.items()}
 
 
 def validate_sequence(seq: Sequence, path: str | Path = "<memory>") -> None:
@@ -174,6 +179,13 @@ def validate_sequence(seq: Sequence, path: str | Path = "<memory>") -> None:
             raise SequenceFormatError(path, name, f"has non-finite values (first at index {bad})")
     if np.asarray(seq.shape).size == 0:
         raise SequenceFormatError(path, "body/shape", "is empty")
+    if seq.n_joints != MODEL_JOINTS[seq.body_model]:
+        raise SequenceFormatError(
+            path,
+            "body/pose",
+            f"has {seq.n_joints - 1} joints, a {seq.body_model} pose has {MODEL_JOINTS[seq.body_model] - 1} "
+            "(joints 1..J-1; the root is body/root_orient)",
+        )
     rot = np.asarray(seq.object_rotation, dtype=np.float64)
     err = np.abs(rot @ np.swapaxes(rot, -1, -2) - np.eye(3)).max(axis=(-1, -2))
     det = np.linalg.det(rot)
@@ -195,52 +207,52 @@ def _check_kind(path, name: str, value: np.ndarray, kind: str) -> None:
         raise SequenceFormatError(path, name, f"has dtype {value.dtype}, expected {want}")
 
 
-def write_sequence(seq: Sequence, path: str | Path) -> Path:
-    """Validate and write ``seq`` to ``path`` atomically (temporary name, then rename).
+def as_written(seq: Sequence) -> Sequence:
+    """``seq`` with every array in the dtype the file stores (floats as float32), as a reader will see it."""
+    arrays = {name: None if v is None else np.asarray(v) for name, v in _arrays_of(seq).items()}
+    with np.errstate(over="ignore"):  # an overflow becomes inf, which validation then names
+        stored = {
+            name: v.astype(np.float32) if v is not None and np.issubdtype(v.dtype, np.floating) else v
+            for name, v in arrays.items()
+        }
+    return dataclasses.replace(seq, **{_FIELD_OF[name]: value for name, value in stored.items()})
 
-    The ``created_utc`` attribute is the time of writing unless ``seq.provenance["created_utc"]``
-    gives it (generators that must write byte-identical files for a seed set it).
+
+def write_sequence(seq: Sequence, path: str | Path) -> Path:
+    """Validate ``seq`` as it will be stored (float32: a value that overflows fails here, not at reading) and
+    write it to ``path`` atomically (``grip.files.atomic_hdf5``: a full disk is one clean ``OSError``).
+
+    The file holds no time of writing, so the same sequence gives the same bytes; ``created_utc`` is written
+    only when ``seq.provenance`` gives it (the synth engine states there that it records none).
     """
     path = Path(path)
-    validate_sequence(seq, path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs.update(
-                {
-                    "schema": SCHEMA,
-                    "schema_version": SCHEMA_VERSION,
-                    "sequence_id": seq.sequence_id,
-                    "fps": float(seq.fps),
-                    "n_frames": seq.n_frames,
-                    "created_utc": seq.provenance.get("created_utc", datetime.now(UTC).isoformat(timespec="seconds")),
-                }
-            )
-            f.attrs["grip_version"] = seq.provenance.get("grip_version", grip.__version__)
-            for key, value in seq.provenance.items():
-                if key not in ("grip_version", "created_utc"):
-                    f.attrs[f"provenance_{key}"] = str(value)
-            body = f.create_group("body")
-            body.attrs.update({"model": seq.body_model, "gender": seq.gender, "n_joints": seq.n_joints})
-            obj = f.create_group("object")
-            obj.attrs.update({"id": seq.object_id, "mesh": seq.object_mesh, "mesh_sha256": seq.object_mesh_sha256})
-            for name, value in _arrays_of(seq).items():
-                if value is None:
-                    continue
-                value = np.asarray(value)
-                dtype = np.float32 if np.issubdtype(value.dtype, np.floating) else value.dtype
-                chunks = value.ndim > 0 and value.shape[0] > 1
-                f.create_dataset(
-                    name,
-                    data=value.astype(dtype),
-                    compression="gzip" if chunks else None,
-                    chunks=True if chunks else None,
-                )
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    stored = as_written(seq)
+    validate_sequence(stored, path)
+    with atomic_hdf5(path) as f:
+        f.attrs.update(
+            {
+                "schema": SCHEMA,
+                "schema_version": SCHEMA_VERSION,
+                "sequence_id": seq.sequence_id,
+                "fps": float(seq.fps),
+                "n_frames": seq.n_frames,
+            }
+        )
+        if "created_utc" in seq.provenance:
+            f.attrs["created_utc"] = seq.provenance["created_utc"]
+        f.attrs["grip_version"] = seq.provenance.get("grip_version", grip.__version__)
+        for key, value in seq.provenance.items():
+            if key not in ("grip_version", "created_utc"):
+                f.attrs[f"provenance_{key}"] = str(value)
+        body = f.create_group("body")
+        body.attrs.update({"model": seq.body_model, "gender": seq.gender, "n_joints": seq.n_joints})
+        obj = f.create_group("object")
+        obj.attrs.update({"id": seq.object_id, "mesh": seq.object_mesh, "mesh_sha256": seq.object_mesh_sha256})
+        for name, value in _arrays_of(stored).items():
+            if value is None:
+                continue
+            chunks = value.ndim > 0 and value.shape[0] > 1
+            f.create_dataset(name, data=value, compression="gzip" if chunks else None, chunks=True if chunks else None)
     return path
 
 
@@ -249,11 +261,7 @@ def read_sequence(path: str | Path) -> Sequence:
     path = Path(path)
     if not path.is_file():
         raise SequenceFormatError(path, "<file>", "does not exist")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise SequenceFormatError(path, "<file>", f"is not a readable HDF5 file ({exc})") from exc
-    with f:
+    with open_untrusted(path, SequenceFormatError) as f:
         if f.attrs.get("schema") != SCHEMA:
             raise SequenceFormatError(path, "schema", f"is {f.attrs.get('schema')!r}, expected {SCHEMA!r}")
         if int(f.attrs.get("schema_version", -1)) != SCHEMA_VERSION:
@@ -306,12 +314,8 @@ def read_sequence(path: str | Path) -> Sequence:
 
 def read_sequence_id(path: str | Path) -> str:
     """The ``sequence_id`` of a sequence file, without reading its arrays."""
-    path = Path(path)
-    try:
-        with h5py.File(path, "r") as f:
-            return str(_attr(path, f, "sequence_id"))
-    except OSError as exc:
-        raise SequenceFormatError(path, "<file>", f"is not a readable HDF5 file ({exc})") from exc
+    with open_untrusted(path, SequenceFormatError) as f:
+        return str(_attr(Path(path), f, "sequence_id"))
 
 
 def _attr(path: Path, f: h5py.File, key: str, group: str | None = None):

@@ -13,6 +13,7 @@ import h5py
 import numpy as np
 
 from grip.data.shard_format import INDEX_NAME, INDEX_SCHEMA, SHARD_SCHEMA, SHARD_SCHEMA_VERSION, ShardFormatError
+from grip.data.untrusted_hdf5 import open_untrusted
 
 
 def read_provenance(node: h5py.Group) -> dict[str, str]:
@@ -119,10 +120,7 @@ def open_hdf5(path: Path, rdcc_nbytes: int | None = None) -> h5py.File:
     """
     if not path.is_file():
         raise ShardFormatError(path, "file", "does not exist")
-    try:
-        f = h5py.File(path, "r", rdcc_nbytes=rdcc_nbytes)
-    except OSError as exc:
-        raise ShardFormatError(path, "file", f"is not a readable HDF5 file (corrupt or truncated: {exc})") from exc
+    f = open_untrusted(path, ShardFormatError, "file", rdcc_nbytes=rdcc_nbytes)
     try:
         _check_header(path, f)
     except BaseException:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +28,7 @@ from grip.data.shard_format import (
     ShardConfig,
     ShardFormatError,
 )
+from grip.files import DroppingAfterError, write_json
 
 log = logging.getLogger(__name__)
 
@@ -134,6 +134,7 @@ class ShardWriter:
         if existing:
             raise FileExistsError(f"{self.folder}: already holds shards ({sorted(existing)[:3]}); use a new folder")
         self._file: h5py.File | None = None
+        self._sink: DroppingAfterError | None = None  # the open shard's file on disk
         self._tmp: Path | None = None
         self._shard_bytes = 0
         self._shard_sequences: list[str] = []
@@ -171,6 +172,7 @@ class ShardWriter:
         if self._file is None:
             self._start_shard()
         self._write_group(sequence_id, arrays, attrs)
+        self._sink.raise_error()  # a full disk: the caller's abort() closes and removes the shard
         self._record(sequence_id, arrays, attrs, nbytes)
 
     def close(self) -> list[Path]:
@@ -197,6 +199,9 @@ class ShardWriter:
             except Exception:  # the file may be broken; it is removed below anyway
                 log.debug("closing an aborted shard failed", exc_info=True)
             self._file = None
+        if self._sink is not None:
+            self._sink.close()
+            self._sink = None
         for path in [*(tmp for tmp, _, _ in self._pending), self._tmp, *self._published]:
             if path is not None and path.exists():
                 path.unlink()
@@ -247,7 +252,8 @@ class ShardWriter:
         """Open the next shard under its temporary name, with its header and provenance attributes."""
         name = self._shard_name(len(self._pending))
         self._tmp = self.folder / f".{name}.tmp-{os.getpid()}"
-        self._file = h5py.File(self._tmp, "w")
+        self._sink = DroppingAfterError(self._tmp)
+        self._file = h5py.File(self._sink, "w")
         self._file.attrs.update(
             {
                 "schema": SHARD_SCHEMA,
@@ -255,7 +261,6 @@ class ShardWriter:
                 "shard": name,
                 "complete": False,
                 "config": json.dumps(self.config.to_json()),
-                "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
             }
         )
         self._file.attrs.update(_provenance_attrs(self.provenance))
@@ -284,14 +289,15 @@ class ShardWriter:
         f.attrs.update({"complete": True, "n_sequences": len(entries), "n_frames": n_frames})
         f.attrs["features"] = json.dumps(features)
         f.close()
-        _fsync(self._tmp)
+        self._sink.close()  # flushed and fsynced
+        self._sink.raise_error()
         entry = {"file": name, "sequences": list(self._shard_sequences), "n_frames": n_frames}
         entry["uncompressed_bytes"] = self._shard_bytes
         self._pending.append((self._tmp, self.folder / name, entry))
         log.info(
             "shard %s: %d sequences, %d frames, %d bytes", name, len(self._shard_sequences), n_frames, self._shard_bytes
         )
-        self._file, self._tmp, self._shard_bytes, self._shard_sequences = None, None, 0, []
+        self._file, self._sink, self._tmp, self._shard_bytes, self._shard_sequences = None, None, None, 0, []
 
     def _publish(self) -> list[Path]:
         """Rename the finished shards to their final names, then write ``index.json`` atomically."""
@@ -303,7 +309,6 @@ class ShardWriter:
         index = {
             "schema": INDEX_SCHEMA,
             "schema_version": SHARD_SCHEMA_VERSION,
-            "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
             "config": self.config.to_json(),
             "provenance": self.provenance,
             "n_sequences": len(self._sequences),
@@ -312,10 +317,7 @@ class ShardWriter:
             "shards": shards,
             "sequences": self._sequences,
         }
-        tmp = self.folder / f".{INDEX_NAME}.tmp-{os.getpid()}"
-        tmp.write_text(json.dumps(index, indent=1))
-        _fsync(tmp)
-        os.replace(tmp, self.folder / INDEX_NAME)
+        write_json(self.folder / INDEX_NAME, index)
         _fsync(self.folder)  # the renames themselves
         self._pending = []
         return list(self._published)

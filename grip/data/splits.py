@@ -9,10 +9,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import h5py
 import yaml
 
+from grip.data.sequence import SequenceFormatError
 from grip.data.shards import list_sequences, read_index
+from grip.data.untrusted_hdf5 import open_untrusted
 
 VAL_NAMES = ("val", "validation")
 
@@ -29,7 +30,7 @@ def read_split_mapping(path: Path) -> dict[str, Any]:
 
 def _sequence_split(source: str) -> str | None:
     """provenance["split"] of a sequence file (its ``provenance_split`` attribute), None when absent."""
-    with h5py.File(source, "r") as f:
+    with open_untrusted(source, SequenceFormatError) as f:
         value = f.attrs.get("provenance_split")
     return None if value is None else str(value)
 

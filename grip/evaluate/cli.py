@@ -11,7 +11,7 @@ import argparse
 import json
 from pathlib import Path
 
-from grip.physics.cli import cli_error, stage_inputs, write_json, write_npz
+from grip.physics.cli import cli_error, stage_inputs
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -110,6 +110,7 @@ def cmd_metrics(args: argparse.Namespace) -> int:
 
     from grip.data.sequence import read_sequence
     from grip.evaluate.sequence import HandEvaluator
+    from grip.files import portable_path, write_json, write_npz
 
     start = time.perf_counter()
     try:
@@ -120,10 +121,7 @@ def cmd_metrics(args: argparse.Namespace) -> int:
         result = HandEvaluator(body, seq, mesh, distance, reference).evaluate()
     except (ValueError, OSError) as exc:
         return cli_error("metrics", exc)
-    summary = result.summary | {
-        "reference": str(args.reference) if args.reference else None,
-        "seconds": round(time.perf_counter() - start, 3),
-    }
+    summary = result.summary | {"reference": portable_path(args.reference) if args.reference else None}
     write_npz(args.npz or args.out.with_suffix(".npz"), result.arrays)
     write_json(args.out, summary)
     print(
@@ -131,7 +129,7 @@ def cmd_metrics(args: argparse.Namespace) -> int:
             {
                 "sequence": summary["sequence"],
                 "has_ground_truth": summary["has_ground_truth"],
-                "seconds": summary["seconds"],
+                "seconds": round(time.perf_counter() - start, 3),
             }
         )
     )

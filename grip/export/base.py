@@ -15,16 +15,15 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Callable
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import BinaryIO
 
-import h5py
 import numpy as np
 
 import grip
-from grip.data.sequence import SCHEMA, Sequence
-from grip.files import atomic_path, sha256_file
+from grip.data.sequence import SCHEMA, Sequence, SequenceFormatError
+from grip.data.untrusted_hdf5 import open_untrusted
+from grip.files import atomic_path, portable_path, sha256_file, write_npz
 
 NETWORKS = ("cnet", "rnet", "anet")
 MAX_SOURCE_HOPS = 8
@@ -50,13 +49,12 @@ def export_provenance(seq: Sequence, sequence_file: Path, source: Path | None, f
     return {
         "grip_version": grip.__version__,
         "format": fmt,
-        "exported_utc": datetime.now(UTC).isoformat(timespec="seconds"),
         "weights_sha256": json.dumps(weights) if weights else "unknown",
         "config_hash": config_hash,
         "hands": seq.provenance.get("hands", "input"),
-        "sequence_file": str(sequence_file),
+        "sequence_file": portable_path(sequence_file),
         "sequence_sha256": sha256_file(sequence_file),
-        "source_file": str(source) if source is not None else "unavailable",
+        "source_file": portable_path(source) if source is not None else "unavailable",
         "source_sha256": source_digest(source),
     }
 
@@ -64,12 +62,12 @@ def export_provenance(seq: Sequence, sequence_file: Path, source: Path | None, f
 def _canonical_source(path: Path) -> str | None:
     """The ``source_file`` provenance of a canonical sequence file, or None for any other file."""
     try:
-        with h5py.File(path, "r") as f:
+        with open_untrusted(path, SequenceFormatError) as f:
             if f.attrs.get("schema") != SCHEMA:
                 return None
             value = f.attrs.get("provenance_source_file")
             return None if value is None else str(value)
-    except (OSError, ValueError):
+    except (OSError, ValueError):  # SequenceFormatError is one: not a canonical file we may read
         return None
 
 
@@ -114,6 +112,13 @@ def atomic_write(path: Path, write: Callable[[BinaryIO], None]) -> Path:
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         write(fh)
     return path
+
+
+def write_export_npz(path: Path, arrays: dict[str, np.ndarray], allow_pickle: bool = False) -> Path:
+    """An uncompressed ``.npz`` as ``np.savez`` writes it, but byte-reproducible (``grip.files.write_npz``)."""
+    if path.is_dir():
+        raise ExportError(f"{path} is a folder; give a file name")
+    return write_npz(path, arrays, compressed=False, allow_pickle=allow_pickle)
 
 
 def hand_pca_coefficients(

@@ -13,14 +13,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
 from grip.data.adapters.generic import SPLITS
 from grip.data.sequence import Sequence, write_sequence
-from grip.export.base import atomic_write
+from grip.export.base import write_export_npz
+from grip.files import portable_path
 
 
 def mesh_path(seq: Sequence, sequence_file: Path) -> Path:
@@ -56,11 +56,11 @@ def generic_fields(seq: Sequence, sequence_file: Path, provenance: dict[str, str
 def write_generic(seq: Sequence, sequence_file: Path, out: Path, provenance: dict[str, str]) -> Path:
     """Write the generic ``.npz`` atomically."""
     fields = generic_fields(seq, sequence_file, provenance)
-    return atomic_write(out, lambda fh: np.savez(fh, **fields))
+    return write_export_npz(out, fields)
 
 
 def write_hdf5(seq: Sequence, sequence_file: Path, out: Path, provenance: dict[str, str]) -> Path:
     """Write the canonical HDF5 (atomic, validated by ``write_sequence``)."""
-    mesh = os.path.relpath(mesh_path(seq, sequence_file), out.resolve().parent)
+    mesh = portable_path(mesh_path(seq, sequence_file), out.parent)
     stamped = {**seq.provenance, **{f"export_{k}": v for k, v in provenance.items()}}
     return write_sequence(dataclasses.replace(seq, object_mesh=mesh, provenance=stamped), out)

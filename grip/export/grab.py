@@ -33,7 +33,8 @@ from grip.data.adapters.base import SmplxModelInfo
 from grip.data.resample import frame_positions
 from grip.data.safe_pickle import PickleDataError, load_npz_objects
 from grip.data.sequence import Sequence
-from grip.export.base import ExportError, atomic_write, hand_pca_coefficients, smplx_hands
+from grip.export.base import ExportError, hand_pca_coefficients, smplx_hands, write_export_npz
+from grip.files import portable_path
 
 HAND_POSE_NOTE = "45 coefficients in the SMPL-X model's full hand PCA basis (n_comps=45)"
 FULLPOSE_NOTE = "absolute axis-angles, hands included (identity = flat hand)"
@@ -102,7 +103,7 @@ def grab_record(seq: Sequence, source: Path, smplx_dir: str | Path | None, prove
         framerate=float(seq.fps),
         n_frames=n,
         n_comps=45,
-        grip={**provenance, **conventions, "smplx_model": str(info.path)},
+        grip={**provenance, **conventions, "smplx_model": portable_path(info.path)},
     )
     return record
 
@@ -115,4 +116,4 @@ def write_grab(seq: Sequence, source: Path, out: Path, smplx_dir: str | Path | N
         holder = np.empty((), dtype=object)
         holder[()] = value
         arrays[key] = holder
-    return atomic_write(out, lambda fh: np.savez(fh, **arrays))
+    return write_export_npz(out, arrays, allow_pickle=True)

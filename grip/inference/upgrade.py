@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +18,7 @@ from tqdm import tqdm
 
 from grip.body.base import BodyModel
 from grip.data.sequence import Sequence, read_sequence, write_sequence
-from grip.files import sha256_file
+from grip.files import portable_path, sha256_file
 from grip.geometry.distance import MeshDistance
 from grip.inference.pipeline import Pipeline
 from grip.inference.steps import Prediction, replace_joints, with_rotvec
@@ -96,7 +95,7 @@ def _upgrade_file(
         prediction = stream_sequence(pipeline, seq, distances[mesh_path])
     else:
         prediction = pipeline.predict_sequence(seq, distances[mesh_path])
-    relative = os.path.relpath(mesh_path.resolve(), target.parent.resolve())
+    relative = portable_path(mesh_path, target.parent)
     upgraded = upgraded_sequence(seq, prediction, pipeline.body, pipeline.provenance(path), relative)
     if mesh is not None:
         upgraded.object_mesh_sha256 = sha256_file(mesh_path, chars=16)

@@ -1,5 +1,5 @@
 """``grip check-physics``: the physics stage on one sequence (``grip.physics.sequence``), its parser free of heavy
-imports; also the stage helpers the evaluation commands share (``stage_inputs``, ``write_json``, ``write_npz``)."""
+imports; also the stage helpers the evaluation commands share (``stage_inputs``, ``cli_error``)."""
 
 from __future__ import annotations
 
@@ -41,20 +41,6 @@ def cli_error(command: str, exc: Exception) -> int:
     return 2
 
 
-def write_json(path: Path, data: dict) -> None:
-    """``data`` as indented JSON (the folder made if needed)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=1) + "\n")
-
-
-def write_npz(path: Path, arrays: dict) -> None:
-    """``arrays`` into a compressed ``.npz`` (the folder made if needed)."""
-    import numpy as np
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(path, **arrays)
-
-
 def stage_inputs(sequence: Path, mesh: Path, smplx_dir: str | None):
     """(sequence, body model, cleaned mesh, distance structure)."""
     from grip.body import load_body_model
@@ -74,8 +60,12 @@ def _physics_config(args: argparse.Namespace):
 
 
 def cmd_check_physics(args: argparse.Namespace) -> int:
+    import time
+
+    from grip.files import write_json, write_npz
     from grip.physics.sequence import check_sequence_physics
 
+    start = time.perf_counter()
     try:
         seq, body, mesh, distance = stage_inputs(args.sequence, args.mesh, args.smplx_dir)
         summary, arrays = check_sequence_physics(
@@ -85,6 +75,6 @@ def cmd_check_physics(args: argparse.Namespace) -> int:
         return cli_error("check-physics", exc)
     write_npz(args.frames_npz or args.out.with_suffix(".npz"), arrays)
     write_json(args.out, summary)
-    keys = ("frames_checked", "rule_stable_share", "hold_stable_share", "seconds")
-    print(json.dumps({k: summary[k] for k in keys}))
+    keys = ("frames_checked", "rule_stable_share", "hold_stable_share")
+    print(json.dumps({k: summary[k] for k in keys} | {"seconds": round(time.perf_counter() - start, 3)}))
     return 0

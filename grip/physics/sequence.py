@@ -13,7 +13,6 @@ within ``grip.data.posing.CONTACT_REACH`` of the object), subsampled by ``select
 
 from __future__ import annotations
 
-import time
 from dataclasses import asdict
 from typing import Any
 
@@ -123,9 +122,9 @@ def check_sequence_physics(
     """``grip check-physics`` on one sequence: the hands of ``seq.pose`` at its subsampled contact frames.
 
     Contact frames: the file's labels, else where a hand vertex is within ``CONTACT_REACH`` of the object.
-    Returns the JSON-ready summary and the per-frame arrays (``physics_arrays``).
+    Returns the JSON-ready summary (no timings: the same inputs give the same bytes) and the per-frame
+    arrays (``physics_arrays``).
     """
-    start = time.perf_counter()
     config = config if config is not None else PhysicsConfig()
     hands = HandPosing(body, seq.shape)(seq)
     sd = signed_distances(distance, seq, hands.surfaces)
@@ -147,6 +146,5 @@ def check_sequence_physics(
         "gravity": "world -z" if gravity_world else "object -z",
         "static_bodies": "both hands, one concave mesh per bone within 1 cm of the object",
         **physics_summary(frames, readings, config),
-        "seconds": round(time.perf_counter() - start, 3),
     }
     return json_ready(summary), physics_arrays(frames, readings)

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -34,7 +33,7 @@ from grip.data.jsonable import json_ready
 from grip.data.posing import HandPosing, signed_distances, to_object_frame
 from grip.data.sequence import Sequence, read_sequence, write_sequence
 from grip.evaluate.sequence import HandEvaluator
-from grip.files import atomic_write_bytes
+from grip.files import atomic_write_bytes, portable_path
 from grip.geometry.distance import MeshDistance
 from grip.inference import Pipeline, upgraded_sequence
 from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
@@ -119,7 +118,7 @@ def run_transfer(
     shift = contact_shift(source, mesh, point)
     mesh.apply_translation(shift)
     digest = _write_ply(mesh, out_mesh)
-    relative = os.path.relpath(out_mesh.resolve(), out_sequence.parent.resolve())
+    relative = portable_path(out_mesh, out_sequence.parent)
     moved = transfer_sequence(seq, object_id, relative, digest, scale)
     distance = distance_for_mesh(out_mesh)
     prediction = pipeline.predict_sequence(moved, distance)

@@ -18,12 +18,10 @@ the workflow's cleaned mesh, validated, written atomically.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import h5py
 import yaml
 
 from grip.body import load_body_model
@@ -31,7 +29,8 @@ from grip.data.adapters import get_adapter
 from grip.data.adapters.base import check_sequence_id
 from grip.data.input_hands import with_input_hands
 from grip.data.sequence import SequenceFormatError, read_sequence, write_sequence
-from grip.files import sha256_file
+from grip.data.untrusted_hdf5 import open_untrusted
+from grip.files import portable_path, sha256_file
 from grip.paths import DEFAULT_WEIGHTS
 from grip.synth.config import load_config, plan
 
@@ -158,9 +157,9 @@ def _canonical_entries(root: Path) -> list[TableEntry]:
     for path in sorted(root.rglob("*.h5")):
         sequence_id = path.relative_to(root).with_suffix("").as_posix()
         try:
-            with h5py.File(path, "r") as f:
+            with open_untrusted(path, SequenceFormatError) as f:
                 object_id = str(f["object"].attrs["id"])
-        except (OSError, KeyError):
+        except (OSError, KeyError, ValueError):  # SequenceFormatError is a ValueError
             object_id = "unreadable_" + sequence_id.replace("/", "_")
         entries.append(TableEntry(sequence_id, object_id, str(path)))
     return entries
@@ -193,9 +192,12 @@ def prepare_input(
     mesh = Path(mesh)
     if not mesh.is_file():
         raise SequenceFormatError(mesh, "object/mesh", "the cleaned object mesh does not exist")
-    seq.object_mesh = os.path.relpath(mesh.resolve(), Path(out).resolve().parent)
+    seq.object_mesh = portable_path(mesh, Path(out).parent)
     seq.object_mesh_sha256 = sha256_file(mesh, chars=16)
-    seq.provenance = seq.provenance | {"source_file": str(src), "source_sha256": sha256_file(Path(src), chars=16)}
+    seq.provenance = seq.provenance | {
+        "source_file": portable_path(src),
+        "source_sha256": sha256_file(Path(src), chars=16),
+    }
     return write_sequence(seq, out)
 
 

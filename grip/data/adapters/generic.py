@@ -65,12 +65,12 @@ from grip.data.adapters.base import (
     text_value,
 )
 from grip.data.safe_pickle import PickleDataError, load_npz_arrays
-from grip.data.sequence import PHASES, Sequence
+from grip.data.sequence import MODEL_JOINTS, PHASES, Sequence
+from grip.data.untrusted_hdf5 import open_untrusted
 from grip.files import sha256_file
 
 log = logging.getLogger(__name__)
 
-N_JOINTS = {"anny": 104, "smplx": 55}
 FIELDS = (
     "body_model",
     "gender",
@@ -101,6 +101,7 @@ class GenericAdapter(Adapter):
     """Generic ``.npz`` / HDF5 files (docs/generic_format.md) -> canonical sequences."""
 
     name: ClassVar[str] = "generic"
+    MESH_FROM_FILE: ClassVar[bool] = True  # ``object_mesh`` is a path the file names
 
     def list_sequences(self, root: str | Path) -> list[SequenceEntry]:
         """Every ``.npz`` / ``.h5`` / ``.hdf5`` under ``root``; id = relative path without suffix.
@@ -153,7 +154,7 @@ def listed_fields(path: Path) -> dict[str, str]:
         if path.suffix == ".npz":
             raw = {key: _npz_member(path, key) for key in LISTED_FIELDS}
         else:
-            with h5py.File(path, "r") as f:
+            with open_untrusted(path, AdapterError) as f:
                 raw = {key: _hdf5_small_value(f, key) for key in LISTED_FIELDS}
     except Exception as exc:  # untrusted files: any failure to open leaves the entry without fields
         log.debug("generic: %s: cannot read its listed fields (%s)", path, exc)
@@ -234,7 +235,7 @@ def _read_fields(path: Path) -> dict[str, Any]:
             raise pickle_error(exc) from exc
         return {key: value for key, value in data.items() if key in FIELDS}
     try:
-        with h5py.File(path, "r") as f:
+        with open_untrusted(path, AdapterError) as f:
             out = {}
             for key in FIELDS:
                 if key in f:
@@ -256,8 +257,8 @@ def _read_fields(path: Path) -> dict[str, Any]:
 def sequence_from_fields(fields: dict[str, Any], path: Path, sequence_id: str) -> Sequence:
     """A canonical sequence (at the source rate) from generic fields; ``AdapterError`` naming the field."""
     body_model = text_value(require(fields, "body_model", path, "body_model"), path, "body_model")
-    if body_model not in N_JOINTS:
-        raise AdapterError(path, "body_model", f"{body_model!r} is not one of {tuple(N_JOINTS)}")
+    if body_model not in MODEL_JOINTS:
+        raise AdapterError(path, "body_model", f"{body_model!r} is not one of {tuple(MODEL_JOINTS)}")
     gender = text_value(fields["gender"], path, "gender") if "gender" in fields else "neutral"
     allowed = SMPLX_GENDERS if body_model == "smplx" else ("neutral",)
     if gender not in allowed:
@@ -273,7 +274,7 @@ def sequence_from_fields(fields: dict[str, Any], path: Path, sequence_id: str) -
     arrays = {
         "root_orient": per_frame("root_orient", (3,)),
         "root_transl": per_frame("root_transl", (3,)),
-        "pose": per_frame("pose", (N_JOINTS[body_model] - 1, 3)),
+        "pose": per_frame("pose", (MODEL_JOINTS[body_model] - 1, 3)),
         "object_transl": per_frame("object_transl", (3,)),
     }
     if ("object_rotation" in fields) == ("object_rotvec" in fields):

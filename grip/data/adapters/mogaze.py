@@ -84,6 +84,7 @@ from grip.data.adapters.base import (
 from grip.data.fit import FitConfig, FreeJoint, JointMap, fit_joints
 from grip.data.resample import TARGET_FPS, frame_positions, sample_linear, sample_rotmat
 from grip.data.sequence import Sequence
+from grip.data.untrusted_hdf5 import open_untrusted
 
 log = logging.getLogger(__name__)
 
@@ -285,10 +286,7 @@ def quaternion_rotation(quat: np.ndarray, source: Path, key: str) -> np.ndarray:
 
 
 def _open(path: Path) -> h5py.File:
-    try:
-        return h5py.File(path, "r")
-    except (OSError, ValueError) as exc:
-        raise AdapterError(path, "<file>", f"is not a readable HDF5 file ({exc})") from exc
+    return open_untrusted(path, AdapterError)
 
 
 def _read_dataset(path: Path, name: str) -> tuple[np.ndarray, dict[str, Any]]:

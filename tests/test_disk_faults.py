@@ -1,0 +1,91 @@
+"""A full disk fails a write cleanly: one ``OSError`` naming the file, no temporary file left, no crash.
+
+libhdf5 writing to a full disk leaves handles it cannot release and h5py then crashes the process
+(rc 139). The writers keep libhdf5 away from failing writes (``grip.files.atomic_hdf5`` builds small
+files in memory, ``DroppingAfterError`` stands between libhdf5 and a large file). ``/dev/full`` gives a
+failing write anywhere; the full-filesystem cases need a tmpfs mount (root here) and are skipped where
+mounting is impossible.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from grip.files import DroppingAfterError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_dropping_after_error_lets_libhdf5_close_a_file_on_a_full_device() -> None:
+    sink = DroppingAfterError("/dev/full")  # every write: ENOSPC
+    with h5py.File(sink, "w") as f:
+        for i in range(4):
+            f.create_dataset(f"d{i}", data=np.random.default_rng(i).random((64, 64)), chunks=True, compression="gzip")
+    sink.close()
+    assert sink.error is not None and sink.error.errno == 28
+    with pytest.raises(OSError, match=r"No space left on device: '/dev/full'"):
+        sink.raise_error()
+
+
+def test_dropping_after_error_writes_a_readable_file(tmp_path: Path) -> None:
+    sink = DroppingAfterError(tmp_path / "a.h5")
+    data = np.arange(5000.0).reshape(50, 100)
+    with h5py.File(sink, "w") as f:
+        f.create_dataset("d", data=data, chunks=True, compression="gzip")
+        f.attrs["k"] = "v"
+    sink.close()
+    sink.raise_error()
+    with h5py.File(tmp_path / "a.h5", "r") as f:
+        assert np.array_equal(f["d"][()], data) and f.attrs["k"] == "v"
+
+
+@pytest.fixture
+def full_disk(tmp_path: Path):
+    """A 64 KiB tmpfs folder (a disk that fills at once); skipped where this user cannot mount."""
+    folder = tmp_path / "tiny"
+    folder.mkdir()
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(folder)], capture_output=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
+    yield folder
+    subprocess.run(["umount", str(folder)], check=True)
+
+
+WRITERS = {
+    "sequence": """
+        from tests.test_sequence import make_sequence
+        from grip.data.sequence import write_sequence
+        seq = make_sequence(n_frames=400)
+        write_sequence(seq, OUT / "seq.h5")
+    """,
+    "shards": """
+        import numpy as np
+        from grip.data.shard_writer import ShardWriter
+        rng = np.random.default_rng(0)
+        with ShardWriter(OUT / "shards") as writer:
+            writer.add("a", {"ambient": rng.random((400, 2, 1024)).astype(np.float32)})
+    """,
+}
+
+
+@pytest.mark.parametrize("writer", sorted(WRITERS))
+def test_a_full_disk_is_one_error_and_leaves_nothing(full_disk: Path, writer: str) -> None:
+    head = f"import sys\nsys.path.insert(0, {str(ROOT)!r})\nfrom pathlib import Path\nOUT = Path({str(full_disk)!r})\n"
+    script = head + textwrap.dedent(WRITERS[writer])
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert done.returncode == 1, (done.returncode, done.stderr[-2000:])  # a Python exception, not a signal
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("OSError: [Errno 28] No space left on device: ") and str(full_disk) in last
+    assert "Can't decrement id ref count" not in done.stderr
+    left = [p for p in full_disk.rglob("*") if p.is_file()]
+    assert left == [], left

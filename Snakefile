@@ -35,10 +35,12 @@ rule all:
         final_outputs,
 
 
+onstart:
+    # notes the start and any cancel (SIGINT, SIGTERM): failures.json says "cancelled" for what a cancel stopped
+    note_run_start()
+
+
 onerror:
-    # --keep-going finished what it could: write the report anyway, listing the sequences that failed.
-    failures = write_failures()
-    shell(
-        f"grip report --results results/{DATASET} --dataset {DATASET} --out results/{DATASET}/report"
-        f" --failures {failures} {BODY_OPTIONS} > logs/report_on_error.log 2>&1 || true"
-    )
+    # --keep-going finished what it could: write the report anyway, listing the sequences that failed
+    # (results/<dataset>/report/failures.json). Never raises.
+    report_after_failure(log)

@@ -8,6 +8,9 @@ source:
   config: null
   root: data/demo
   only: []
+  units: m
+  up_axis: z
+  mesh_root: []
 body_model:
   name: anny
   smplx_dir: null
@@ -18,6 +21,7 @@ arms:
 meshes:
   scale: 1.0
   face_budget: 20000
+  allow_open: false
   objects: {}
 sensors:
   hand_input: mean

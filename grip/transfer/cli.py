@@ -30,6 +30,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--every", type=int, default=3, help="physics: every N-th contact frame")
     p.add_argument("--max-frames", type=int, default=40, help="physics: at most this many frames")
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (weights trained for SMPL-X only)")
+    p.add_argument(
+        "--allow-unverified-weights",
+        action="store_true",
+        help="use weights that do not match their card's (or header's) sha256; recorded in provenance",
+    )
     p.set_defaults(func=cmd_transfer)
 
 
@@ -42,7 +47,9 @@ def cmd_transfer(args: argparse.Namespace) -> int:
     try:
         object_id = check_sequence_id(args.object_id, "--object-id")
         cnet, rnet = resolve_weights("cnet", args.cnet), resolve_weights("rnet", args.rnet)
-        pipeline = Pipeline.from_files(cnet, rnet, body=body_for_weights(cnet, args.smplx_dir))
+        pipeline = Pipeline.from_files(
+            cnet, rnet, body=body_for_weights(cnet, args.smplx_dir), allow_unverified=args.allow_unverified_weights
+        )
         out_mesh = args.out_mesh or args.out.with_suffix(".ply")
         summary = run_transfer(
             args.sequence, args.mesh, args.object, object_id, args.out, out_mesh, pipeline, args.every, args.max_frames

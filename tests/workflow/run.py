@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 import re
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -49,3 +51,17 @@ def job_stats(text: str) -> dict[str, int]:
         return {}
     table = text.split("Job stats:", 1)[1].split("\n\n", 1)[0]
     return {m.group(1): int(m.group(2)) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.M) if m.group(1) != "total"}
+
+
+def shell_commands(text: str) -> list[tuple[str, list[str]]]:
+    """(rule, words) of every job in the output of ``--dry-run --printshellcmds``: each shell command split the
+    way a POSIX shell splits it into words (``shlex.split``; a command runs on until the next blank line)."""
+    commands, rule, lines = [], None, iter(text.splitlines())
+    for line in lines:
+        if found := re.match(r"^(?:local)?(?:rule|checkpoint) (\w+):$", line):
+            rule = found.group(1)
+        elif line.startswith("Shell command: "):
+            command = [line.removeprefix("Shell command: ")]
+            command += list(itertools.takewhile(str.strip, lines))
+            commands.append((rule, shlex.split("\n".join(command))))
+    return commands

@@ -30,8 +30,31 @@ PLANNED = sequence_table(config)
 WEIGHTS = weight_paths(config["weights"])
 # The body-model options of every command that loads a body (params.body): the SMPL-X model folder when one is
 # set. A sequence file names its own body model and gender; grip train is also told them (training_options).
+# Options are lists, written into shell lines with {params.x:q}: each word quoted (no config value is shell code).
 BODY = config["body_model"]
-BODY_OPTIONS = f"--smplx-dir {BODY['smplx_dir']}" if BODY.get("smplx_dir") else ""
+BODY_OPTIONS = ["--smplx-dir", BODY["smplx_dir"]] if BODY.get("smplx_dir") else []
+
+
+def adapter_options():
+    """``--option key=value`` of each ``source.options`` entry, for grip ingest: the value as YAML, which grip
+    ingest reads back (``yaml.safe_load``) to the config's own value (a string stays a string, even "yes")."""
+    import yaml
+
+    options = []
+    for key, value in (config["source"].get("options") or {}).items():
+        text = yaml.safe_dump(value, default_flow_style=True, allow_unicode=True, width=float("inf"))
+        text = text.removesuffix("\n...\n").removesuffix("\n")  # a plain scalar ends its document: "x\n...\n"
+        options += ["--option", f"{key}={text}"]
+    return options
+
+
+def source_frame_options():
+    """grip ingest's units, up axis and extra mesh folders (``source.units``, ``up_axis``, ``mesh_root``)."""
+    source = config["source"]
+    options = ["--units", source.get("units", "m"), "--up-axis", source.get("up_axis", "z")]
+    for folder in source.get("mesh_root") or []:
+        options += ["--mesh-root", folder]
+    return options
 
 
 wildcard_constraints:
@@ -79,8 +102,8 @@ def objects():
 
 
 def results(stage, pattern):
-    """results/<dataset>/<stage>/<pattern> for every sequence (in input functions: table())."""
-    return [f"results/{DATASET}/{stage}/{s}{pattern}" for s in table()]
+    """results/<dataset>/<stage>/<pattern> for every sequence (in input functions: sequences())."""
+    return [f"results/{DATASET}/{stage}/{s}{pattern}" for s in sequences()]
 
 
 def raw_sequence(wildcards):
@@ -133,29 +156,159 @@ def hands_input(wildcards):
     return f"results/{wildcards.dataset}/{stage}/{wildcards.sequence}.h5"
 
 
+# What the default target asks of each sequence: results/<dataset>/<stage>/<id><suffix>.
+SEQUENCE_OUTPUTS = (
+    ("hands", ".h5"),
+    ("physics", ".json"),
+    ("metrics", ".json"),
+    ("previews", ".mp4"),
+    ("export", ".h5"),
+)
+
+
+REPORT_HTML = f"results/{DATASET}/report/summary.html"
+FAILURES_JSON = f"results/{DATASET}/report/failures.json"
+
+
 def final_outputs(wildcards):
     """The default target's input function: every sequence's outputs and the report."""
-    return [
-        *results("hands", ".h5"),
-        *results("physics", ".json"),
-        *results("metrics", ".json"),
-        *results("previews", ".mp4"),
-        *results("export", ".h5"),
-        f"results/{DATASET}/report/summary.html",
+    return [*(path for stage, suffix in SEQUENCE_OUTPUTS for path in results(stage, suffix)), REPORT_HTML]
+
+
+def report_mode():
+    """True while Snakemake builds the DAG of ``snakemake --report`` (its ``create_report`` is on the call stack):
+    the report then packs the sequences that finished, and its Summary names the others (reported_sequences)."""
+    import sys
+
+    frame = sys._getframe(1)
+    while frame is not None:
+        if frame.f_code.co_name == "create_report" and str(frame.f_globals.get("__name__")).startswith("snakemake"):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def sequences():
+    """The sequence ids the default target asks for: table()'s; for ``--report``, only those that finished."""
+    return reported_sequences()[0] if report_mode() else list(table())
+
+
+@lru_cache
+def reported_sequences():
+    """(finished, unfinished) sequence ids, for ``--report`` (nothing runs: read once): finished sequences have
+    every default-target output and every file the report shows of them; the planned others (failed, or not run
+    yet) are unfinished."""
+    from pathlib import Path
+
+    entries = table()
+    finished = [
+        s
+        for s, e in entries.items()
+        if all(Path(p).exists() for p in (*sequence_outputs(s), f"results/{DATASET}/meshes/{e.object_id}.json"))
     ]
+    return finished, [s for s in PLANNED if s not in finished]
 
 
+def sequence_outputs(sequence):
+    """A sequence's default-target outputs, and its contact sheet (a file the report shows)."""
+    outputs = [f"results/{DATASET}/{stage}/{sequence}{suffix}" for stage, suffix in SEQUENCE_OUTPUTS]
+    return [*outputs, f"results/{DATASET}/previews/{sequence}.png"]
+
+
+def unfinished_sequences(wildcards):
+    """For the caption of the report rule's summary in ``snakemake --report``: each unfinished sequence with the
+    stage failures.json gives it; otherwise empty (so a run's params never depend on what exists)."""
+    if not report_mode():
+        return []
+    import json
+    from pathlib import Path
+
+    try:
+        recorded = json.loads(Path(FAILURES_JSON).read_text())
+    except (OSError, ValueError):
+        recorded = {}
+    recorded = recorded if isinstance(recorded, dict) else {}
+
+    def stage(sequence):
+        entry = recorded.get(sequence)
+        if not isinstance(entry, dict):
+            return "not run"
+        return "cancelled" if entry.get("cancelled") else f"failed at {entry.get('stage')}"
+
+    return [f"{s} ({stage(s)})" for s in reported_sequences()[1]]
+
+
+# -- failures.json (onerror): the sequences without outputs, the stage each stopped at and why ---------------------
 # The per-sequence stages in DAG order: the first whose output (the rule's first) is missing is where a
-# sequence failed (grip.workflow.dataset.collect_failures).
+# sequence failed (grip.workflow.dataset.collect_failures). convert runs for the adapters only (canonical and
+# synth files are read as they are), denoise_arms when arms.denoise is on; previews and export follow the hands.
 FAILURE_STAGES = (
+    *(("convert",) if ADAPTER not in ("synth", "canonical") else ()),
     "clean_mesh",
     "ingest",
+    *(("denoise_arms",) if config["arms"]["denoise"] else ()),
     "sensors",
     "predict_hands",
     "refine_hands",
     "check_physics",
     "compute_metrics",
+    "render_preview",
+    "export",
 )
+# What Snakemake logs when a run is stopped: Ctrl-C / SIGINT, and SIGTERM (it lets running jobs finish).
+CANCEL_MESSAGES = {
+    "Terminating processes on user request": "SIGINT",
+    "Will exit after finishing currently running jobs": "SIGTERM",
+}
+RUN = {"started": None, "signal": None}  # this run's start (onstart) and the signal that stopped it
+
+
+def note_run_start():
+    """onstart: note the start time, and wrap the SIGINT and SIGTERM handlers so that a cancel is noted before
+    Snakemake handles it (Snakemake calls onerror for a cancelled run too)."""
+    import signal
+    import time
+
+    RUN["started"] = time.time()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        try:
+            previous = signal.getsignal(signum)
+            signal.signal(signum, _noting_handler(previous))
+        except (ValueError, OSError, TypeError):  # not the main thread: onerror reads Snakemake's log instead
+            pass
+
+
+def _noting_handler(previous):
+    import os
+    import signal
+
+    def handler(signum, frame):
+        RUN["signal"] = RUN["signal"] or signal.Signals(signum).name
+        if callable(previous):
+            previous(signum, frame)
+        elif previous == signal.SIG_DFL:
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+
+    return handler
+
+
+def cancel_signal(logs):
+    """The signal that stopped this run ("SIGINT", "SIGTERM"), or None when it stopped because jobs failed: the
+    one noted by note_run_start's handlers, else the message Snakemake wrote for it into its log (``logs``)."""
+    from pathlib import Path
+
+    if RUN["signal"]:
+        return RUN["signal"]
+    for path in logs or ():
+        try:
+            text = Path(path).read_text(errors="replace")
+        except (OSError, TypeError):
+            continue
+        for message, name in CANCEL_MESSAGES.items():
+            if message in text:
+                return name
+    return None
 
 
 def failure_stages():
@@ -163,32 +316,109 @@ def failure_stages():
     return [f"{name}:{getattr(rules, name).output[0]}" for name in FAILURE_STAGES]
 
 
-def write_failures():
-    """results/<dataset>/report/failures.json: the sequences without outputs, their failed stage and error."""
-    import json
-    import os
+def collected_failures(cancelled):
+    """sequence id -> {"stage", "log", "error"} (+ "cancelled": true) of every planned sequence without outputs.
+    One sequence whose record cannot be read gets an entry saying so; the others are still collected."""
     from grip.workflow.dataset import collect_failures
 
-    path = f"results/{DATASET}/report/failures.json"
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    partial = f"{path}.tmp"
-    failures = {}
-    entries = PLANNED
-    # no checkpoint here: read what the synth folder holds (nothing if synth failed)
-    if ADAPTER == "synth":
+    failures, entries, card = {}, PLANNED, None
+    if ADAPTER == "synth":  # no checkpoint here: read what the synth folder holds (nothing if synth failed)
+        from pathlib import Path
         from grip.workflow.dataset import synth_failures
 
-        entries = written_table(SYNTH_DIR)
-        failures = synth_failures(DATASET, SYNTH_DIR, list(PLANNED))
-    object_of = {s: e.object_id for s, e in entries.items()}
-    with open(partial, "w") as handle:
-        json.dump(
-            failures | collect_failures(DATASET, object_of, failure_stages()),
-            handle,
-            indent=1,
-        )
-    os.replace(partial, path)
-    return path
+        card = Path(SYNTH_DIR, "card.json").is_file()
+        try:
+            entries = written_table(SYNTH_DIR)
+            failures = synth_failures(DATASET, SYNTH_DIR, list(PLANNED))
+        except Exception as exc:  # a corrupt card: every planned sequence is synth's failure
+            entries, card = {}, False
+            failures = {s: unreadable_entry("synth", f"logs/synth/{DATASET}.log", exc) for s in PLANNED}
+    stages = failure_stages()
+    for sequence, entry in entries.items():
+        try:
+            failures |= collect_failures(DATASET, {sequence: entry.object_id}, stages)
+        except Exception as exc:
+            failures[sequence] = unreadable_entry(None, None, exc)
+    return {
+        s: e if e.get("stage") == "synth" and card else explained(e, cancelled)  # synth's card says why, cancel or not
+        for s, e in failures.items()
+    }
+
+
+def unreadable_entry(stage, log, exc):
+    return {"stage": stage, "log": log, "error": f"the failure could not be read: {type(exc).__name__}: {exc}"}
+
+
+def explained(entry, cancelled):
+    """``entry`` with an error that says what happened: in a cancelled run, "cancelled" unless its stage really
+    failed in this run (a log written since the start, holding an error that is not the interrupt itself: a job
+    killed by the signal has no error in its log); a missing log says that the stage did not run."""
+    import os
+    from pathlib import Path
+
+    stage, log = entry.get("stage"), entry.get("log")
+    try:
+        fresh = bool(log) and os.path.getmtime(log) >= (RUN["started"] or 0) - 1
+        text = Path(log).read_text(errors="replace") if fresh else ""
+    except (OSError, TypeError):
+        fresh, text = False, ""
+    failed = fresh and "KeyboardInterrupt" not in text and any("error" in line.lower() for line in text.splitlines())
+    if cancelled and not failed:
+        return entry | {"error": f"cancelled ({cancelled}) before {stage} finished", "cancelled": True}
+    if log and not os.path.exists(log):
+        return entry | {"error": f"no log: {stage} did not run (a job it needs failed, or was not run)"}
+    if log and not text.strip() and fresh:
+        return entry | {"error": f"{stage} stopped with an empty log"}
+    return entry
+
+
+def write_failures(logs=()):
+    """FAILURES_JSON, atomically (no partial file is left behind): collected_failures; what cannot be collected
+    is named in an entry of its own. Returns the path written, or None (the folder cannot be written)."""
+    import json
+
+    try:
+        cancelled = cancel_signal(logs)
+    except Exception:
+        cancelled = None
+    try:
+        failures = collected_failures(cancelled)
+    except Exception as exc:  # e.g. FAILURE_STAGES naming a removed rule; say so
+        failures = {"(workflow)": unreadable_entry(None, None, exc)}
+    try:
+        from grip.files import atomic_write_bytes
+
+        text = json.dumps(failures, indent=1, default=str) + "\n"
+        return str(atomic_write_bytes(FAILURES_JSON, text.encode()))
+    except Exception as exc:
+        warn(f"onerror: {FAILURES_JSON} cannot be written ({type(exc).__name__}: {exc})")
+        return None
+
+
+def report_after_failure(logs=()):
+    """onerror: failures.json, then the dataset report with the sequences that failed (a --keep-going run
+    finished what it could). Never raises: a hook's exception would hide Snakemake's own error."""
+    import os
+    import subprocess
+
+    try:
+        failures = write_failures(logs)
+        command = ["grip", "report", "--results", f"results/{DATASET}", "--dataset", DATASET]
+        command += ["--out", f"results/{DATASET}/report", *(["--failures", failures] if failures else [])]
+        os.makedirs("logs", exist_ok=True)
+        with open("logs/report_on_error.log", "w") as log:  # a list of words: no shell, nothing to quote
+            subprocess.run([*command, *BODY_OPTIONS], stdout=log, stderr=subprocess.STDOUT, check=False)
+    except (Exception, KeyboardInterrupt) as exc:  # a second Ctrl-C stops the report, not Snakemake's exit
+        warn(f"onerror: the report after the failure was not written ({type(exc).__name__}: {exc})")
+
+
+def warn(message):
+    import sys
+
+    try:
+        print(message, file=sys.stderr)
+    except Exception:
+        pass
 
 
 def synth_folder(wildcards):
@@ -275,23 +505,16 @@ def variant_outputs():
 
 
 def training_options(wildcards):
-    """grip train flags shared by every network: seed, device, no progress bar in logs, the body model, epochs,
-    split file."""
+    """grip train flags shared by every network (a list, for {params.options:q}): seed, device, no progress bar
+    in logs, the body model, epochs, split file."""
     train = config["train"]
-    options = [
-        f"--seed {config['seed']}",
-        f"--device {train['device']}",
-        "--no-progress",
-    ]
-    options += [
-        f"--model {BODY['name']} --gender {BODY['gender']}",
-        BODY_OPTIONS,
-    ]  # the shards' body model
+    options = ["--seed", str(config["seed"]), "--device", train["device"], "--no-progress"]
+    options += ["--model", BODY["name"], "--gender", BODY["gender"], *BODY_OPTIONS]  # the shards' body model
     if train.get("epochs"):
-        options.append(f"--epochs {train['epochs']}")
+        options += ["--epochs", str(train["epochs"])]
     if train.get("split_file"):
-        options.append(f"--train-split {resolve_path(train['split_file'])}")
-    return " ".join(o for o in options if o)
+        options += ["--train-split", resolve_path(train["split_file"])]
+    return options
 
 
 # -- the evaluate target --------------------------------------------------------------------------
@@ -318,16 +541,16 @@ def evaluate_inputs(wildcards):
 
 
 def evaluate_options(wildcards, input):
-    """Variant rows (name=model file) and the perturbation switch."""
+    """Variant rows (name=model file) and the perturbation switch (a list, for {params.options:q})."""
     names = list(config["train"]["variants"])
-    options = [f"--variant {name}={path}" for name, path in zip(names, input.variants)]
+    options = [word for name, path in zip(names, input.variants) for word in ("--variant", f"{name}={path}")]
     if not config["evaluate"]["perturbation"]:
         options.append("--no-perturbation")
     if not config["evaluate"]["optimisation"]:
         options.append("--no-optimisation")
     if config["train"].get("split_file"):
-        options.append(f"--split-file {resolve_path(config['train']['split_file'])}")
-    return " ".join(options)
+        options += ["--split-file", resolve_path(config["train"]["split_file"])]
+    return options
 
 
 # -- the transfer target -------------------------------------------------------------------------

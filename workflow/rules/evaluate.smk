@@ -40,8 +40,7 @@ rule evaluate:
         max_frames=config["physics"]["max_frames"],
         seed=config["seed"],
     shell:
-        "grip evaluate --sequences {input.sequences} --mesh-dir {params.mesh_dir} --cnet {input.cnet}"
-        " --rnet {input.rnet} --anet {input.anet} --train-shards {params.shards} --train-split train"
-        " --out {params.out}"
-        " --every {params.every} --max-frames {params.max_frames} --seed {params.seed} {params.options}"
-        " {params.body} > {log} 2>&1"
+        "grip evaluate --sequences {input.sequences:q} --mesh-dir {params.mesh_dir:q} --cnet {input.cnet:q}"
+        " --rnet {input.rnet:q} --anet {input.anet:q} --train-shards {params.shards:q} --train-split train"
+        " --out {params.out:q} --every {params.every:q} --max-frames {params.max_frames:q} --seed {params.seed:q}"
+        " {params.options:q} {params.body:q} > {log:q} 2>&1"

@@ -19,4 +19,4 @@ rule export:
         body=BODY_OPTIONS,
         format=config["export"]["format"],
     shell:
-        "grip export {input.sequence} --format {params.format} --out {output} {params.body} > {log} 2>&1"
+        "grip export {input.sequence:q} --format {params.format:q} --out {output:q} {params.body:q} > {log:q} 2>&1"

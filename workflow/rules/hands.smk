@@ -22,7 +22,8 @@ rule denoise_arms:
     params:
         grip_version=GRIP_VERSION,
     shell:
-        "grip predict-stage anet {input.sequence} --mesh {input.mesh} --anet {input.anet} --out {output} > {log} 2>&1"
+        "grip predict-stage anet {input.sequence:q} --mesh {input.mesh:q} --anet {input.anet:q} --out {output:q}"
+        " > {log:q} 2>&1"
 
 
 rule predict_hands:
@@ -45,8 +46,8 @@ rule predict_hands:
     params:
         grip_version=GRIP_VERSION,
     shell:
-        "grip predict-stage cnet {input.sequence} --shards {input.sensors} --cnet {input.cnet} --out {output}"
-        " > {log} 2>&1"
+        "grip predict-stage cnet {input.sequence:q} --shards {input.sensors:q} --cnet {input.cnet:q} --out {output:q}"
+        " > {log:q} 2>&1"
 
 
 rule refine_hands:
@@ -69,4 +70,5 @@ rule refine_hands:
     params:
         grip_version=GRIP_VERSION,
     shell:
-        "grip predict-stage rnet {input.sequence} --mesh {input.mesh} --rnet {input.rnet} --out {output} > {log} 2>&1"
+        "grip predict-stage rnet {input.sequence:q} --mesh {input.mesh:q} --rnet {input.rnet:q} --out {output:q}"
+        " > {log:q} 2>&1"

@@ -18,10 +18,11 @@ rule convert:
         adapter=ADAPTER,
         root=config["source"].get("root"),
         outdir=lambda wildcards: f"results/{wildcards.dataset}/raw",
-        options=" ".join(f"--option {k}={v}" for k, v in (config["source"].get("options") or {}).items()),
+        options=adapter_options(),
+        frame=source_frame_options(),
     shell:
-        "grip ingest --adapter {params.adapter} --root {params.root} --only {wildcards.sequence:q}"
-        " --out {params.outdir} {params.options} {params.body} > {log} 2>&1"
+        "grip ingest --adapter {params.adapter:q} --root {params.root:q} --only {wildcards.sequence:q}"
+        " --out {params.outdir:q} {params.options:q} {params.frame:q} {params.body:q} > {log:q} 2>&1"
 
 
 rule ingest:
@@ -44,5 +45,5 @@ rule ingest:
         source=raw_sequence_file,
         input_hands=config["input_hands"],
     shell:
-        "grip prepare {params.source} --out {output} --mesh {input.mesh} --input-hands {params.input_hands}"
-        " {params.body} > {log} 2>&1"
+        "grip prepare {params.source:q} --out {output:q} --mesh {input.mesh:q} --input-hands {params.input_hands:q}"
+        " {params.body:q} > {log:q} 2>&1"

@@ -24,6 +24,10 @@ rule clean_mesh:
         source=object_raw_file,
         scale=mesh_setting("scale"),
         face_budget=mesh_setting("face_budget"),
+        # a mesh still open after repair passes (marked open) instead of failing
+        allow_open=lambda wildcards: ["--allow-open"] if mesh_setting("allow_open")(wildcards) else [],
+        units=config["source"].get("units", "m") if ADAPTER not in ("synth", "canonical") else "m",
     shell:
-        "grip clean-mesh --from-sequence {params.source} --out {output.mesh} --report {output.report}"
-        " --scale {params.scale} --face-budget {params.face_budget} > {log} 2>&1"
+        "grip clean-mesh --from-sequence {params.source:q} --out {output.mesh:q} --report {output.report:q}"
+        " --scale {params.scale:q} --face-budget {params.face_budget:q} --units {params.units:q}"
+        " {params.allow_open:q} > {log:q} 2>&1"

@@ -22,4 +22,5 @@ rule compute_metrics:
         grip_version=GRIP_VERSION,
         body=BODY_OPTIONS,
     shell:
-        "grip metrics {input.sequence} --mesh {input.mesh} --out {output.summary} --npz {output.arrays} {params.body} > {log} 2>&1"
+        "grip metrics {input.sequence:q} --mesh {input.mesh:q} --out {output.summary:q} --npz {output.arrays:q}"
+        " {params.body:q} > {log:q} 2>&1"

@@ -24,5 +24,6 @@ rule check_physics:
         every=config["physics"]["every"],
         max_frames=config["physics"]["max_frames"],
     shell:
-        "grip check-physics {input.sequence} --mesh {input.mesh} --out {output.summary}"
-        " --frames-npz {output.frames} --every {params.every} --max-frames {params.max_frames} {params.body} > {log} 2>&1"
+        "grip check-physics {input.sequence:q} --mesh {input.mesh:q} --out {output.summary:q}"
+        " --frames-npz {output.frames:q} --every {params.every:q} --max-frames {params.max_frames:q} {params.body:q}"
+        " > {log:q} 2>&1"

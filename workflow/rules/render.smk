@@ -35,5 +35,5 @@ rule render_preview:
         width=config["preview"]["width"],
         height=config["preview"]["height"],
     shell:
-        "grip render {input.sequence} --upgraded {input.upgraded} --mesh {input.mesh} --mp4 {output.mp4}"
-        " --png {output.png} --width {params.width} --height {params.height} {params.body} > {log} 2>&1"
+        "grip render {input.sequence:q} --upgraded {input.upgraded:q} --mesh {input.mesh:q} --mp4 {output.mp4:q}"
+        " --png {output.png:q} --width {params.width:q} --height {params.height:q} {params.body:q} > {log:q} 2>&1"

@@ -1,5 +1,7 @@
 # The dataset report: summary table, metric distributions, per-object bars, physics pass rates, heatmaps.
 # For synth, its failures also list the planned sequences synth did not write (its card's failed_sequences).
+# `snakemake --report` after a run with failures packs the sequences that finished; this rule's caption names
+# the others (common.smk: sequences, unfinished_sequences).
 
 
 rule report:
@@ -48,7 +50,8 @@ rule report:
         body=BODY_OPTIONS,
         results=lambda wildcards: f"results/{wildcards.dataset}",
         outdir=subpath(output.html, parent=True),
-        failures=lambda wildcards, input: (f"--failures {input.synth}/card.json" if input.synth else ""),
+        failures=lambda wildcards, input: ["--failures", f"{input.synth}/card.json"] if input.synth else [],
+        unfinished=unfinished_sequences,  # for the caption of `snakemake --report`: the sequences it lacks
     shell:
-        "grip report --results {params.results} --dataset {wildcards.dataset} --out {params.outdir} {params.failures}"
-        " {params.body} > {log} 2>&1"
+        "grip report --results {params.results:q} --dataset {wildcards.dataset:q} --out {params.outdir:q}"
+        " {params.failures:q} {params.body:q} > {log:q} 2>&1"

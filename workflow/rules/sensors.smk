@@ -23,5 +23,5 @@ rule sensors:
         hand_input=config["sensors"]["hand_input"],
         future=config["sensors"]["n_future"],
     shell:
-        "grip sensors {input.sequence} --mesh {input.mesh} --out {output}"
-        " --hand-input {params.hand_input} --future {params.future} {params.body} > {log} 2>&1"
+        "grip sensors {input.sequence:q} --mesh {input.mesh:q} --out {output:q}"
+        " --hand-input {params.hand_input:q} --future {params.future:q} {params.body:q} > {log:q} 2>&1"

@@ -21,4 +21,4 @@ checkpoint synth:
     params:
         grip_version=GRIP_VERSION,
     shell:
-        "grip synth {input.config} --out {output} --workers {threads} --no-progress > {log} 2>&1"
+        "grip synth {input.config:q} --out {output:q} --workers {threads} --no-progress > {log:q} 2>&1"

@@ -41,8 +41,8 @@ rule train_cnet:
         shards=folder_above("sensors", "sensors"),
         out=subpath(output.model, parent=True),
     shell:
-        "grip train cnet --shards {params.shards} --out {params.out}"
-        " --config {input.config} {params.options} > {log} 2>&1"
+        "grip train cnet --shards {params.shards:q} --out {params.out:q}"
+        " --config {input.config:q} {params.options:q} > {log:q} 2>&1"
 
 
 # A CNet ablation (train.variants): train_cnet with the variant's config, into train/variants/<variant>/.
@@ -92,8 +92,8 @@ rule train_rnet:
         shards=folder_above("sensors", "sensors"),
         out=subpath(output.model, parent=True),
     shell:
-        "grip train rnet --shards {params.shards} --cnet {input.cnet} --rnet-inputs {output.inputs}"
-        " --out {params.out} --config {input.config} {params.options} > {log} 2>&1"
+        "grip train rnet --shards {params.shards:q} --cnet {input.cnet:q} --rnet-inputs {output.inputs:q}"
+        " --out {params.out:q} --config {input.config:q} {params.options:q} > {log:q} 2>&1"
 
 
 rule train_anet:
@@ -125,5 +125,5 @@ rule train_anet:
         shards=folder_above("sensors", "sensors"),
         out=subpath(output.model, parent=True),
     shell:
-        "grip train anet --shards {params.shards} --out {params.out}"
-        " --config {input.config} {params.options} > {log} 2>&1"
+        "grip train anet --shards {params.shards:q} --out {params.out:q}"
+        " --config {input.config:q} {params.options:q} > {log:q} 2>&1"

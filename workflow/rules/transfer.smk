@@ -35,6 +35,7 @@ rule transfer_grasp:
         every=config["physics"]["every"],
         max_frames=config["physics"]["max_frames"],
     shell:
-        "grip transfer {input.sequence} --mesh {input.mesh} --object {input.target} --object-id {wildcards.object}"
-        " --out {output.sequence} --out-mesh {output.mesh} --summary {output.summary} --cnet {input.cnet}"
-        " --rnet {input.rnet} --every {params.every} --max-frames {params.max_frames} {params.body} > {log} 2>&1"
+        "grip transfer {input.sequence:q} --mesh {input.mesh:q} --object {input.target:q}"
+        " --object-id {wildcards.object:q} --out {output.sequence:q} --out-mesh {output.mesh:q}"
+        " --summary {output.summary:q} --cnet {input.cnet:q} --rnet {input.rnet:q} --every {params.every:q}"
+        " --max-frames {params.max_frames:q} {params.body:q} > {log:q} 2>&1"

@@ -31,6 +31,21 @@ properties:
         type: object
         description: adapter options (mogaze mesh_dir, objects, scene_file; behave smplh_dir, smplh_as_smplx, objects_dir; ...)
         default: {}
+      units:
+        type: string
+        enum: [m, cm, mm]
+        default: m
+        description: units of the dataset's translations and object meshes, converted to metres (every sequence is checked and a likely mismatch warned about with this fix)
+      up_axis:
+        type: string
+        enum: [z, y, -y]
+        default: z
+        description: the up axis of the dataset's world, rotated to +z (a y-up SMPL-X body needs body_model.smplx_dir)
+      mesh_root:
+        type: array
+        items: {type: string}
+        default: []
+        description: folders outside root where object meshes that data files name may be (a mesh path elsewhere is refused)
     additionalProperties: false
     default: {}
     description: the dataset to upgrade
@@ -80,14 +95,21 @@ properties:
         minimum: 100
         default: 20000
         description: decimate each cleaned mesh to at most this many faces
+      allow_open:
+        type: boolean
+        default: false
+        description: >-
+          let a mesh that stays open (not watertight) after repair pass, marked open in its cleaning report
+          (grip clean-mesh --allow-open); false: such a mesh fails its clean_mesh job
       objects:
         type: object
-        description: "per-object overrides of scale and face_budget, e.g. {duck: {scale: 0.5}}"
+        description: "per-object overrides of scale, face_budget and allow_open, e.g. {duck: {scale: 0.5}}"
         additionalProperties:
           type: object
           properties:
             scale: {type: number, exclusiveMinimum: 0}
             face_budget: {type: integer, minimum: 100}
+            allow_open: {type: boolean}
           additionalProperties: false
         default: {}
     additionalProperties: false

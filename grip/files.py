@@ -198,12 +198,12 @@ def write_npz(
 
 
 def portable_path(path: str | Path, start: str | Path | None = None) -> str:
-    """``path`` as result files record it: inside the working folder, relative (to ``start``, a folder, when given,
-    else to the working folder); outside it, absolute. The same inputs in another checkout then give the same
-    bytes (the workflow runs in its folder).
+    """``path`` as result files record it, the same in any checkout: relative to ``start`` (a folder; default the
+    working folder) when both lie inside the working folder or both outside it, else absolute (a relative path
+    from the checkout to a folder outside it would change with the checkout's place).
     """
-    absolute = Path(os.path.abspath(path))
     here = Path.cwd()
-    if not absolute.is_relative_to(here):
+    absolute, base = Path(os.path.abspath(path)), Path(os.path.abspath(start if start is not None else here))
+    if absolute.is_relative_to(here) != base.is_relative_to(here):
         return absolute.as_posix()
-    return Path(os.path.relpath(absolute, os.path.abspath(start if start is not None else here))).as_posix()
+    return Path(os.path.relpath(absolute, base)).as_posix()

@@ -76,3 +76,9 @@ def test_write_json_and_portable_path(tmp_path: Path, monkeypatch: pytest.Monkey
     assert portable_path(tmp_path / "a" / "s.json") == "a/s.json"
     assert portable_path("a/../a/s.json") == "a/s.json"
     assert portable_path(tmp_path.parent / "elsewhere") == (tmp_path.parent / "elsewhere").as_posix()
+    assert (
+        portable_path(tmp_path.parent / "x" / "m.ply", tmp_path / "a") == (tmp_path.parent / "x" / "m.ply").as_posix()
+    )
+    assert portable_path(tmp_path / "a" / "m.ply", tmp_path / "b") == "../a/m.ply"  # both inside
+    outside = tmp_path.parent
+    assert portable_path(outside / "p" / "m.ply", outside / "q") == "../p/m.ply"  # both outside: fixed relation

@@ -80,3 +80,19 @@ def test_ingest_refuses_a_mesh_outside_the_root_and_writes_mesh_paths_relative_i
     assert done.returncode == 0, done.stderr
     seq = read_sequence(tmp_path / "canonical" / "take.h5")
     assert seq.object_mesh == "../outside/box.ply" and seq.provenance["source_file"] == "raw/take.npz"
+
+
+def test_clean_mesh_from_a_canonical_file_refuses_a_mesh_outside_its_folders(tmp_path, capsys):
+    import dataclasses
+
+    from grip.cli import main
+    from grip.data.sequence import write_sequence
+    from tests.adapters.formats import write_box_ply
+
+    mesh = write_box_ply(tmp_path / "outside" / "box.ply")
+    source = write_sequence(dataclasses.replace(make_sequence(), object_mesh=str(mesh)), tmp_path / "dataset" / "s.h5")
+    args = ["clean-mesh", "--from-sequence", str(source), "--out", str(tmp_path / "m.ply")]
+    assert main([*args, "--mesh-root", str(tmp_path / "dataset")]) == 2
+    assert "field 'object/mesh'" in capsys.readouterr().err and not (tmp_path / "m.ply").exists()
+    assert main([*args, "--mesh-root", str(tmp_path / "dataset"), "--mesh-root", str(mesh.parent)]) == 0
+    assert (tmp_path / "m.ply").is_file()

@@ -234,16 +234,25 @@ def test_implausible_sizes_warn(tmp_path, side, units, needle):
         assert len(report["warnings"]) == 1 and needle in report["warnings"][0]
 
 
-def test_open_mesh_is_flagged_non_watertight(tmp_path):
-    tube = trimesh.creation.cylinder(radius=0.05, height=0.2, sections=32)
+def test_open_convex_mesh_is_closed_by_its_hull_or_its_holes(tmp_path):
+    sections, radius, height = 32, 0.05, 0.2
+    tube = trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
     sides = np.abs(tube.face_normals[:, 2]) < 0.5  # drop both caps: two 32-edge holes
     src = write_obj(tmp_path / "tube.obj", tube.vertices, tube.faces[sides])
-    report = clean_mesh(src, tmp_path / "tube.ply", config=CleanConfig(max_hole_edges=16))
-    assert report["non_watertight"] is True and report["watertight"] is False
-    assert report["volume_m3"] is None
-    assert any("must not be trusted" in w for w in report["warnings"])
+    prism = sections / 2 * radius**2 * np.sin(2 * np.pi / sections) * height  # the 32-gon prism, analytic
+
+    report = clean_mesh(src, tmp_path / "tube.ply", config=CleanConfig(max_hole_edges=16))  # holes too large
+    assert report["repairs"]["holes_closed"] == 0 and report["repairs"]["components_replaced_by_hull"] == 1
+    assert report["watertight"] and not report["open"] and report["fallback"] is None
+    assert report["volume_m3"] == pytest.approx(prism, rel=1e-6)
+    assert report["surface_distance_m"]["input_to_output"]["max"] < 1e-6  # every input point lies on the hull
+    apothem = radius * np.cos(np.pi / sections)  # a cap's centre is this far from the tube: the largest gap
+    assert 0.9 * apothem < report["surface_distance_m"]["output_to_input"]["max"] <= apothem * (1 + 1e-6)  # sampled
+    assert any("convex hull" in w for w in report["warnings"])
+
     closed = clean_mesh(src, tmp_path / "closed.ply", config=CleanConfig(max_hole_edges=64))
     assert closed["watertight"] and closed["repairs"]["holes_closed"] == 2
+    assert closed["volume_m3"] == pytest.approx(prism, rel=1e-6)
 
 
 def test_output_is_written_atomically(tmp_path, monkeypatch):

@@ -1,13 +1,29 @@
 """Clean a raw object mesh into one watertight, outward-oriented triangle mesh in metres.
 
-``clean_mesh`` loads an OBJ/STL/PLY/OFF file (all objects/groups of an OBJ as ONE mesh) with
-pymeshlab, repairs it (duplicate and unreferenced vertices, duplicate and zero-area faces,
-non-manifold edges and vertices, holes up to ``max_hole_edges`` boundary edges), unions
-overlapping connected components into one manifold with manifold3d (a component that is not
-watertight is replaced by its convex hull; parts that only touch or leave a numerical gap are
-bridged by thin prisms), orients every face coherently and outwards,
-optionally decimates to a face budget, converts to metres, applies the scale, and writes a
-binary PLY atomically. It returns a JSON-serialisable report of what it did and measured.
+``clean_mesh`` checks the file against size limits (bytes, then the face count its header or lines
+declare) before loading it, loads an OBJ/STL/PLY/OFF file (all objects/groups of an OBJ as ONE
+mesh) with pymeshlab, and repairs it in three steps:
+
+1. pymeshlab's repair filters: duplicate and unreferenced vertices, duplicate and zero-area faces,
+   non-manifold edges (vertices split, then the smallest faces removed where splitting is not
+   enough) and vertices, holes up to ``max_hole_edges`` boundary edges. Vertices with NaN/Inf
+   coordinates are dropped with their faces by pymeshlab's loader: they are counted and reported.
+2. Closing the components: overlapping connected components are unioned into one manifold with
+   manifold3d; a component that is still open is replaced by its convex hull when that moves none of
+   its points by more than ``HULL_TOLERANCE_FRACTION`` of the bounding-box diagonal (pieces of a convex
+   decomposition), and dropped if it is flat; parts that only touch or leave a numerical gap are
+   bridged by thin prisms.
+3. A watertight fallback when an open component is not convex: the surface is rebuilt by screened
+   Poisson reconstruction from its oriented points (kept only if most of it lies on the input, see
+   ``REBUILD_MIN_SUPPORT``). A mesh still not watertight after that, or enclosing no volume, raises
+   ``MeshError`` unless ``allow_open`` is set (then it is written and marked ``"open": true``).
+
+Every report states how far cleaning moved the surface (``surface_distance_m``: one-sided Hausdorff
+distances, max and mean, in metres, both ways).
+
+It then orients every face coherently and outwards, optionally decimates to a face budget, converts
+to metres, applies the scale, and writes a binary PLY atomically. It returns a JSON-serialisable
+report of what it did and measured. Every failure is one ``MeshError`` line naming the file.
 """
 
 from __future__ import annotations
@@ -15,6 +31,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import re
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -26,7 +43,7 @@ import pymeshlab
 import scipy.spatial
 import trimesh
 
-from grip.files import atomic_write_bytes
+from grip.files import atomic_write_bytes, portable_path
 from grip.mesh.cleaned import MeshError
 
 log = logging.getLogger(__name__)
@@ -41,6 +58,21 @@ BRIDGE_MIN_PIECE_FRACTION = 1e-6  # pieces smaller than this fraction of diagona
 MAX_BRIDGE_ROUNDS = 5
 MAX_BRIDGE_PIECES = 100  # beyond this many separate pieces the pairwise gap search is skipped
 SLIVER_VOLUME_FRACTION = 1e-12  # union pieces below this fraction of diagonal^3 are numerical slivers: dropped
+# Size limits, checked before loading. Measured: 1.31 M faces (72 MB OBJ) peaked at 1.49 GB and took 127 s on
+# a shared 2-core machine (face budget 20 000); the workflow's clean_mesh job has 2 GB and 10 min: 2 M faces
+# would not fit, 1 M (about 1.2 GB) leaves a margin. 200 MB holds a 1 M-face OBJ with normals and UVs.
+DEFAULT_MAX_FACES = 1_000_000
+DEFAULT_MAX_BYTES = 200_000_000
+HULL_TOLERANCE_FRACTION = 1e-3  # an open component may become its hull if no point moves more (of the diagonal)
+HULL_GATE_POINTS = 50_000  # at most this many of a component's points are checked against its hull
+REBUILD_DEPTH = 8  # octree depth of the screened Poisson fallback (cells of 1/256 of 1.5 x the largest extent)
+REBUILD_SCALE = 1.5  # its reconstruction box, relative to the points' bounding box (1.1 clips past large holes)
+REBUILD_SAMPLE_CELLS = 4.0  # faces larger than (this many cells)^2 get extra points at that spacing
+REBUILD_MAX_SAMPLES = 2_000  # ... at most this many (the spacing grows instead; a box: volume within 0.1 %)
+REBUILD_MIN_SUPPORT = 0.5  # ... and counts only if this share of its area lies within one cell of the input
+DISTANCE_SAMPLES = 10_000  # area-uniform samples per direction of the surface distance
+DISTANCE_VERTICES = 100_000  # at most this many vertices per direction, for its maximum
+_NONFINITE = re.compile(rb"(?i)(?<![a-z_])[-+]?(nan|inf)")  # a NaN/Inf token in a text mesh (a hint only)
 
 
 @dataclass(frozen=True)
@@ -53,6 +85,10 @@ class CleanConfig:
         face_budget: if set, quadric decimation to at most this many faces.
         max_hole_edges: holes with up to this many boundary edges are closed.
         merge_parts: union overlapping connected components into one manifold (manifold3d).
+        allow_open: write a mesh that is still not watertight after every repair (marked ``"open": true``)
+            instead of raising ``MeshError``.
+        max_faces: refuse files with more faces than this (checked on the header or lines before loading).
+        max_bytes: refuse files larger than this many bytes (checked before reading).
     """
 
     scale: float = 1.0
@@ -60,6 +96,20 @@ class CleanConfig:
     face_budget: int | None = None
     max_hole_edges: int = 100
     merge_parts: bool = True
+    allow_open: bool = False
+    max_faces: int = DEFAULT_MAX_FACES
+    max_bytes: int = DEFAULT_MAX_BYTES
+
+
+@dataclass
+class _Outcome:
+    """What ``_process`` made: the mesh (file units), repair counts and what was not exact."""
+
+    ms: pymeshlab.MeshSet
+    repairs: dict[str, int]
+    decimation_broke: bool = False
+    rebuild: dict[str, Any] | None = None  # the fallback's method, reason and parameters, if it ran
+    open_reason: str | None = None  # why the mesh could not be closed (then it is written only with allow_open)
 
 
 def clean_mesh(
@@ -68,47 +118,190 @@ def clean_mesh(
     report_json: str | Path | None = None,
     config: CleanConfig = CleanConfig(),
 ) -> dict[str, Any]:
-    """Clean ``src`` into the binary PLY ``out_ply``; return the report (also written to ``report_json`` if given)."""
+    """Clean ``src`` into the binary PLY ``out_ply``; return the report (also written to ``report_json`` if given).
+
+    Raises ``MeshError`` (one line naming ``src``) for a file that is missing, too large, unreadable, empty,
+    degenerate or, unless ``config.allow_open``, still not watertight after every repair.
+    """
     src, out_ply = Path(src), Path(out_ply)
     _check_config(config)
+    try:
+        return _clean(src, out_ply, report_json, config)
+    except pymeshlab.PyMeshLabException as exc:
+        raise MeshError(src, f"pymeshlab failed ({exc})") from exc
+
+
+def _clean(src: Path, out_ply: Path, report_json: str | Path | None, config: CleanConfig) -> dict[str, Any]:
+    """``clean_mesh`` once the options are checked."""
     start = time.perf_counter()
-    ms = _load(src)
-    report: dict[str, Any] = {"input": str(src), "output": str(out_ply), "config": asdict(config)}
+    ms, nonfinite = _load(src, config)
+    report: dict[str, Any] = {"input": portable_path(src), "output": portable_path(out_ply), "config": asdict(config)}
     report["before"] = _counts(ms)
     warnings: list[str] = []
-    ms, repairs, broke = _process(ms, config, warnings, src)
-    verts, faces = _arrays(ms, src)
+    if nonfinite[0]:
+        warnings.append(
+            f"{nonfinite[0]} vertices with NaN/Inf coordinates dropped, with the {nonfinite[1]} faces that used "
+            "them; the holes they left are repaired like any other (see repairs)"
+        )
+    original = _arrays(ms, src)
+    outcome = _process(ms, config, warnings, src, original)
+    verts, faces = _arrays(outcome.ms, src)
     metres = (verts * (UNITS_TO_METRES[config.units] * config.scale)).astype(np.float32)  # as the PLY stores them
     mesh = trimesh.Trimesh(metres.astype(np.float64), faces, process=False)
+    problem = _not_solid(mesh, outcome.open_reason)
+    if problem is not None and not config.allow_open:
+        raise MeshError(src, f"{problem}; --allow-open (mesh.allow_open) writes it anyway")
     data = trimesh.exchange.ply.export_ply(mesh, encoding="binary", vertex_normal=False, include_attributes=False)
     atomic_write_bytes(out_ply, data)
     report["after"] = _counts(_meshset(mesh.vertices, mesh.faces))
-    report["repairs"] = repairs
-    report["decimation_broke_watertightness"] = broke
+    report["repairs"] = outcome.repairs
+    report["decimation_broke_watertightness"] = outcome.decimation_broke
+    report["nonfinite_vertices"], report["faces_dropped"] = nonfinite
+    factor = UNITS_TO_METRES[config.units] * config.scale
+    report["surface_distance_m"] = _surface_distance(*original, verts, faces, factor)
+    report["fallback"] = outcome.rebuild
+    if outcome.rebuild is not None and outcome.rebuild["used"]:
+        moved, added = report["surface_distance_m"]["input_to_output"], report["surface_distance_m"]["output_to_input"]
+        warnings.append(
+            f"surface rebuilt by {outcome.rebuild['method']} ({outcome.rebuild['reason']}): the input surface "
+            f"moved by up to {moved['max']:.3g} m (mean {moved['mean']:.3g} m); the output lies up to "
+            f"{added['max']:.3g} m (mean {added['mean']:.3g} m) from the input"
+        )
     report.update(_measure(mesh, warnings))
+    report["open"] = problem is not None
+    if problem is not None:
+        warnings.append(f"written anyway because allow_open is set: {problem}")
     report["warnings"] = warnings
     report["mesh_sha256"] = hashlib.sha256(data).hexdigest()
-    report["elapsed_s"] = round(time.perf_counter() - start, 4)
-    if report_json is not None:
+    if report_json is not None:  # no timing in the report: the same mesh gives the same bytes
         atomic_write_bytes(Path(report_json), (json.dumps(report, indent=2) + "\n").encode())
-    log.info("cleaned %s -> %s in %.2f s (%s)", src, out_ply, report["elapsed_s"], report["after"])
+    log.info("cleaned %s -> %s in %.2f s (%s)", src, out_ply, time.perf_counter() - start, report["after"])
     return report
 
 
+def _not_solid(mesh: trimesh.Trimesh, open_reason: str | None) -> str | None:
+    """Why the final mesh is no solid (not watertight, or a flat, doubled sheet enclosing no volume), or None."""
+    if not mesh.is_watertight:
+        return f"not watertight after repair ({open_reason or 'the mesh is not watertight'})"
+    diagonal = float(np.linalg.norm(mesh.extents))
+    if not mesh.volume > SLIVER_VOLUME_FRACTION * diagonal**3:
+        return f"encloses no volume ({mesh.volume:.3g} m^3: flat)"
+    return None
+
+
 def _process(
-    ms: pymeshlab.MeshSet, config: CleanConfig, warnings: list[str], src: Path
-) -> tuple[pymeshlab.MeshSet, dict[str, int], bool]:
-    """Repair, merge parts, orient and decimate (file units); return (mesh, repair counts, decimation broke it)."""
-    repairs = _repair(ms, config.max_hole_edges, src)
-    if config.merge_parts and _counts(ms)["components"] > 1:
-        verts, faces, merged = _merge_components(*_arrays(ms, src), warnings, src)
-        repairs.update(merged)
-        ms = _meshset(verts, faces)
-    repairs.update(_orient(ms))
-    broke = False
+    ms: pymeshlab.MeshSet,
+    config: CleanConfig,
+    warnings: list[str],
+    src: Path,
+    original: tuple[np.ndarray, np.ndarray],
+) -> _Outcome:
+    """Repair, close the components (union, hulls or the fallback), orient and decimate (file units).
+
+    ``original`` is the mesh as loaded (vertices, faces): what a rebuild must stay on.
+    """
+    repairs, hole_error = _repair(ms, config.max_hole_edges, src)
+    if hole_error is not None:
+        warnings.append(hole_error)
+    outcome = _Outcome(ms, repairs)
+    if (config.merge_parts and _counts(ms)["components"] > 1) or not _is_closed(ms):
+        _close(outcome, config, warnings, src, original)
+    if outcome.rebuild is None:
+        repairs.update(_orient(outcome.ms))
     if config.face_budget is not None:
-        repairs["faces_removed_by_decimation"], broke = _decimate(ms, config.face_budget, warnings)
-    return ms, repairs, broke
+        repairs["faces_removed_by_decimation"], outcome.decimation_broke = _decimate(
+            outcome, config.face_budget, warnings
+        )
+    return outcome
+
+
+def _close(
+    outcome: _Outcome,
+    config: CleanConfig,
+    warnings: list[str],
+    src: Path,
+    original: tuple[np.ndarray, np.ndarray],
+) -> None:
+    """Make every component a closed solid: union (merge_parts), convex hulls of convex open parts, else rebuild.
+
+    Sets ``outcome.ms`` to the closed mesh, or leaves the repaired one and sets ``outcome.open_reason``.
+    """
+    verts, faces = _arrays(outcome.ms, src)
+    diagonal = float(np.linalg.norm(verts.max(axis=0) - verts.min(axis=0)))
+    parts = _split(verts, faces)
+    made = [_component_solid(part, HULL_TOLERANCE_FRACTION * diagonal) for part in parts]
+    kinds = [kind for _, kind in made]
+    if all(kind == "flat" for kind in kinds):
+        outcome.open_reason = "no component encloses a volume (all are flat)"
+        if not config.allow_open:
+            raise MeshError(src, outcome.open_reason)
+        return
+    unconvex = [index for index, kind in enumerate(kinds) if kind == "open"]
+    if unconvex:
+        kept = [part for part, kind in zip(parts, kinds, strict=True) if kind != "flat"]
+        reason = f"{_listed(unconvex)} open and not convex"
+        factor = UNITS_TO_METRES[config.units] * config.scale
+        _rebuild_into(outcome, kept, reason, warnings, src, len(parts) - len(kept), factor, original)
+        return
+    if config.merge_parts and len(parts) > 1:
+        verts, faces, merged = _merge_components(made, diagonal, warnings)
+    else:
+        verts, faces, merged = _closed_parts(parts, made, warnings)
+    outcome.repairs.update(merged)
+    outcome.ms = _meshset(verts, faces)
+
+
+def _rebuild_into(
+    outcome: _Outcome,
+    parts: list[trimesh.Trimesh],
+    reason: str,
+    warnings: list[str],
+    src: Path,
+    dropped: int,
+    factor: float,
+    original: tuple[np.ndarray, np.ndarray],
+) -> None:
+    """Replace ``outcome.ms`` by the watertight rebuild of ``parts``, or set ``open_reason`` if there is none.
+
+    A rebuild counts only if at least ``REBUILD_MIN_SUPPORT`` of its area lies within one octree cell
+    of the ``original`` surface, as loaded (a sheet, or a flap, would be inflated into a blob it invents);
+    ``factor`` converts to metres.
+    """
+    offsets = np.cumsum([0] + [len(part.vertices) for part in parts[:-1]])
+    verts = np.vstack([part.vertices for part in parts])
+    faces = np.vstack([part.faces + offset for part, offset in zip(parts, offsets, strict=True)])
+    oriented = _meshset(verts, faces)
+    outcome.repairs.update(_orient(oriented))
+    outcome.repairs["components_dropped_flat"] = dropped
+    if dropped:
+        warnings.append(f"{dropped} flat component(s) (no volume) dropped before the rebuild")
+    verts, faces = _arrays(oriented, src)
+    rebuilt, stats = _poisson(verts, faces)
+    outcome.rebuild = {
+        "method": "screened Poisson reconstruction",
+        "reason": reason,
+        "depth": REBUILD_DEPTH,
+        "scale": REBUILD_SCALE,
+        **stats,
+        "watertight": rebuilt is not None,
+        "used": False,
+    }
+    failure = f"{reason}; the Poisson rebuild is not watertight either"
+    if rebuilt is not None:
+        within = REBUILD_SCALE * float(np.ptp(verts, axis=0).max()) / 2**REBUILD_DEPTH  # one octree cell
+        samples = _surface_points(*_arrays(rebuilt, src), DISTANCE_SAMPLES)
+        support = float((_point_distances(samples, *_compact(*original)) <= within).mean())
+        outcome.rebuild.update(support=round(support, 4), support_within_m=within * factor)
+        failure = (
+            f"{reason}; the Poisson rebuild invents most of its surface (only {support:.0%} of it lies within "
+            f"{within * factor:.3g} m of the input, under {REBUILD_MIN_SUPPORT:.0%})"
+        )
+        rebuilt = rebuilt if support >= REBUILD_MIN_SUPPORT else None
+    if rebuilt is None:
+        outcome.open_reason = failure
+        outcome.ms = oriented
+    else:
+        outcome.ms, outcome.rebuild["used"] = rebuilt, True
 
 
 def _check_config(config: CleanConfig) -> None:
@@ -121,29 +314,127 @@ def _check_config(config: CleanConfig) -> None:
         raise ValueError(f"face_budget must be at least 4 (a tetrahedron), got {config.face_budget!r}")
     if config.max_hole_edges < 3:
         raise ValueError(f"max_hole_edges must be at least 3, got {config.max_hole_edges!r}")
+    if config.max_faces < 4 or config.max_bytes < 1:
+        raise ValueError(f"max_faces must be >= 4 and max_bytes >= 1, got {config.max_faces!r}, {config.max_bytes!r}")
 
 
-def _load(src: Path) -> pymeshlab.MeshSet:
-    """Load ``src`` as one mesh; raise MeshError if missing, unreadable, empty or without faces."""
+def _load(src: Path, config: CleanConfig) -> tuple[pymeshlab.MeshSet, tuple[int, int]]:
+    """Load ``src`` as one mesh; return it and (NaN/Inf vertices dropped, faces dropped with them).
+
+    Raises MeshError if the file is missing, over the size limits, unreadable, empty or without faces.
+    """
     if not src.is_file():
         raise MeshError(src, "file does not exist")
     if src.suffix.lower() not in SUPPORTED_SUFFIXES:
         raise MeshError(src, f"unsupported format {src.suffix!r} (expected one of {', '.join(SUPPORTED_SUFFIXES)})")
-    if src.stat().st_size == 0:
+    size = src.stat().st_size
+    if size == 0:
         raise MeshError(src, "empty file (no vertices)")
+    if size > config.max_bytes:
+        raise MeshError(src, f"file is {size} bytes, over the limit of {config.max_bytes} bytes (max_bytes)")
+    declared = _declared(src)
+    _check_faces(src, declared.faces, config.max_faces)
     ms = pymeshlab.MeshSet()
     try:
         ms.load_new_mesh(str(src))
     except pymeshlab.PyMeshLabException as exc:
-        raise MeshError(src, f"unreadable mesh file ({' '.join(str(exc).split())})") from exc
+        raise MeshError(src, f"unreadable mesh file ({exc})") from exc
     if ms.mesh_number() > 1:
         ms.generate_by_merging_visible_meshes()
     mesh = ms.current_mesh()
+    nonfinite = _nonfinite(src, declared, mesh.vertex_number(), mesh.face_number())
     if mesh.vertex_number() == 0:
-        raise MeshError(src, "empty mesh (no vertices)")
+        finite = f" with finite coordinates: {nonfinite[0]} have NaN/Inf ones" if nonfinite[0] else ""
+        raise MeshError(src, f"empty mesh (no vertices{finite})")
     if mesh.face_number() == 0:
         raise MeshError(src, f"mesh has {mesh.vertex_number()} vertices but no faces")
-    return ms
+    _check_faces(src, mesh.face_number(), config.max_faces)
+    return ms, nonfinite
+
+
+def _check_faces(src: Path, faces: int | None, limit: int) -> None:
+    """MeshError if ``faces`` (when known) is over the face limit."""
+    if faces is not None and faces > limit:
+        raise MeshError(src, f"mesh has {faces} faces, over the limit of {limit} faces (max_faces)")
+
+
+@dataclass(frozen=True)
+class _Declared:
+    """What a file says about itself before it is loaded (None: not known without parsing it)."""
+
+    vertices: int | None = None
+    faces: int | None = None
+    nonfinite_hint: bool = False  # a NaN/Inf token appears in a text file
+
+
+def _declared(src: Path) -> _Declared:
+    """The vertex and face counts the header (PLY, OFF, binary STL) or the lines (OBJ, ASCII STL) declare.
+
+    OBJ polygons count as one face each (a lower bound of the triangles); files whose header cannot be
+    parsed declare nothing (pymeshlab then says what is wrong).
+    """
+    suffix = src.suffix.lower()
+    if suffix == ".ply":
+        return _ply_header(src)
+    if suffix == ".off":
+        return _off_header(src)
+    size = src.stat().st_size
+    if suffix == ".stl":
+        with open(src, "rb") as handle:
+            head = handle.read(84)
+        if len(head) == 84 and 84 + 50 * int(np.frombuffer(head[80:84], "<u4")[0]) == size:
+            return _Declared(faces=int(np.frombuffer(head[80:84], "<u4")[0]))
+        data = src.read_bytes()
+        return _Declared(faces=data.count(b"endfacet"), nonfinite_hint=_NONFINITE.search(data) is not None)
+    data = src.read_bytes()  # OBJ: at most max_bytes
+    lines = [data.count(b"\n" + key) + int(data.startswith(key)) for key in (b"v ", b"f ", b"v\t", b"f\t")]
+    return _Declared(lines[0] + lines[2], lines[1] + lines[3], _NONFINITE.search(data) is not None)
+
+
+def _ply_header(src: Path) -> _Declared:
+    """Vertex and face counts from a PLY header (ASCII or binary)."""
+    with open(src, "rb") as handle:
+        head = handle.read(65536)
+    if b"end_header" not in head:
+        return _Declared()
+    counts = dict(re.findall(rb"(?m)^element[ \t]+(\w+)[ \t]+(\d+)", head.split(b"end_header")[0]))
+    as_int = {key.decode(): int(value) for key, value in counts.items()}
+    return _Declared(as_int.get("vertex"), as_int.get("face"))
+
+
+def _off_header(src: Path) -> _Declared:
+    """Vertex and face counts from an OFF header ("OFF" then "vertices faces edges")."""
+    with open(src, "rb") as handle:
+        head = handle.read(65536)
+    tokens = b" ".join(line.split(b"#")[0] for line in head.splitlines()[:50]).split()
+    if not tokens or not tokens[0].endswith(b"OFF"):
+        return _Declared()
+    numbers = tokens[1:3]
+    if len(numbers) < 2 or not all(token.isdigit() for token in numbers):
+        return _Declared()
+    return _Declared(int(numbers[0]), int(numbers[1]))
+
+
+def _nonfinite(src: Path, declared: _Declared, vertices: int, faces: int) -> tuple[int, int]:
+    """(vertices with NaN/Inf coordinates, faces using them) in ``src``: pymeshlab's loader drops both silently.
+
+    Counted from the file with trimesh, only when the loaded mesh has fewer vertices (PLY, OFF) or faces
+    (STL) than the file declares, or a text file holds a NaN/Inf token (OBJ, ASCII STL). An STL has no
+    shared vertices: each face corner counts.
+    """
+    suspect = declared.nonfinite_hint
+    suspect |= declared.vertices is not None and src.suffix.lower() != ".stl" and vertices < declared.vertices
+    suspect |= declared.faces is not None and src.suffix.lower() == ".stl" and faces < declared.faces
+    if not suspect:
+        return 0, 0
+    try:
+        raw = trimesh.load(src, process=False, force="mesh")
+        bad = ~np.isfinite(np.asarray(raw.vertices, np.float64)).all(axis=1)
+        used = np.asarray(raw.faces, np.int64)
+    except Exception:  # trimesh cannot read what pymeshlab could: the count is unknown
+        log.warning("%s: could not count NaN/Inf vertices (trimesh cannot read the file)", src)
+        return 0, 0
+    return int(bad.sum()), int(bad[used].any(axis=1).sum()) if len(used) else 0
 
 
 def _meshset(verts: np.ndarray, faces: np.ndarray) -> pymeshlab.MeshSet:
@@ -185,60 +476,93 @@ _REMOVALS = (  # (report key, pymeshlab filter, 0: counts vertices / 1: counts f
 )
 
 
-def _repair(ms: pymeshlab.MeshSet, max_hole_edges: int, src: Path) -> dict[str, int]:
-    """Run the pymeshlab repair filters in order; return how many elements each one touched.
+def _repair(ms: pymeshlab.MeshSet, max_hole_edges: int, src: Path) -> tuple[dict[str, int], str | None]:
+    """Run the pymeshlab repair filters in order; return how many elements each one touched, and why
+    closing holes failed (None if it did not).
 
-    Non-manifold edges are repaired by splitting vertices rather than deleting faces: parts that
-    only share an edge (e.g. convex pieces welded by the duplicate-vertex merge) come apart whole.
+    A mesh that is already a closed two-manifold is neither welded nor stripped of its zero-area
+    faces: its vertices at the same place belong to sheets that only touch (a manifold3d union's
+    output, e.g. a cleaned mesh cleaned again), and merging them or removing those faces would open
+    it (non-manifold edges, holes). Non-manifold edges are repaired by splitting vertices rather than deleting
+    faces: parts that only share an edge (e.g. convex pieces welded by the duplicate-vertex merge)
+    come apart whole. Edges that splitting leaves non-manifold lose their smallest faces (pymeshlab's
+    "Remove Faces").
     """
     counts: dict[str, int] = {}
+    closed = _is_closed(ms)
     for key, name, which in _REMOVALS:
+        if closed and name in ("meshing_remove_duplicate_vertices", "meshing_remove_null_faces"):
+            counts[key] = 0
+            continue
         before = _sizes(ms)[which]
         getattr(ms, name)()
         counts[key] = counts.get(key, 0) + before - _sizes(ms)[which]
-    counts["non_manifold_edges_repaired"] = int(ms.get_topological_measures()["non_two_manifold_edges"])
+    if _sizes(ms)[1] == 0:
+        raise MeshError(src, "no faces left after repair (the mesh was entirely degenerate)")
+    counts["non_manifold_edges_repaired"] = _non_manifold_edges(ms)
     if counts["non_manifold_edges_repaired"]:
         ms.meshing_repair_non_manifold_edges(method="Split Vertices")
+        if _non_manifold_edges(ms):
+            before = _sizes(ms)[1]
+            ms.meshing_repair_non_manifold_edges(method="Remove Faces")
+            counts["non_manifold_faces_removed"] = before - _sizes(ms)[1]
     counts["non_manifold_vertices_repaired"] = int(ms.get_topological_measures()["non_two_manifold_vertices"])
     if counts["non_manifold_vertices_repaired"]:
         ms.meshing_repair_non_manifold_vertices()
     ms.meshing_remove_unreferenced_vertices()  # the splits leave unused copies behind: bookkeeping, not a repair
-    counts["holes_closed"], counts["hole_faces_added"] = _close_holes(ms, max_hole_edges, src)
-    return counts
+    if _sizes(ms)[1] == 0:
+        raise MeshError(src, "no faces left after repair (the mesh was entirely degenerate)")
+    counts["holes_closed"], counts["hole_faces_added"], error = _close_holes(ms, max_hole_edges)
+    return counts, error
 
 
-def _close_holes(ms: pymeshlab.MeshSet, max_hole_edges: int, src: Path) -> tuple[int, int]:
-    """Close holes of up to ``max_hole_edges`` boundary edges; return (holes closed, faces added)."""
+def _non_manifold_edges(ms: pymeshlab.MeshSet) -> int:
+    """Edges of the current mesh shared by more than two faces.
+
+    Counted here: pymeshlab's ``non_two_manifold_edges`` changes with the filters run before in the
+    process (6, 7 or 25 for one mesh with 6), which would make reports differ between runs.
+    """
+    faces = ms.current_mesh().face_matrix().astype(np.int64)
+    if len(faces) == 0:
+        return 0
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(edges[:, 0] * (int(faces.max()) + 1) + edges[:, 1], return_counts=True)
+    return int((counts > 2).sum())
+
+
+def _close_holes(ms: pymeshlab.MeshSet, max_hole_edges: int) -> tuple[int, int, str | None]:
+    """Close holes of up to ``max_hole_edges`` boundary edges; return (holes closed, faces added, error or None)."""
     if ms.get_topological_measures()["boundary_edges"] == 0:
-        return 0, 0
+        return 0, 0, None
+    if remaining := _non_manifold_edges(ms):  # the filter would raise, and a raising filter can corrupt pymeshlab
+        return 0, 0, f"closing holes skipped: {remaining} non-manifold edges remain"
+    kept = pymeshlab.Mesh(vertex_matrix=ms.current_mesh().vertex_matrix(), face_matrix=ms.current_mesh().face_matrix())
     try:
         result = ms.meshing_close_holes(maxholesize=int(max_hole_edges) + 1) or {}  # pymeshlab's bound is exclusive
-    except pymeshlab.PyMeshLabException as exc:
-        raise MeshError(src, f"closing holes failed ({' '.join(str(exc).split())})") from exc
-    return int(result.get("closed_holes", 0)), int(result.get("new_faces", 0))
+    except pymeshlab.PyMeshLabException as exc:  # the mesh goes on as it was (the filter may have left it half-done)
+        ms.clear()
+        ms.add_mesh(kept)
+        return 0, 0, f"closing holes failed: {' '.join(str(exc).split())}"
+    return int(result.get("closed_holes", 0)), int(result.get("new_faces", 0)), None
 
 
 def _merge_components(
-    verts: np.ndarray, faces: np.ndarray, warnings: list[str], src: Path
+    made: list[tuple[manifold3d.Manifold | None, str]], diagonal: float, warnings: list[str]
 ) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
-    """Union the connected components into one manifold (manifold3d); non-watertight ones become convex hulls.
+    """Union the components' solids into one manifold (manifold3d); open convex ones are their hulls.
 
-    Convex decompositions (e.g. pybullet's random_urdfs) are pieces that touch or leave numerical
+    ``made`` is ``_component_solid`` of each component (none "open", not all "flat"). Convex
+    decompositions (e.g. pybullet's random_urdfs) are pieces that touch or leave numerical
     gaps rather than overlap: pieces still apart after the union are bridged where their facing
-    surfaces are closer than ``BRIDGE_GAP_FRACTION`` of the bounding-box diagonal.
+    surfaces are closer than ``BRIDGE_GAP_FRACTION`` of the bounding-box ``diagonal``.
     """
-    parts = _split(verts, faces)
-    made = [_component_solid(part) for part in parts]
     solids = [solid for solid, _ in made if solid is not None]
-    if not solids:
-        raise MeshError(src, "no component encloses a volume (all are flat)")
     hulled = [index for index, (_, kind) in enumerate(made) if kind == "hull"]
     flat = [index for index, (_, kind) in enumerate(made) if kind == "flat"]
     if hulled:
         warnings.append(f"{_listed(hulled)} not watertight: replaced by convex hull(s) in the union")
     if flat:
         warnings.append(f"{_listed(flat)} flat (no volume): dropped from the union")
-    diagonal = float(np.linalg.norm(verts.max(axis=0) - verts.min(axis=0)))
     union = manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add)
     union, bridges = _bridge_gaps(union, diagonal)
     pieces = union.decompose()
@@ -259,6 +583,24 @@ def _merge_components(
         "slivers_removed": len(pieces) - len(kept),
     }
     return np.asarray(out.vert_properties, np.float64)[:, :3], np.asarray(out.tri_verts, np.int64), stats
+
+
+def _closed_parts(
+    parts: list[trimesh.Trimesh], made: list[tuple[manifold3d.Manifold | None, str]], warnings: list[str]
+) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
+    """The components side by side, without a union: closed ones as they are, open convex ones as their hulls."""
+    meshes = [part if kind == "solid" else _as_trimesh(solid) for part, (solid, kind) in zip(parts, made, strict=True)]
+    meshes = [mesh for mesh, (_, kind) in zip(meshes, made, strict=True) if kind != "flat"]
+    hulled = [index for index, (_, kind) in enumerate(made) if kind == "hull"]
+    flat = [index for index, (_, kind) in enumerate(made) if kind == "flat"]
+    if hulled:
+        warnings.append(f"{_listed(hulled)} not watertight: replaced by convex hull(s)")
+    if flat:
+        warnings.append(f"{_listed(flat)} flat (no volume): dropped")
+    offsets = np.cumsum([0] + [len(mesh.vertices) for mesh in meshes[:-1]])
+    verts = np.vstack([np.asarray(mesh.vertices, np.float64) for mesh in meshes])
+    faces = np.vstack([np.asarray(mesh.faces, np.int64) + offset for mesh, offset in zip(meshes, offsets, strict=True)])
+    return verts, faces, {"components_replaced_by_hull": len(hulled), "components_dropped_flat": len(flat)}
 
 
 def _listed(indices: list[int], most: int = 10) -> str:
@@ -283,13 +625,37 @@ def _split(verts: np.ndarray, faces: np.ndarray) -> list[trimesh.Trimesh]:
     return parts
 
 
-def _component_solid(part: trimesh.Trimesh) -> tuple[manifold3d.Manifold | None, str]:
-    """The component as a manifold3d solid and how it was made: "solid" (itself), "hull" (convex hull) or "flat"."""
+def _component_solid(part: trimesh.Trimesh, tolerance: float) -> tuple[manifold3d.Manifold | None, str]:
+    """The component as a manifold3d solid and how it was made.
+
+    "solid" (itself, closed), "hull" (open, but its convex hull is within ``tolerance`` of every one of
+    its points), "flat" (no volume) or "open" (open and not convex: no solid).
+    """
     solid = _as_manifold(part)
     if solid is not None:
         return solid, "solid"
     hull = manifold3d.Manifold.hull_points(np.asarray(part.vertices, np.float64))
-    return (None, "flat") if hull.is_empty() else (hull, "hull")
+    if hull.is_empty():
+        return None, "flat"
+    return (hull, "hull") if _hull_gap(part, _as_trimesh(hull)) <= tolerance else (None, "open")
+
+
+def _hull_gap(part: trimesh.Trimesh, hull: trimesh.Trimesh) -> float:
+    """How deep inside its convex hull the component's vertices and face centroids lie, at most.
+
+    That is how far replacing the component by its hull moves its surface (0 for a convex piece
+    missing some faces). At most ``HULL_GATE_POINTS`` points, evenly strided, are checked.
+    """
+    points = np.vstack([part.vertices, part.triangles_center])
+    points = points[:: max(1, len(points) // HULL_GATE_POINTS)]
+    normals, areas = hull.face_normals, hull.area_faces
+    keep = areas > 1e-12 * float(areas.max())
+    normals, offsets = normals[keep], np.einsum("ij,ij->i", normals[keep], hull.triangles[keep][:, 0])
+    deepest = 0.0
+    for chunk in np.array_split(points, max(1, len(points) // 2048)):
+        depth = (offsets[None, :] - chunk @ normals.T).min(axis=1)
+        deepest = max(deepest, float(depth.max()))
+    return deepest
 
 
 def _bridge_gaps(union: manifold3d.Manifold, diagonal: float) -> tuple[manifold3d.Manifold, int]:
@@ -468,13 +834,19 @@ def _signed_volumes(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
 
 
-def _decimate(ms: pymeshlab.MeshSet, budget: int, warnings: list[str]) -> tuple[int, bool]:
+def _decimate(outcome: _Outcome, budget: int, warnings: list[str]) -> tuple[int, bool]:
     """Quadric edge-collapse decimation to at most ``budget`` faces (topology, boundary and normals preserved).
 
-    Returns (faces removed, whether a watertight mesh stopped being watertight).
+    Returns (faces removed, whether a watertight mesh stopped being watertight); a mesh it opens is
+    given back undecimated (watertight matters more than the face budget).
     """
+    ms = outcome.ms
     start = _sizes(ms)[1]
+    if start <= budget:
+        ms.meshing_remove_unreferenced_vertices()
+        return 0, False
     was_closed = _is_closed(ms)
+    kept = (ms.current_mesh().vertex_matrix().copy(), ms.current_mesh().face_matrix().copy()) if was_closed else None
     for _ in range(3):
         if _sizes(ms)[1] <= budget:
             break
@@ -486,8 +858,10 @@ def _decimate(ms: pymeshlab.MeshSet, budget: int, warnings: list[str]) -> tuple[
     if final > budget:
         warnings.append(f"decimation stopped at {final} faces, above the face budget of {budget}")
     broke = was_closed and not _is_closed(ms)
-    if broke:
-        warnings.append(f"decimation to {budget} faces broke watertightness")
+    if broke and kept is not None:
+        warnings.append(f"decimation to {budget} faces broke watertightness: kept the undecimated {start} faces")
+        outcome.ms = _meshset(*kept)
+        return 0, True
     return start - final, broke
 
 
@@ -521,3 +895,140 @@ def _measure(mesh: trimesh.Trimesh, warnings: list[str]) -> dict[str, Any]:
         "extents_m": extents,
         "largest_extent_m": largest,
     }
+
+
+def _poisson(verts: np.ndarray, faces: np.ndarray) -> tuple[pymeshlab.MeshSet | None, dict[str, int]]:
+    """The screened Poisson surface of an oriented mesh's points, outwards, without sealed voids.
+
+    Returns (the surface, or None if it is not watertight; {"points": used, "voids_filled": inner
+    shells dropped}). An inner shell (negative signed volume) is a void no capture can see into:
+    inverted normals make them, so they are filled.
+    """
+    cell = REBUILD_SCALE * float(np.ptp(verts, axis=0).max()) / 2**REBUILD_DEPTH
+    points, normals = _oriented_points(verts, faces, REBUILD_SAMPLE_CELLS * cell)
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=points, v_normals_matrix=normals))
+    ms.generate_surface_reconstruction_screened_poisson(
+        depth=REBUILD_DEPTH, scale=REBUILD_SCALE, preclean=True, threads=1
+    )
+    ms.meshing_remove_unreferenced_vertices()
+    stats = {"points": len(points), "voids_filled": 0}
+    if ms.current_mesh().face_number() == 0 or not _is_closed(ms):
+        return None, stats
+    out_verts, out_faces = ms.current_mesh().vertex_matrix(), ms.current_mesh().face_matrix().astype(np.int64)
+    signed = _signed_volumes(out_verts, out_faces)
+    if signed.sum() < 0:
+        out_faces, signed = out_faces[:, ::-1], -signed
+    labels = _component_labels(out_verts, out_faces)
+    solid = np.bincount(labels, weights=signed) > 0
+    stats["voids_filled"] = int((~solid).sum())
+    out_faces = out_faces[solid[labels]]
+    used, local = np.unique(out_faces, return_inverse=True)
+    return _meshset(out_verts[used], local.reshape(-1, 3)), stats
+
+
+def _oriented_points(verts: np.ndarray, faces: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """(P, 3) points and unit normals for Poisson: the used vertices (area-weighted normals), plus samples.
+
+    Faces larger than ``spacing``^2 get ``area / spacing^2`` uniform samples with the face normal
+    (a box's 12 triangles alone are too few points); the spacing grows to keep the samples under
+    ``REBUILD_MAX_SAMPLES``. Deterministic (fixed seed).
+    """
+    tri = verts[faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = np.linalg.norm(cross, axis=1) / 2
+    vertex_normals = np.zeros_like(verts)
+    np.add.at(vertex_normals, faces.ravel(), np.repeat(cross, 3, axis=0))
+    length = np.linalg.norm(vertex_normals, axis=1)
+    used = np.flatnonzero(length > 0)
+    spacing = max(spacing, float(np.sqrt(area.sum() / REBUILD_MAX_SAMPLES)))
+    count = np.floor(area / spacing**2).astype(np.int64)
+    which = np.repeat(np.arange(len(faces)), count)
+    samples = _on_triangles(tri[which], np.random.default_rng(0))
+    face_normals = cross[which] / (2 * area[which])[:, None]
+    points = np.vstack([verts[used], samples])
+    normals = np.vstack([vertex_normals[used] / length[used, None], face_normals])
+    return points, normals
+
+
+def _on_triangles(tri: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(N, 3) one uniform random point on each of the (N, 3, 3) triangles."""
+    root, second = np.sqrt(rng.random(len(tri))), rng.random(len(tri))
+    weights = np.column_stack([1 - root, root * (1 - second), root * second])
+    return np.einsum("pk,pkj->pj", weights, tri)
+
+
+def _surface_points(verts: np.ndarray, faces: np.ndarray, count: int) -> np.ndarray:
+    """(count, 3) area-uniform random points on a mesh (fixed seed); its vertices if it has no area."""
+    tri = verts[faces]
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    if not area.sum() > 0:
+        return verts[np.unique(faces)]
+    rng = np.random.default_rng(0)
+    return _on_triangles(tri[rng.choice(len(tri), count, p=area / area.sum())], rng)
+
+
+def _surface_distance(
+    verts_in: np.ndarray, faces_in: np.ndarray, verts_out: np.ndarray, faces_out: np.ndarray, factor: float
+) -> dict[str, dict[str, float]]:
+    """How far cleaning moved the surface, in metres: one-sided Hausdorff distances, max and mean.
+
+    ``input_to_output``: from points of the input surface to the output (how far the input surface
+    moved, or was removed); ``output_to_input``: the other way (surface added, e.g. closed holes).
+    Means are over ``DISTANCE_SAMPLES`` area-uniform samples (fixed seed: the report is reproducible),
+    maxima over those and the vertices (up to ``DISTANCE_VERTICES`` of them, strided), so a maximum
+    is a sampled estimate (at most the true one); both are exactly 0 when the output is made of the
+    input's triangles. Both meshes are in file units, ``factor`` converts.
+    """
+    zero = {"max": 0.0, "mean": 0.0}
+    if np.array_equal(_triangle_set(verts_in, faces_in), _triangle_set(verts_out, faces_out)):
+        return {"input_to_output": zero, "output_to_input": dict(zero)}  # the same triangles: nothing moved
+    meshes = [_compact(verts_in, faces_in), _compact(verts_out, faces_out)]
+    out = {}
+    for key, (sampled, target) in {"input_to_output": (0, 1), "output_to_input": (1, 0)}.items():
+        verts, faces = meshes[sampled]
+        samples = _surface_points(verts, faces, DISTANCE_SAMPLES)
+        corners = verts[:: max(1, len(verts) // DISTANCE_VERTICES)]
+        near = _point_distances(samples, *meshes[target])
+        far = max(float(near.max()), float(_point_distances(corners, *meshes[target]).max()))
+        out[key] = {"max": far * factor, "mean": float(near.mean()) * factor}
+    return out
+
+
+def _triangle_set(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(T, 9) the distinct triangles with area, each as its 3 corners in sorted order, rows sorted.
+
+    Equal for two meshes made of the same triangles, whatever their vertex indices, face order,
+    orientation, duplicate faces or zero-area faces.
+    """
+    tri = np.asarray(verts, np.float64)[faces]
+    tri = tri[np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) > 0]
+    order = np.lexsort((tri[:, :, 2], tri[:, :, 1], tri[:, :, 0]), axis=-1)
+    rows = np.take_along_axis(tri, order[:, :, None], axis=1).reshape(-1, 9)
+    rows = rows[np.lexsort(rows.T[::-1])]
+    return rows[np.r_[True, np.any(rows[1:] != rows[:-1], axis=1)]] if len(rows) else rows
+
+
+def _compact(verts: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh without its unreferenced vertices (they are no surface)."""
+    used, local = np.unique(faces, return_inverse=True)
+    return np.asarray(verts, np.float64)[used], local.reshape(-1, 3).astype(np.int32)
+
+
+def _point_distances(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(P,) distance from each point to the surface (verts, faces), by pymeshlab's ``get_hausdorff_distance``."""
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=np.ascontiguousarray(points, np.float64)))
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=np.asarray(verts, np.float64), face_matrix=np.asarray(faces, np.int32)))
+    span = np.ptp(np.vstack([points.min(axis=0), points.max(axis=0), verts.min(axis=0), verts.max(axis=0)]), axis=0)
+    reach = pymeshlab.PureValue(2.0 * float(np.linalg.norm(span)) + 1e-9)  # every point counts
+    ms.get_hausdorff_distance(
+        sampledmesh=0,
+        targetmesh=1,
+        samplevert=True,
+        sampleface=False,
+        samplenum=len(points),
+        maxdist=reach,
+        savesample=True,
+    )
+    return np.asarray(ms.mesh(2).vertex_scalar_array(), np.float64)  # the samples, their distance as quality

@@ -18,11 +18,15 @@ from grip.paths import cache_dir
 
 
 class MeshError(ValueError):
-    """A mesh file cannot be cleaned (missing, unreadable, empty, no faces); the message names the file."""
+    """A mesh file cannot be cleaned (missing, too large, unreadable, empty, degenerate, not watertight).
+
+    The message is one line: the file, then the problem (whitespace, e.g. a library's multi-line
+    message, is collapsed).
+    """
 
     def __init__(self, path: str | Path, problem: str) -> None:
-        self.path, self.problem = str(path), problem
-        super().__init__(f"{path}: {problem}")
+        self.path, self.problem = str(path), " ".join(str(problem).split())
+        super().__init__(f"{path}: {self.problem}")
 
 
 def load_clean_mesh(path: str | Path) -> trimesh.Trimesh:

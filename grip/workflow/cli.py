@@ -20,6 +20,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("clean-mesh", help="clean an object mesh (pymeshlab): repair, merge parts, orient, scale")
     p.add_argument("src", nargs="?", default=None, help="input mesh (OBJ, STL, PLY, OFF)")
     p.add_argument("--from-sequence", default=None, help="clean the object mesh this canonical sequence file names")
+    p.add_argument(
+        "--mesh-root",
+        action="append",
+        metavar="FOLDER",
+        help="with --from-sequence: the mesh the file names must lie in one of these folders (repeatable; a "
+        "dataset's root and source.mesh_root); a path elsewhere is refused",
+    )
     p.add_argument("--out", required=True, help="output PLY")
     p.add_argument("--report", default=None, help="JSON report (default: next to --out)")
     p.add_argument("--scale", type=float, default=1.0, help="scale after unit conversion (e.g. the URDF scale)")
@@ -27,6 +34,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--face-budget", type=int, default=None, help="decimate to at most this many faces")
     p.add_argument("--max-hole-edges", type=int, default=100, help="close holes up to this boundary size")
     p.add_argument("--no-merge", action="store_true", help="keep overlapping parts separate")
+    p.add_argument(
+        "--allow-open",
+        action="store_true",
+        help="write a mesh still not watertight after every repair (marked open) instead of failing",
+    )
+    p.add_argument("--max-faces", type=int, default=None, help="refuse meshes with more faces (default 1000000)")
+    p.add_argument("--max-bytes", type=int, default=None, help="refuse files larger than this (default 200000000)")
     p.set_defaults(func=cmd_clean_mesh)
 
     p = sub.add_parser("table", help="list a workflow config's sequences (id, object, source) without reading motion")
@@ -59,19 +73,25 @@ def cmd_clean_mesh(args: argparse.Namespace) -> int:
     from grip.data.sequence import SequenceFormatError
     from grip.mesh import CleanConfig, MeshError, clean_mesh
 
+    limits = {key: value for key in ("max_faces", "max_bytes") if (value := getattr(args, key)) is not None}
     config = CleanConfig(
         scale=args.scale,
         units=args.units,
         face_budget=args.face_budget,
         max_hole_edges=args.max_hole_edges,
         merge_parts=not args.no_merge,
+        allow_open=args.allow_open,
+        **limits,
     )
     report_path = args.report or str(Path(args.out).with_suffix(".json"))
     try:
         if args.from_sequence:
+            from grip.data.adapters.base import check_inside
             from grip.workflow.dataset import raw_object_mesh
 
             args.src = raw_object_mesh(args.from_sequence)
+            if args.mesh_root:
+                check_inside(Path(args.src), args.mesh_root, Path(args.from_sequence), "object/mesh")
         if args.src is None:
             print("error: give a mesh file or --from-sequence", file=sys.stderr)
             return 2
@@ -79,7 +99,7 @@ def cmd_clean_mesh(args: argparse.Namespace) -> int:
     except (MeshError, SequenceFormatError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    summary = {k: report[k] for k in ("watertight", "volume_m3", "warnings") if k in report}
+    summary = {k: report[k] for k in ("watertight", "open", "volume_m3", "warnings") if k in report}
     print(json.dumps({"out": args.out, "report": report_path, **summary}, indent=2))
     return 0
 

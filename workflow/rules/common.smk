@@ -48,6 +48,14 @@ def adapter_options():
     return options
 
 
+def canonical_mesh_roots():
+    """``--mesh-root`` of the canonical adapter's root and ``source.mesh_root`` (other sources: none)."""
+    if ADAPTER != "canonical":
+        return []
+    folders = [config["source"]["root"], *(config["source"].get("mesh_root") or [])]
+    return [word for folder in folders for word in ("--mesh-root", folder)]
+
+
 def source_frame_options():
     """grip ingest's units, up axis and extra mesh folders (``source.units``, ``up_axis``, ``mesh_root``)."""
     source = config["source"]

@@ -27,7 +27,9 @@ rule clean_mesh:
         # a mesh still open after repair passes (marked open) instead of failing
         allow_open=lambda wildcards: ["--allow-open"] if mesh_setting("allow_open")(wildcards) else [],
         units=config["source"].get("units", "m") if ADAPTER not in ("synth", "canonical") else "m",
+        # a canonical file names its mesh itself: it must lie in the dataset's folders (adapters check at convert)
+        roots=canonical_mesh_roots(),
     shell:
         "grip clean-mesh --from-sequence {params.source:q} --out {output.mesh:q} --report {output.report:q}"
         " --scale {params.scale:q} --face-budget {params.face_budget:q} --units {params.units:q}"
-        " {params.allow_open:q} > {log:q} 2>&1"
+        " {params.allow_open:q} {params.roots:q} > {log:q} 2>&1"

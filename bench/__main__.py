@@ -13,6 +13,7 @@ BENCHMARKS = {
     "dag": "bench.dag",
     "fk": "bench.fk",
     "inference": "bench.inference",
+    "reliability": "bench.reliability",
     "render": "bench.render",
     "sensors": "bench.sensors",
     "shards": "bench.shards",

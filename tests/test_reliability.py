@@ -20,9 +20,6 @@ MESH_INPUTS = 10
 KNOWN = {  # format -> the unhandled inputs among its first PER_FORMAT today (bugs outside this suite)
     "generic_h5": "grip/data/adapters/generic.py:185 _hdf5_small_value (listed_fields): h5py attrs.get never "
     "returns on a byte-flipped HDF5 file (libhdf5 loops; input generic_h5 #16)",
-    "sequence": "grip/data/sequence.py read_sequence / _attr: KeyError (dangling soft link, line 278), TypeError / "
-    "ValueError (array or text schema / schema_version attributes, lines 265-267), OSError (corrupt attribute or "
-    "dataset bytes, lines 265, 281, 328) escape instead of SequenceFormatError",
 }
 # One input per known bug (python -m bench.reliability --reproduce FORMAT INDEX rebuilds it): (format, index) -> the
 # bug. The inputs are drawn from the fixtures of tests/adapters/formats.py: when those change, find them again in
@@ -30,26 +27,9 @@ KNOWN = {  # format -> the unhandled inputs among its first PER_FORMAT today (bu
 # deterministic; test_clean_mesh_survives_a_face_index_one_past_the_last_vertex is.
 BUG_INPUTS = {
     ("generic_h5", 16): "generic.py:185 listed_fields hangs in h5py attrs.get (libhdf5) on a byte-flipped file",
-    ("generic_h5", 191): "untrusted_hdf5.py:40 outside_reference: SystemError from h5py visititems_links escapes",
     ("generic_h5", 908): "generic.py sequence_from_fields: shape values beyond float32 accepted, write_sequence fails",
     ("grab", 1202): "grab.py _read_betas: betas beyond float32 accepted, write_sequence then fails",
-    ("mogaze", 149): "untrusted_hdf5.py:40 outside_reference: SystemError from h5py visititems_links escapes",
     ("behave", 129): "behave.py:212 _check_frame_times: ValueError from np.asarray of ragged frame_times",
-    ("sequence", 225): "workflow/dataset.py _canonical_entries: SystemError (untrusted_hdf5.py:40) breaks the table",
-    ("sequence", 760): "workflow/dataset.py:161 _canonical_entries: TypeError (unknown string encoding) breaks it",
-    ("sequence", 1): "sequence.py:278 read_sequence: KeyError from a dangling soft link",
-    ("sequence", 1137): "sequence.py:278 read_sequence: RuntimeError from a soft link loop (too many links)",
-    ("sequence", 1401): "sequence.py:273 read_sequence: RuntimeError from a dangling soft link to a group",
-    ("sequence", 2): "sequence.py:267 read_sequence: TypeError from an array-valued schema_version",
-    ("sequence", 333): "sequence.py:267 read_sequence: ValueError int('a/b') from a text schema_version",
-    ("sequence", 22): "sequence.py:265 read_sequence: ValueError from an array-valued schema attribute",
-    ("sequence", 20): "sequence.py:265 read_sequence: OSError reading a corrupt attribute",
-    ("sequence", 29): "sequence.py:281 read_sequence: OSError reading a corrupt dataset",
-    ("sequence", 297): "sequence.py:281 read_sequence: MemoryError, no size check on a declared 8 GiB dataset",
-    ("sequence", 402): "sequence.py:292 read_sequence: RuntimeError iterating the attributes of a corrupt file",
-    ("sequence", 1339): "sequence.py:292 read_sequence: OSError reading a corrupt provenance attribute",
-    ("sequence", 284): "sequence.py:328 _attr: OSError reading a corrupt attribute",
-    ("sequence", 334): "sequence.py:326 _attr: RuntimeError from attrs membership on a corrupt file",
 }
 
 

@@ -33,6 +33,7 @@ BODY_MODELS = ("anny", "smplx")
 MODEL_JOINTS = {"anny": 104, "smplx": 55}  # joints of each body model, root included: pose is (T, J - 1, 3)
 PHASES = ("rest", "approach", "grasp", "manipulation", "release", "retreat")
 ROTATION_TOLERANCE = 1e-3
+MAX_DATASET_BYTES = 2**31  # a declared array larger than this is refused before reading (10 h of Anny poses: 1.3 GB)
 
 
 class SequenceFormatError(ValueError):
@@ -256,40 +257,54 @@ def write_sequence(seq: Sequence, path: str | Path) -> Path:
     return path
 
 
+def _read_open_file(path: Path, f: h5py.File) -> tuple[dict[str, Any], dict[str, Any], dict[str, str]]:
+    """(attributes, arrays, provenance) of an open sequence file; ``SequenceFormatError`` for a schema problem."""
+    if f.attrs.get("schema") != SCHEMA:
+        raise SequenceFormatError(path, "schema", f"is {f.attrs.get('schema')!r}, expected {SCHEMA!r}")
+    if int(f.attrs.get("schema_version", -1)) != SCHEMA_VERSION:
+        raise SequenceFormatError(
+            path, "schema_version", f"is {f.attrs.get('schema_version')}, this grip reads {SCHEMA_VERSION}"
+        )
+    data = {}
+    for name in (*_ARRAYS, *_OPTIONAL):
+        if name not in f:
+            if name in _ARRAYS:
+                raise SequenceFormatError(path, name, "is missing")
+            data[name] = None
+            continue
+        node = f[name]
+        if not isinstance(node, h5py.Dataset):
+            raise SequenceFormatError(path, name, "is not a dataset")
+        if node.size * node.dtype.itemsize > MAX_DATASET_BYTES:
+            raise SequenceFormatError(path, name, f"declares {node.shape} {node.dtype}, over {MAX_DATASET_BYTES} B")
+        data[name] = node[()]
+    attrs = {
+        "fps": _attr(path, f, "fps"),
+        "sequence_id": str(_attr(path, f, "sequence_id")),
+        "body_model": str(_attr(path, f, "model", "body")),
+        "gender": str(f["body"].attrs.get("gender", "neutral")),
+        "object_id": str(_attr(path, f, "id", "object")),
+        "object_mesh": str(_attr(path, f, "mesh", "object")),
+        "object_mesh_sha256": str(_attr(path, f, "mesh_sha256", "object")),
+    }
+    provenance = {"grip_version": str(f.attrs.get("grip_version", ""))}
+    provenance |= {k[len("provenance_") :]: str(v) for k, v in f.attrs.items() if k.startswith("provenance_")}
+    return attrs, data, provenance
+
+
 def read_sequence(path: str | Path) -> Sequence:
     """Read and validate a sequence file; every problem names the file and the field."""
     path = Path(path)
     if not path.is_file():
         raise SequenceFormatError(path, "<file>", "does not exist")
     with open_untrusted(path, SequenceFormatError) as f:
-        if f.attrs.get("schema") != SCHEMA:
-            raise SequenceFormatError(path, "schema", f"is {f.attrs.get('schema')!r}, expected {SCHEMA!r}")
-        if int(f.attrs.get("schema_version", -1)) != SCHEMA_VERSION:
-            raise SequenceFormatError(
-                path, "schema_version", f"is {f.attrs.get('schema_version')}, this grip reads {SCHEMA_VERSION}"
-            )
-        data = {}
-        for name in (*_ARRAYS, *_OPTIONAL):
-            if name not in f:
-                if name in _ARRAYS:
-                    raise SequenceFormatError(path, name, "is missing")
-                data[name] = None
-                continue
-            node = f[name]
-            if not isinstance(node, h5py.Dataset):
-                raise SequenceFormatError(path, name, "is not a dataset")
-            data[name] = node[()]
-        attrs = {
-            "fps": _attr(path, f, "fps"),
-            "sequence_id": str(_attr(path, f, "sequence_id")),
-            "body_model": str(_attr(path, f, "model", "body")),
-            "gender": str(f["body"].attrs.get("gender", "neutral")),
-            "object_id": str(_attr(path, f, "id", "object")),
-            "object_mesh": str(_attr(path, f, "mesh", "object")),
-            "object_mesh_sha256": str(_attr(path, f, "mesh_sha256", "object")),
-        }
-        provenance = {"grip_version": str(f.attrs.get("grip_version", ""))}
-        provenance |= {k[len("provenance_") :]: str(v) for k, v in f.attrs.items() if k.startswith("provenance_")}
+        try:
+            attrs, data, provenance = _read_open_file(path, f)
+        except SequenceFormatError:
+            raise
+        except (OSError, KeyError, RuntimeError, TypeError, ValueError, MemoryError, SystemError) as exc:
+            # a damaged object header, a dangling or looping link, an attribute of the wrong kind
+            raise SequenceFormatError(path, "<file>", f"is damaged ({type(exc).__name__}: {exc})") from exc
     try:
         fps = float(attrs.pop("fps"))
     except (TypeError, ValueError) as exc:

@@ -54,7 +54,7 @@ def open_untrusted(path: str | Path, error: ErrorFactory, file_field: str = "<fi
         raise error(path, file_field, f"is not a readable HDF5 file ({exc})") from exc
     try:
         found = outside_reference(f)
-    except (OSError, KeyError, RuntimeError, ValueError) as exc:
+    except (OSError, KeyError, RuntimeError, ValueError, SystemError) as exc:  # SystemError: h5py on flipped bytes
         f.close()
         raise error(path, file_field, f"has an unreadable object header ({exc})") from exc
     if found is not None:

@@ -159,7 +159,7 @@ def _canonical_entries(root: Path) -> list[TableEntry]:
         try:
             with open_untrusted(path, SequenceFormatError) as f:
                 object_id = str(f["object"].attrs["id"])
-        except (OSError, KeyError, ValueError):  # SequenceFormatError is a ValueError
+        except (OSError, KeyError, ValueError, TypeError, RuntimeError, SystemError):  # a damaged file fails alone
             object_id = "unreadable_" + sequence_id.replace("/", "_")
         entries.append(TableEntry(sequence_id, object_id, str(path)))
     return entries

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 import grip
-from grip.data.untrusted_hdf5 import open_untrusted
+from grip.data.untrusted_hdf5 import open_untrusted, read_bounded
 from grip.files import atomic_hdf5
 from grip.geometry.rotations import axis_angle_to_matrix
 
@@ -272,12 +272,7 @@ def _read_open_file(path: Path, f: h5py.File) -> tuple[dict[str, Any], dict[str,
                 raise SequenceFormatError(path, name, "is missing")
             data[name] = None
             continue
-        node = f[name]
-        if not isinstance(node, h5py.Dataset):
-            raise SequenceFormatError(path, name, "is not a dataset")
-        if node.size * node.dtype.itemsize > MAX_DATASET_BYTES:
-            raise SequenceFormatError(path, name, f"declares {node.shape} {node.dtype}, over {MAX_DATASET_BYTES} B")
-        data[name] = node[()]
+        data[name] = read_bounded(f[name], path, name, SequenceFormatError, MAX_DATASET_BYTES)
     attrs = {
         "fps": _attr(path, f, "fps"),
         "sequence_id": str(_attr(path, f, "sequence_id")),

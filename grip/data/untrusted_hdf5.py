@@ -62,3 +62,13 @@ def open_untrusted(path: str | Path, error: ErrorFactory, file_field: str = "<fi
         name, problem = found
         raise error(path, name, f"{problem}: a dataset file may not read other files")
     return f
+
+
+def read_bounded(node: object, path: Path, field: str, error: ErrorFactory, max_bytes: int) -> object:
+    """The values of ``node``, a dataset of an untrusted file, once it is one and declares at most ``max_bytes``
+    (a 3 KB file can declare terabytes); ``error`` otherwise, naming the file and the field."""
+    if not isinstance(node, h5py.Dataset):
+        raise error(path, field, "is not a dataset")
+    if node.size * node.dtype.itemsize > max_bytes:
+        raise error(path, field, f"declares {node.shape} {node.dtype}, over {max_bytes} B")
+    return node[()]

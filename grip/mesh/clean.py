@@ -557,12 +557,7 @@ def _merge_components(
     surfaces are closer than ``BRIDGE_GAP_FRACTION`` of the bounding-box ``diagonal``.
     """
     solids = [solid for solid, _ in made if solid is not None]
-    hulled = [index for index, (_, kind) in enumerate(made) if kind == "hull"]
-    flat = [index for index, (_, kind) in enumerate(made) if kind == "flat"]
-    if hulled:
-        warnings.append(f"{_listed(hulled)} not watertight: replaced by convex hull(s) in the union")
-    if flat:
-        warnings.append(f"{_listed(flat)} flat (no volume): dropped from the union")
+    hulled, flat = _note_replaced_parts(made, warnings, " in the union", " from the union")
     union = manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add)
     union, bridges = _bridge_gaps(union, diagonal)
     pieces = union.decompose()
@@ -585,18 +580,26 @@ def _merge_components(
     return np.asarray(out.vert_properties, np.float64)[:, :3], np.asarray(out.tri_verts, np.int64), stats
 
 
+def _note_replaced_parts(
+    made: list[tuple[manifold3d.Manifold | None, str]], warnings: list[str], hull_where: str, flat_where: str
+) -> tuple[list[int], list[int]]:
+    """(hulled, flat) part indices of ``made``, each group named in ``warnings`` (``*_where``: where it happened)."""
+    hulled = [index for index, (_, kind) in enumerate(made) if kind == "hull"]
+    flat = [index for index, (_, kind) in enumerate(made) if kind == "flat"]
+    if hulled:
+        warnings.append(f"{_listed(hulled)} not watertight: replaced by convex hull(s){hull_where}")
+    if flat:
+        warnings.append(f"{_listed(flat)} flat (no volume): dropped{flat_where}")
+    return hulled, flat
+
+
 def _closed_parts(
     parts: list[trimesh.Trimesh], made: list[tuple[manifold3d.Manifold | None, str]], warnings: list[str]
 ) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
     """The components side by side, without a union: closed ones as they are, open convex ones as their hulls."""
     meshes = [part if kind == "solid" else _as_trimesh(solid) for part, (solid, kind) in zip(parts, made, strict=True)]
     meshes = [mesh for mesh, (_, kind) in zip(meshes, made, strict=True) if kind != "flat"]
-    hulled = [index for index, (_, kind) in enumerate(made) if kind == "hull"]
-    flat = [index for index, (_, kind) in enumerate(made) if kind == "flat"]
-    if hulled:
-        warnings.append(f"{_listed(hulled)} not watertight: replaced by convex hull(s)")
-    if flat:
-        warnings.append(f"{_listed(flat)} flat (no volume): dropped")
+    hulled, flat = _note_replaced_parts(made, warnings, "", "")
     offsets = np.cumsum([0] + [len(mesh.vertices) for mesh in meshes[:-1]])
     verts = np.vstack([np.asarray(mesh.vertices, np.float64) for mesh in meshes])
     faces = np.vstack([np.asarray(mesh.faces, np.int64) + offset for mesh, offset in zip(meshes, offsets, strict=True)])

@@ -66,7 +66,7 @@ from grip.data.adapters.base import (
 )
 from grip.data.safe_pickle import PickleDataError, load_npz_arrays
 from grip.data.sequence import MODEL_JOINTS, PHASES, Sequence
-from grip.data.untrusted_hdf5 import open_untrusted
+from grip.data.untrusted_hdf5 import open_untrusted, read_bounded
 from grip.files import sha256_file
 
 log = logging.getLogger(__name__)
@@ -239,12 +239,7 @@ def _read_fields(path: Path) -> dict[str, Any]:
             out = {}
             for key in FIELDS:
                 if key in f:
-                    node = f[key]
-                    if not isinstance(node, h5py.Dataset):
-                        raise AdapterError(path, key, "is not a dataset")
-                    if node.size * node.dtype.itemsize > MAX_DATASET_BYTES:
-                        raise AdapterError(path, key, f"declares {node.shape} {node.dtype}, over {MAX_DATASET_BYTES} B")
-                    out[key] = node[()]
+                    out[key] = read_bounded(f[key], path, key, AdapterError, MAX_DATASET_BYTES)
                 elif key in f.attrs:
                     out[key] = f.attrs[key]
             return out

@@ -84,7 +84,7 @@ from grip.data.adapters.base import (
 from grip.data.fit import FitConfig, FreeJoint, JointMap, fit_joints
 from grip.data.resample import TARGET_FPS, frame_positions, sample_linear, sample_rotmat
 from grip.data.sequence import Sequence
-from grip.data.untrusted_hdf5 import open_untrusted
+from grip.data.untrusted_hdf5 import open_untrusted, read_bounded
 
 log = logging.getLogger(__name__)
 
@@ -298,11 +298,7 @@ def _read_dataset(path: Path, name: str) -> tuple[np.ndarray, dict[str, Any]]:
             node = f.get(name)
             if node is None:
                 raise AdapterError(path, name, "is missing")
-            if not isinstance(node, h5py.Dataset):
-                raise AdapterError(path, name, "is not a dataset")
-            if node.size * node.dtype.itemsize > MAX_DATASET_BYTES:
-                raise AdapterError(path, name, f"declares {node.shape} {node.dtype}, over {MAX_DATASET_BYTES} bytes")
-            return node[()], dict(node.attrs)
+            return read_bounded(node, path, name, AdapterError, MAX_DATASET_BYTES), dict(node.attrs)
         except AdapterError:
             raise
         except (OSError, KeyError, TypeError, ValueError, RuntimeError) as exc:

@@ -22,6 +22,8 @@ meshes:
   scale: 1.0
   face_budget: 20000
   allow_open: false
+  max_faces: 1000000  # raw meshes over this are refused before loading
+  max_bytes: 200000000
   objects: {}
 sensors:
   hand_input: mean

@@ -89,3 +89,31 @@ def test_a_full_disk_is_one_error_and_leaves_nothing(full_disk: Path, writer: st
     assert "Can't decrement id ref count" not in done.stderr
     left = [p for p in full_disk.rglob("*") if p.is_file()]
     assert left == [], left
+
+
+def test_a_video_that_does_not_fit_is_an_error_and_leaves_nothing(full_disk: Path) -> None:
+    """ffmpeg reports a failed trailer on stderr and exits; imageio does not check its status, so the writer
+    checks the file itself (``mp4_problem``) instead of renaming a truncated MP4 into place."""
+    from grip.render.scene import RenderError
+    from grip.render.video import VideoWriter
+
+    frames = np.random.default_rng(0).integers(0, 256, (30, 96, 128, 3), dtype=np.uint8)  # noise: no compression
+    with pytest.raises((RenderError, OSError)) as caught, VideoWriter(full_disk / "a.mp4", (128, 96), 30.0) as writer:
+        for frame in frames:
+            writer.write(frame)
+    assert "a.mp4" in str(caught.value)
+    assert [p for p in full_disk.rglob("*") if p.is_file()] == []
+
+
+def test_mp4_problem_tells_a_finished_video_from_a_cut_one(tmp_path: Path) -> None:
+    from grip.render.video import VideoWriter, mp4_problem
+
+    frames = np.random.default_rng(1).integers(0, 256, (5, 32, 32, 3), dtype=np.uint8)
+    with VideoWriter(tmp_path / "a.mp4", (32, 32), 10.0) as writer:
+        for frame in frames:
+            writer.write(frame)
+    data = (tmp_path / "a.mp4").read_bytes()
+    assert mp4_problem(tmp_path / "a.mp4") is None
+    for cut in (len(data) - 1, len(data) // 2, 8):
+        (tmp_path / "cut.mp4").write_bytes(data[:cut])
+        assert mp4_problem(tmp_path / "cut.mp4") is not None, cut

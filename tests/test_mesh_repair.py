@@ -322,8 +322,8 @@ def _truncated_ply(path: Path) -> None:
     [
         ("collinear.obj", _collinear, "degenerate"),
         ("coincident.obj", _coincident, "degenerate"),
-        ("comments.obj", _comments_only, "vertex"),
-        ("json.obj", _not_a_mesh, "vertex"),
+        ("comments.obj", _comments_only, "no vertices"),
+        ("json.obj", _not_a_mesh, "no vertices"),
         ("image.stl", _png, ""),
         ("empty.ply", _empty_ply, "empty mesh"),
         ("vertices.ply", _ply_without_faces, "no faces"),
@@ -390,3 +390,30 @@ def test_cleaned_union_is_cleaned_again_unchanged(tmp_path, name):
     report = clean_mesh(src, tmp_path / "again.ply")
     assert (tmp_path / "again.ply").read_bytes() == src.read_bytes()
     assert report["volume_m3"] == pytest.approx(raw.volume, rel=1e-9) and report["warnings"] == []
+
+
+@pytest.mark.parametrize("index", ["9", "-9", "0", "x"])
+def test_an_obj_face_naming_a_missing_vertex_is_one_error_not_a_crash(tmp_path, index):
+    """pymeshlab's OBJ reader took face index V + 1 of a V-vertex file and corrupted its heap (a segfault at the
+    next filter): OBJ files are parsed by trimesh and reach pymeshlab as checked arrays. Run in a child process,
+    so a crash is a failed test, not a dead pytest."""
+    import subprocess
+    import sys
+
+    verts, faces = box()
+    lines = [f"v {x} {y} {z}" for x, y, z in verts] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
+    lines[-1] = f"f 2 8 {index}"
+    (tmp_path / "box.obj").write_text("\n".join(lines) + "\n")
+    code = (
+        "import sys\nfrom grip.mesh import MeshError, clean_mesh\n"
+        "try:\n    clean_mesh(sys.argv[1], sys.argv[2])\nexcept MeshError as exc:\n    print(exc)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "box.obj"), str(tmp_path / "out.ply")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, f"exit status {out.returncode} (-11: a segfault)\n{out.stderr[-1500:]}"
+    assert out.stdout.startswith(f"{tmp_path / 'box.obj'}: ") and len(out.stdout.strip().splitlines()) == 1
+    assert not (tmp_path / "out.ply").exists()

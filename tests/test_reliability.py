@@ -1,8 +1,7 @@
 """The reliability suite's fast part (bench/reliability.py): fuzzed inputs of every reader, none unhandled.
 
-A few dozen seeded inputs per format run in the benchmark's worker process (a crash or a hang in a C library
-fails its input, not pytest). Formats with known unhandled inputs are ``xfail(strict=True)`` naming the bugs:
-the test turns red once they are fixed, and then the mark goes. The workflow kill-and-resume part is slow.
+A few dozen seeded inputs per format, and the inputs that were once unhandled, run in the benchmark's worker
+process (a crash or a hang in a C library fails its input, not pytest). The workflow kill-and-resume part is slow.
 """
 
 from __future__ import annotations
@@ -11,25 +10,18 @@ import pytest
 
 from bench import reliability
 
-# Slow for now: the strict xfails below name bugs still open (issue 21), and some depend on how libhdf5 and pymeshlab
-# fail on a byte-flipped file; once those are fixed, the fast part goes back into the default suite.
-pytestmark = pytest.mark.slow
-
 PER_FORMAT = 40
 MESH_INPUTS = 10
-KNOWN = {  # format -> the unhandled inputs among its first PER_FORMAT today (bugs outside this suite)
-    "generic_h5": "grip/data/adapters/generic.py:185 _hdf5_small_value (listed_fields): h5py attrs.get never "
-    "returns on a byte-flipped HDF5 file (libhdf5 loops; input generic_h5 #16)",
-}
-# One input per known bug (python -m bench.reliability --reproduce FORMAT INDEX rebuilds it): (format, index) -> the
-# bug. The inputs are drawn from the fixtures of tests/adapters/formats.py: when those change, find them again in
-# the fuzz_unhandled_cases of python -m bench reliability. Mesh crashes in pymeshlab are not listed: they are not
-# deterministic; test_clean_mesh_survives_a_face_index_one_past_the_last_vertex is.
-BUG_INPUTS = {
-    ("generic_h5", 16): "generic.py:185 listed_fields hangs in h5py attrs.get (libhdf5) on a byte-flipped file",
-    ("generic_h5", 908): "generic.py sequence_from_fields: shape values beyond float32 accepted, write_sequence fails",
-    ("grab", 1202): "grab.py _read_betas: betas beyond float32 accepted, write_sequence then fails",
-    ("behave", 129): "behave.py:212 _check_frame_times: ValueError from np.asarray of ragged frame_times",
+# Inputs that were unhandled once (python -m bench.reliability --reproduce FORMAT INDEX rebuilds one), kept as
+# regression cases: (format, index) -> the bug fixed. They are drawn from the fixtures of tests/adapters/formats.py:
+# when those change, the numbers may point at other inputs (still fuzzed inputs that must be handled).
+FIXED_INPUTS = {
+    ("generic_h5", 16): "libhdf5 looped forever reading a string attribute over a damaged global heap",
+    ("generic_h5", 908): "generic shape values beyond float32 were accepted, write_sequence then failed",
+    ("grab", 1202): "GRAB betas beyond float32 were accepted, write_sequence then failed",
+    ("behave", 129): "np.asarray of ragged frame_times raised a bare ValueError",
+    ("sequence", 284): "h5py OSError reading a damaged attribute in read_sequence_id",
+    ("mesh", 11): "pymeshlab's OBJ reader corrupted its heap on a face naming vertex V + 1 (segfault)",
 }
 
 
@@ -37,7 +29,7 @@ BUG_INPUTS = {
 def fuzzed(tmp_path_factory) -> tuple[dict, dict]:
     """(results, descriptions) of the first inputs of every format and of the known-bug inputs, in one worker."""
     tasks = [(f, i) for f in reliability.FORMATS for i in range(MESH_INPUTS if f == "mesh" else PER_FORMAT)]
-    tasks += [key for key in BUG_INPUTS if key not in tasks]
+    tasks += [key for key in FIXED_INPUTS if key not in tasks]
     results, begun, _ = reliability.run_tasks(tasks, tmp_path_factory.mktemp("fuzz"))
     return results, begun
 
@@ -53,13 +45,7 @@ def _unhandled(fuzzed: tuple[dict, dict], fmt: str) -> list[str]:
     ]
 
 
-@pytest.mark.parametrize(
-    "fmt",
-    [
-        pytest.param(f, marks=pytest.mark.xfail(strict=True, reason=KNOWN[f])) if f in KNOWN else f
-        for f in reliability.FORMATS
-    ],
-)
+@pytest.mark.parametrize("fmt", reliability.FORMATS)
 def test_no_fuzzed_input_is_unhandled(fuzzed, fmt):
     results, _ = fuzzed
     limit = MESH_INPUTS if fmt == "mesh" else PER_FORMAT
@@ -69,14 +55,8 @@ def test_no_fuzzed_input_is_unhandled(fuzzed, fmt):
     assert _unhandled(fuzzed, fmt) == []
 
 
-@pytest.mark.parametrize(
-    "key",
-    [
-        pytest.param(k, marks=pytest.mark.xfail(strict=True, reason=bug), id=f"{k[0]}-{k[1]}")
-        for k, bug in BUG_INPUTS.items()
-    ],
-)
-def test_known_bug_input_is_handled(fuzzed, key):
+@pytest.mark.parametrize("key", FIXED_INPUTS, ids=[f"{k[0]}-{k[1]}" for k in FIXED_INPUTS])
+def test_once_unhandled_input_is_handled(fuzzed, key):
     results, begun = fuzzed
     row = results[key]
     assert row["o"] != "unhandled", f"{row['kind']}: {row['t']} at {row['where']}: {row['m'][:200]} | {begun.get(key)}"
@@ -95,34 +75,6 @@ def test_inputs_are_reproducible(tmp_path):
             rng = np.random.default_rng([reliability.SEED, reliability.FORMATS.index(fmt), 5])
             notes.append(reliability.MAKERS[fmt](env, rng, folder).description)
         assert notes[0] == notes[1], fmt
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="grip/mesh/clean.py _load: pymeshlab's OBJ reader takes face index V + 1 of a V-vertex file, and the "
-    "first filter on that mesh segfaults (exit -11); clean_mesh does not check the indices first",
-)
-def test_clean_mesh_survives_a_face_index_one_past_the_last_vertex(tmp_path):
-    """A corrupt OBJ is a MeshError (or read without the bad face), never a crash of the process."""
-    import subprocess
-    import sys
-
-    from tests.adapters.formats import BOX_FACES, BOX_VERTICES
-
-    lines = [f"v {x} {y} {z}" for x, y, z in BOX_VERTICES] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in BOX_FACES]
-    lines[-1] = f"f 2 8 {len(BOX_VERTICES) + 1}"
-    (tmp_path / "box.obj").write_text("\n".join(lines) + "\n")
-    code = (
-        "import sys\nfrom grip.mesh import MeshError, clean_mesh\n"
-        "try:\n    clean_mesh(sys.argv[1], sys.argv[2])\nexcept MeshError as exc:\n    print(exc)\n"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code, str(tmp_path / "box.obj"), str(tmp_path / "out.ply")],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert out.returncode == 0, f"exit status {out.returncode} (-11: a segfault)"
 
 
 # -- the workflow: killed and resumed runs (slow) ---------------------------------------------------------------------

@@ -8,7 +8,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from grip.data.sequence import MODEL_JOINTS, Sequence, SequenceFormatError, read_sequence, write_sequence
+from grip.data.sequence import (
+    MODEL_JOINTS,
+    Sequence,
+    SequenceFormatError,
+    read_sequence,
+    validate_sequence,
+    write_sequence,
+)
 
 
 def make_sequence(
@@ -183,6 +190,17 @@ def test_a_value_that_float32_cannot_hold_fails_at_writing_not_at_reading(tmp_pa
     with pytest.raises(SequenceFormatError, match=r"field 'body/shape': has non-finite values"):
         write_sequence(seq, tmp_path / "a.h5")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_validation_refuses_what_float32_cannot_hold_before_any_writing():
+    """Adapters validate their float64 result: a value past float32's range is their clear error, not a
+    failure of the writer later (bench reliability: GRAB betas and generic shapes of 1e39)."""
+    seq = make_sequence()
+    seq.shape = np.array([0.5, -4e38, 0.5, 0.5, 0.5, 0.5])
+    with pytest.raises(SequenceFormatError, match=r"'body/shape': has values beyond float32's range.*index \[1\]"):
+        validate_sequence(seq, "a.npz")
+    seq.shape = np.array([0.5, 3.4e38, 0.5, 0.5, 0.5, 0.5])  # just inside
+    validate_sequence(seq, "a.npz")
 
 
 def test_the_reader_checks_the_joint_count_against_the_body_model(tmp_path):

@@ -113,3 +113,55 @@ def test_not_hdf5_is_one_error(tmp_path):
     path.write_bytes(b"not an hdf5 file")
     with pytest.raises(SequenceFormatError, match=r"x\.h5: field '<file>': is not a readable HDF5 file"):
         open_untrusted(path, SequenceFormatError)
+
+
+def _strings_file(path: Path) -> Path:
+    """An HDF5 file with string attributes and a long string dataset: two global heap collections."""
+    with h5py.File(path, "w") as f:
+        f.attrs["body_model"] = "anny"
+        f.attrs["gender"] = "neutral"
+        f.create_dataset("names", data=["x" * 5000, "y"], dtype=h5py.string_dtype())
+    return path
+
+
+def _collections(raw: bytes) -> list[int]:
+    starts, at = [], raw.find(b"GCOL")
+    while at >= 0:
+        starts.append(at)
+        at = raw.find(b"GCOL", at + 1)
+    return starts
+
+
+def test_valid_global_heaps_pass_and_read_back(tmp_path):
+    path = _strings_file(tmp_path / "ok.h5")
+    assert len(_collections(path.read_bytes())) == 2
+    with open_untrusted(path, AdapterError) as f:
+        assert f.attrs["gender"] == "neutral" and f["names"][0].decode() == "x" * 5000
+
+
+def _free_space_entry(raw: bytes, start: int) -> int:
+    """Byte offset of the free-space entry (index 0) of the collection at ``start`` (the spec's walk)."""
+    at = start + 16
+    while int.from_bytes(raw[at : at + 2], "little") != 0:
+        at += 16 + (int.from_bytes(raw[at + 8 : at + 16], "little") + 7) // 8 * 8
+    return at
+
+
+@pytest.mark.parametrize("damage", ["zero_free_space", "object_past_the_end", "collection_past_the_file"])
+def test_a_damaged_global_heap_is_refused_before_libhdf5_reads_it(tmp_path, damage):
+    """A zero-size free-space entry makes libhdf5 2.0 loop forever on the first string read: the file is
+    refused at open, naming it, instead of hanging the reader."""
+    path = _strings_file(tmp_path / "bad.h5")
+    raw = bytearray(path.read_bytes())
+    start = _collections(bytes(raw))[0]
+    free = _free_space_entry(bytes(raw), start)
+    if damage == "zero_free_space":
+        raw[free + 8 : free + 16] = (0).to_bytes(8, "little")
+    elif damage == "object_past_the_end":
+        raw[start + 16 + 8 : start + 16 + 16] = (1 << 20).to_bytes(8, "little")  # the first object's size
+    else:
+        raw[start + 8 : start + 16] = (len(raw) * 2).to_bytes(8, "little")
+    path.write_bytes(bytes(raw))
+    with pytest.raises(AdapterError) as caught:
+        open_untrusted(path, AdapterError).close()
+    assert caught.value.path == str(path) and "global heap collection" in str(caught.value)

@@ -69,7 +69,7 @@ def cmd_ingest(args: argparse.Namespace) -> int:
     if args.only:
         entries = [e for e in entries if e.id in set(args.only)]
     if not args.list and not args.out:
-        print("error: --out is required unless --list is given", file=sys.stderr)
+        print(f"grip {args.command}: error: --out is required unless --list is given", file=sys.stderr)
         return 2
     if args.list:
         for e in entries:

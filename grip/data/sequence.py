@@ -175,9 +175,8 @@ def validate_sequence(seq: Sequence, path: str | Path = "<memory>") -> None:
                 n_frames = value.shape[0]
             elif value.shape[0] != n_frames:
                 raise SequenceFormatError(path, name, f"has {value.shape[0]} frames, other fields have {n_frames}")
-        if kind == "f" and not np.isfinite(value).all():
-            bad = np.argwhere(~np.isfinite(value))[0].tolist()
-            raise SequenceFormatError(path, name, f"has non-finite values (first at index {bad})")
+        if kind == "f":
+            _check_finite_float32(path, name, value)
     if np.asarray(seq.shape).size == 0:
         raise SequenceFormatError(path, "body/shape", "is empty")
     if seq.n_joints != MODEL_JOINTS[seq.body_model]:
@@ -195,6 +194,21 @@ def validate_sequence(seq: Sequence, path: str | Path = "<memory>") -> None:
         raise SequenceFormatError(path, "object/rotation", f"frame {frame} is not a rotation matrix")
     if seq.phase is not None and (np.asarray(seq.phase) < 0).any() | (np.asarray(seq.phase) >= len(PHASES)).any():
         raise SequenceFormatError(path, "contact/phase", f"values must index {PHASES}")
+
+
+def _check_finite_float32(path, name: str, value: np.ndarray) -> None:
+    """Every value finite, and finite once stored as float32 (the file's dtype: 1e39 would be written as inf)."""
+    if not np.isfinite(value).all():
+        bad = np.argwhere(~np.isfinite(value))[0].tolist()
+        raise SequenceFormatError(path, name, f"has non-finite values (first at index {bad})")
+    beyond = np.abs(value) > np.finfo(np.float32).max
+    if beyond.any():
+        bad = np.argwhere(beyond)[0].tolist()
+        raise SequenceFormatError(
+            path,
+            name,
+            f"has values beyond float32's range, which the file stores (first at index {bad}: {value[tuple(bad)]:.3g})",
+        )
 
 
 def _check_kind(path, name: str, value: np.ndarray, kind: str) -> None:
@@ -335,4 +349,7 @@ def _attr(path: Path, f: h5py.File, key: str, group: str | None = None):
         raise SequenceFormatError(path, group, "is missing")
     if key not in node.attrs:
         raise SequenceFormatError(path, where, "is missing")
-    return node.attrs[key]
+    try:
+        return node.attrs[key]
+    except (OSError, ValueError, TypeError, RuntimeError, SystemError) as exc:  # a damaged attribute
+        raise SequenceFormatError(path, where, f"is unreadable ({exc})") from exc

@@ -5,10 +5,16 @@ that lives in another file), a virtual dataset (a view over datasets of other fi
 storage (a dataset whose bytes are any file on the machine, ``/etc/passwd`` included). h5py follows all
 three silently. ``open_untrusted`` opens a file read-only and refuses it, naming the file and the field,
 when any object in it is one of these; every reader of dataset files goes through it.
+
+It also walks the file's global heap collections (where variable-length strings live) before libhdf5 does:
+libhdf5 2.0 loops forever on a collection with a zero-size free-space entry and reads past the end of one
+whose object sizes overrun it, both a few flipped bytes away from a valid file.
 """
 
 from __future__ import annotations
 
+import mmap
+import struct
 from collections.abc import Callable
 from pathlib import Path
 
@@ -40,6 +46,54 @@ def outside_reference(f: h5py.File) -> tuple[str, str] | None:
     return f.visititems_links(check)
 
 
+GLOBAL_HEAP_SIGNATURE = b"GCOL\x01\x00\x00\x00"  # a collection: signature, version 1, 3 reserved bytes
+_HEADER = 16  # collection header (signature, version, reserved, 8-byte size) and object header alike
+
+
+def global_heap_problem(path: Path) -> str | None:
+    """What is wrong with the first damaged global heap collection of ``path``, or None.
+
+    Walks each collection's objects the way libhdf5 reads them (index, references, size; objects padded to
+    8 bytes, the free-space entry ``index 0`` spans its own header): every step must advance and the walk must
+    end at the collection's end. Assumes 8-byte lengths (h5py's default and every file written here).
+    """
+    with open(path, "rb") as handle:
+        try:
+            raw = mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ)
+        except ValueError:  # an empty file: h5py will say it is not HDF5
+            return None
+        with raw:
+            start = raw.find(GLOBAL_HEAP_SIGNATURE)
+            while start >= 0:
+                problem = _collection_problem(raw, start)
+                if problem is not None:
+                    return f"global heap collection at byte {start}: {problem}"
+                start = raw.find(GLOBAL_HEAP_SIGNATURE, start + 1)
+    return None
+
+
+def _collection_problem(raw: mmap.mmap, start: int) -> str | None:
+    """The damage of the collection at byte ``start`` of ``raw``, or None when its objects tile it."""
+    if start + _HEADER > len(raw):
+        return "truncated header"
+    (size,) = struct.unpack_from("<Q", raw, start + 8)
+    end = start + size
+    if size < _HEADER or end > len(raw):
+        return f"declares {size} B, the file has {len(raw) - start} B from there"
+    at = start + _HEADER
+    while at < end:
+        if at + _HEADER > end:  # libhdf5 takes a tail shorter than a header as free space
+            break
+        index, _, _, length = struct.unpack_from("<HHIQ", raw, at)
+        step = length if index == 0 else _HEADER + (length + 7) // 8 * 8
+        if step <= 0:
+            return f"free-space entry at byte {at} has size 0 (libhdf5 would loop on it)"
+        if at + step > end:
+            return f"object {index} at byte {at} has size {length}, past the collection's end ({size} B)"
+        at += step
+    return None
+
+
 def open_untrusted(path: str | Path, error: ErrorFactory, file_field: str = "<file>", **options) -> h5py.File:
     """``path`` opened read-only after checking that it reads nothing outside itself.
 
@@ -49,9 +103,13 @@ def open_untrusted(path: str | Path, error: ErrorFactory, file_field: str = "<fi
     """
     path = Path(path)
     try:
+        heap = global_heap_problem(path)
         f = h5py.File(path, "r", **options)
     except (OSError, ValueError) as exc:
         raise error(path, file_field, f"is not a readable HDF5 file ({exc})") from exc
+    if heap is not None:
+        f.close()
+        raise error(path, file_field, f"is damaged: {heap}")
     try:
         found = outside_reference(f)
     except (OSError, KeyError, RuntimeError, ValueError, SystemError) as exc:  # SystemError: h5py on flipped bytes

@@ -26,7 +26,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     try:
         out = export_sequence(args.sequence, args.format, args.out, source=args.source, smplx_dir=args.smplx_dir)
     except (ExportError, SequenceFormatError, SmplxModelError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"grip {args.command}: error: {exc}", file=sys.stderr)
         return 2
     print(json.dumps({"out": str(out), "format": args.format}, indent=2))
     return 0

@@ -151,7 +151,7 @@ def run_stage(args: argparse.Namespace) -> int:
     needs = {"cnet": ("shards", "cnet"), "rnet": ("mesh", "rnet"), "anet": ("mesh", "anet")}[args.stage]
     missing = [f"--{name}" for name in needs if getattr(args, name) is None]
     if missing:
-        print(f"error: predict-stage {args.stage} needs {' and '.join(missing)}", file=sys.stderr)
+        print(f"grip {args.command}: error: {args.stage} needs {' and '.join(missing)}", file=sys.stderr)
         return 2
     from grip.data.sequence import SequenceFormatError
     from grip.inference.stages import run_anet, run_cnet, run_rnet
@@ -167,7 +167,7 @@ def run_stage(args: argparse.Namespace) -> int:
         else:
             out = run_anet(args.sequence, args.mesh, args.anet, args.out, allow)
     except (SequenceFormatError, ValueError, OSError, KeyError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"grip {args.command}: error: {exc}", file=sys.stderr)
         return 2
     print(json.dumps({"stage": args.stage, "out": str(out)}))
     return 0

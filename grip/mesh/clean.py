@@ -31,7 +31,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import re
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -45,6 +44,7 @@ import trimesh
 
 from grip.files import atomic_write_bytes, portable_path
 from grip.mesh.cleaned import MeshError
+from grip.mesh.mesh_file import check_face_limit, count_nonfinite, declared_counts, read_obj_arrays
 
 log = logging.getLogger(__name__)
 
@@ -72,7 +72,6 @@ REBUILD_MAX_SAMPLES = 2_000  # ... at most this many (the spacing grows instead;
 REBUILD_MIN_SUPPORT = 0.5  # ... and counts only if this share of its area lies within one cell of the input
 DISTANCE_SAMPLES = 10_000  # area-uniform samples per direction of the surface distance
 DISTANCE_VERTICES = 100_000  # at most this many vertices per direction, for its maximum
-_NONFINITE = re.compile(rb"(?i)(?<![a-z_])[-+]?(nan|inf)")  # a NaN/Inf token in a text mesh (a hint only)
 
 
 @dataclass(frozen=True)
@@ -332,109 +331,35 @@ def _load(src: Path, config: CleanConfig) -> tuple[pymeshlab.MeshSet, tuple[int,
         raise MeshError(src, "empty file (no vertices)")
     if size > config.max_bytes:
         raise MeshError(src, f"file is {size} bytes, over the limit of {config.max_bytes} bytes (max_bytes)")
-    declared = _declared(src)
-    _check_faces(src, declared.faces, config.max_faces)
-    ms = pymeshlab.MeshSet()
-    try:
-        ms.load_new_mesh(str(src))
-    except pymeshlab.PyMeshLabException as exc:
-        raise MeshError(src, f"unreadable mesh file ({exc})") from exc
-    if ms.mesh_number() > 1:
-        ms.generate_by_merging_visible_meshes()
+    declared = declared_counts(src)
+    check_face_limit(src, declared.faces, config.max_faces)
+    if src.suffix.lower() == ".obj":  # pymeshlab's OBJ reader corrupts memory on a bad index: never give it one
+        verts, faces, nonfinite = read_obj_arrays(src)
+        _check_not_empty(src, len(verts), len(faces), nonfinite)
+        ms = _meshset(verts, faces)
+    else:
+        ms = pymeshlab.MeshSet()
+        try:
+            ms.load_new_mesh(str(src))
+        except pymeshlab.PyMeshLabException as exc:
+            raise MeshError(src, f"unreadable mesh file ({exc})") from exc
+        if ms.mesh_number() > 1:
+            ms.generate_by_merging_visible_meshes()
+        mesh = ms.current_mesh()
+        nonfinite = count_nonfinite(src, declared, mesh.vertex_number(), mesh.face_number())
+        _check_not_empty(src, mesh.vertex_number(), mesh.face_number(), nonfinite)
     mesh = ms.current_mesh()
-    nonfinite = _nonfinite(src, declared, mesh.vertex_number(), mesh.face_number())
-    if mesh.vertex_number() == 0:
-        finite = f" with finite coordinates: {nonfinite[0]} have NaN/Inf ones" if nonfinite[0] else ""
-        raise MeshError(src, f"empty mesh (no vertices{finite})")
-    if mesh.face_number() == 0:
-        raise MeshError(src, f"mesh has {mesh.vertex_number()} vertices but no faces")
-    _check_faces(src, mesh.face_number(), config.max_faces)
+    check_face_limit(src, mesh.face_number(), config.max_faces)
     return ms, nonfinite
 
 
-def _check_faces(src: Path, faces: int | None, limit: int) -> None:
-    """MeshError if ``faces`` (when known) is over the face limit."""
-    if faces is not None and faces > limit:
-        raise MeshError(src, f"mesh has {faces} faces, over the limit of {limit} faces (max_faces)")
-
-
-@dataclass(frozen=True)
-class _Declared:
-    """What a file says about itself before it is loaded (None: not known without parsing it)."""
-
-    vertices: int | None = None
-    faces: int | None = None
-    nonfinite_hint: bool = False  # a NaN/Inf token appears in a text file
-
-
-def _declared(src: Path) -> _Declared:
-    """The vertex and face counts the header (PLY, OFF, binary STL) or the lines (OBJ, ASCII STL) declare.
-
-    OBJ polygons count as one face each (a lower bound of the triangles); files whose header cannot be
-    parsed declare nothing (pymeshlab then says what is wrong).
-    """
-    suffix = src.suffix.lower()
-    if suffix == ".ply":
-        return _ply_header(src)
-    if suffix == ".off":
-        return _off_header(src)
-    size = src.stat().st_size
-    if suffix == ".stl":
-        with open(src, "rb") as handle:
-            head = handle.read(84)
-        if len(head) == 84 and 84 + 50 * int(np.frombuffer(head[80:84], "<u4")[0]) == size:
-            return _Declared(faces=int(np.frombuffer(head[80:84], "<u4")[0]))
-        data = src.read_bytes()
-        return _Declared(faces=data.count(b"endfacet"), nonfinite_hint=_NONFINITE.search(data) is not None)
-    data = src.read_bytes()  # OBJ: at most max_bytes
-    lines = [data.count(b"\n" + key) + int(data.startswith(key)) for key in (b"v ", b"f ", b"v\t", b"f\t")]
-    return _Declared(lines[0] + lines[2], lines[1] + lines[3], _NONFINITE.search(data) is not None)
-
-
-def _ply_header(src: Path) -> _Declared:
-    """Vertex and face counts from a PLY header (ASCII or binary)."""
-    with open(src, "rb") as handle:
-        head = handle.read(65536)
-    if b"end_header" not in head:
-        return _Declared()
-    counts = dict(re.findall(rb"(?m)^element[ \t]+(\w+)[ \t]+(\d+)", head.split(b"end_header")[0]))
-    as_int = {key.decode(): int(value) for key, value in counts.items()}
-    return _Declared(as_int.get("vertex"), as_int.get("face"))
-
-
-def _off_header(src: Path) -> _Declared:
-    """Vertex and face counts from an OFF header ("OFF" then "vertices faces edges")."""
-    with open(src, "rb") as handle:
-        head = handle.read(65536)
-    tokens = b" ".join(line.split(b"#")[0] for line in head.splitlines()[:50]).split()
-    if not tokens or not tokens[0].endswith(b"OFF"):
-        return _Declared()
-    numbers = tokens[1:3]
-    if len(numbers) < 2 or not all(token.isdigit() for token in numbers):
-        return _Declared()
-    return _Declared(int(numbers[0]), int(numbers[1]))
-
-
-def _nonfinite(src: Path, declared: _Declared, vertices: int, faces: int) -> tuple[int, int]:
-    """(vertices with NaN/Inf coordinates, faces using them) in ``src``: pymeshlab's loader drops both silently.
-
-    Counted from the file with trimesh, only when the loaded mesh has fewer vertices (PLY, OFF) or faces
-    (STL) than the file declares, or a text file holds a NaN/Inf token (OBJ, ASCII STL). An STL has no
-    shared vertices: each face corner counts.
-    """
-    suspect = declared.nonfinite_hint
-    suspect |= declared.vertices is not None and src.suffix.lower() != ".stl" and vertices < declared.vertices
-    suspect |= declared.faces is not None and src.suffix.lower() == ".stl" and faces < declared.faces
-    if not suspect:
-        return 0, 0
-    try:
-        raw = trimesh.load(src, process=False, force="mesh")
-        bad = ~np.isfinite(np.asarray(raw.vertices, np.float64)).all(axis=1)
-        used = np.asarray(raw.faces, np.int64)
-    except Exception:  # trimesh cannot read what pymeshlab could: the count is unknown
-        log.warning("%s: could not count NaN/Inf vertices (trimesh cannot read the file)", src)
-        return 0, 0
-    return int(bad.sum()), int(bad[used].any(axis=1).sum()) if len(used) else 0
+def _check_not_empty(src: Path, vertices: int, faces: int, nonfinite: tuple[int, int]) -> None:
+    """MeshError for a mesh without (finite) vertices or without faces."""
+    if vertices == 0:
+        finite = f" with finite coordinates: {nonfinite[0]} have NaN/Inf ones" if nonfinite[0] else ""
+        raise MeshError(src, f"empty mesh (no vertices{finite})")
+    if faces == 0:
+        raise MeshError(src, f"mesh has {vertices} vertices but no faces")
 
 
 def _meshset(verts: np.ndarray, faces: np.ndarray) -> pymeshlab.MeshSet:

@@ -55,7 +55,7 @@ def cmd_render(args: argparse.Namespace) -> int:
             output_label=label,
         )
     except (SequenceFormatError, RenderError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"grip {args.command}: error: {exc}", file=sys.stderr)
         return 2
     print(json.dumps(result, indent=2))
     return 0

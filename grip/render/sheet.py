@@ -7,12 +7,14 @@ close-up (``SHEET_ROWS``), each cell half a video frame (``sheet_layout``).
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
 from grip.data.sequence import PHASES
+from grip.files import atomic_write_bytes
 from grip.render.cameras import CameraPlan
 from grip.render.labels import paste_label, phase_name, red_border
 from grip.render.posing import SequenceScene
@@ -77,7 +79,7 @@ def write_contact_sheet(
                 paste_label(cell, SHEET_ROW_LABELS[row].format(**names), 4, ch - 4, font, anchor="lb")
         phase = f" {phase_name(seq, t)}" if seq.phase is not None else ""
         paste_label(sheet[title:], f"frame {t}{phase}", col * cw + 4, 4, font)
-    out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(sheet).save(out_png)
+    encoded = io.BytesIO()
+    Image.fromarray(sheet).save(encoded, format="PNG")
+    atomic_write_bytes(out_png, encoded.getbuffer())  # a full disk leaves no half-written sheet
     return {"keyframes": frames, "sheet_size": [sw, sh]}

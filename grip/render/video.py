@@ -69,13 +69,42 @@ class VideoWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        self._gen.close()  # waits for ffmpeg to finish the file
-        if exc_type is None and self.frames > 0:
-            os.replace(self.partial, self.path)
-        else:
-            self.partial.unlink(missing_ok=True)
+        done = False
+        try:
+            self._gen.close()  # waits for ffmpeg to finish the file (its exit status is not checked by imageio)
             if exc_type is None:
-                raise RenderError(f"{self.path}: no frames to write")
+                if self.frames == 0:
+                    raise RenderError(f"{self.path}: no frames to write")
+                problem = mp4_problem(self.partial)
+                if problem is not None:
+                    raise RenderError(f"{self.path}: ffmpeg did not finish the video ({problem}; a full disk?)")
+                os.replace(self.partial, self.path)
+                done = True
+        finally:
+            if not done:
+                self.partial.unlink(missing_ok=True)
+
+
+def mp4_problem(path: Path) -> str | None:
+    """Why ``path`` is not a finished MP4 (its top-level boxes must tile the file and hold ``moov`` and
+    ``mdat``: ffmpeg writes ``moov`` last, so a write that failed leaves it out), or None."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        return f"unreadable: {exc}"
+    at, boxes = 0, set()
+    while at + 8 <= len(data):
+        size, kind = int.from_bytes(data[at : at + 4], "big"), data[at + 4 : at + 8]
+        if size == 1 and at + 16 <= len(data):  # a 64-bit size follows the type
+            size = int.from_bytes(data[at + 8 : at + 16], "big")
+        if size < 8 or at + size > len(data):
+            return f"box {kind!r} at byte {at} runs past the end of the {len(data)}-byte file"
+        boxes.add(kind)
+        at += size
+    if at != len(data):
+        return f"{len(data) - at} stray bytes at the end"
+    missing = {b"moov", b"mdat"} - boxes
+    return f"no {b', '.join(sorted(missing)).decode()} box" if missing else None
 
 
 def progress_bar(total: int, desc: str, progress: bool | None):

@@ -93,11 +93,11 @@ def cmd_clean_mesh(args: argparse.Namespace) -> int:
             if args.mesh_root:
                 check_inside(Path(args.src), args.mesh_root, Path(args.from_sequence), "object/mesh")
         if args.src is None:
-            print("error: give a mesh file or --from-sequence", file=sys.stderr)
+            print(f"grip {args.command}: error: give a mesh file or --from-sequence", file=sys.stderr)
             return 2
         report = clean_mesh(args.src, args.out, report_path, config)
     except (MeshError, SequenceFormatError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"grip {args.command}: error: {exc}", file=sys.stderr)
         return 2
     summary = {k: report[k] for k in ("watertight", "open", "volume_m3", "warnings") if k in report}
     print(json.dumps({"out": args.out, "report": report_path, **summary}, indent=2))
@@ -113,7 +113,7 @@ def cmd_table(args: argparse.Namespace) -> int:
     try:
         table = sequence_table(config)
     except DatasetConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"grip {args.command}: error: {exc}", file=sys.stderr)
         return 2
     for entry in table.values():
         print(f"{entry.sequence_id}\t{entry.object_id}\t{entry.split or ''}\t{entry.source}")
@@ -127,7 +127,7 @@ def cmd_prepare(args: argparse.Namespace) -> int:
     try:
         out = prepare_input(args.src, args.out, args.mesh, args.input_hands, args.smplx_dir)
     except (SequenceFormatError, OSError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"grip {args.command}: error: {exc}", file=sys.stderr)
         return 2
     print(json.dumps({"out": str(out)}))
     return 0

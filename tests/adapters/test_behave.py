@@ -306,3 +306,11 @@ def test_fuzz_behave(fuzz_env, data):
 @given(data=st.data())
 def test_fuzz_behave_long(fuzz_env, data):
     _fuzz_once(data, fuzz_env)
+
+
+def test_ragged_frame_times_are_one_error():
+    """A ``frame_times`` list whose items are not all numbers of one shape (bench reliability: behave #129)."""
+    from grip.data.adapters.behave import frame_seconds
+
+    with pytest.raises(AdapterError, match=r"field 'frame_times': is not a regular array"):
+        frame_seconds([0.0, [0.1, 0.2], 0.3], Path("object_fit_all.npz"), 3)

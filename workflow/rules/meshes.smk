@@ -24,6 +24,8 @@ rule clean_mesh:
         source=object_raw_file,
         scale=mesh_setting("scale"),
         face_budget=mesh_setting("face_budget"),
+        max_faces=config["meshes"]["max_faces"],
+        max_bytes=config["meshes"]["max_bytes"],
         # a mesh still open after repair passes (marked open) instead of failing
         allow_open=lambda wildcards: ["--allow-open"] if mesh_setting("allow_open")(wildcards) else [],
         units=config["source"].get("units", "m") if ADAPTER not in ("synth", "canonical") else "m",
@@ -32,4 +34,5 @@ rule clean_mesh:
     shell:
         "grip clean-mesh --from-sequence {params.source:q} --out {output.mesh:q} --report {output.report:q}"
         " --scale {params.scale:q} --face-budget {params.face_budget:q} --units {params.units:q}"
+        " --max-faces {params.max_faces:q} --max-bytes {params.max_bytes:q}"
         " {params.allow_open:q} {params.roots:q} > {log:q} 2>&1"

@@ -101,6 +101,18 @@ properties:
         description: >-
           let a mesh that stays open (not watertight) after repair pass, marked open in its cleaning report
           (grip clean-mesh --allow-open); false: such a mesh fails its clean_mesh job
+      max_faces:
+        type: integer
+        minimum: 4
+        default: 1000000
+        description: >-
+          refuse a raw mesh with more faces than this before loading it (1 M faces take about 1.2 GB and two
+          minutes to clean; raise the clean_mesh job's mem_mb with it)
+      max_bytes:
+        type: integer
+        minimum: 1
+        default: 200000000
+        description: refuse a raw mesh file larger than this many bytes before reading it
       objects:
         type: object
         description: "per-object overrides of scale, face_budget and allow_open, e.g. {duck: {scale: 0.5}}"

@@ -245,6 +245,14 @@ def float_array(value: object, source: Path, field: str, trailing: tuple[int | N
     return array
 
 
+def list_array(value: list | tuple, source: Path, field: str) -> np.ndarray:
+    """``np.asarray`` of a list read from a file; ``AdapterError`` when it is ragged or holds odd items."""
+    try:
+        return np.asarray(value)
+    except (ValueError, TypeError, OverflowError) as exc:
+        raise AdapterError(source, field, f"is not a regular array ({exc})") from exc
+
+
 def numeric_array(value: object, source: Path, field: str) -> np.ndarray:
     """float64 copy of a real numeric array-like; ``AdapterError`` for anything else."""
     if isinstance(value, np.ndarray):
@@ -252,10 +260,7 @@ def numeric_array(value: object, source: Path, field: str) -> np.ndarray:
     elif isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
         array = np.asarray(value)
     elif isinstance(value, (list, tuple)):
-        try:
-            array = np.asarray(value)
-        except (ValueError, TypeError) as exc:
-            raise AdapterError(source, field, f"is not a numeric array ({exc})") from exc
+        array = list_array(value, source, field)
     else:
         raise AdapterError(source, field, f"must be a numeric array, got {type(value).__name__}")
     if array.dtype.kind not in "iuf":

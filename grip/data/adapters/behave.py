@@ -69,6 +69,7 @@ from grip.data.adapters.base import (
     float_array,
     input_hand_poses,
     is_safe_id,
+    list_array,
     numeric_array,
     pickle_error,
     rotate_smplx_world,
@@ -209,7 +210,8 @@ def _check_frame_times(
     """When both files name their frames, the names must agree (the tracks are paired frame by frame); each
     file's ``frame_times`` (where present) must name its ``n_frames`` frames in strictly increasing time."""
     if "frame_times" in body and "frame_times" in obj:
-        ours, theirs = np.asarray(body["frame_times"]), np.asarray(obj["frame_times"])
+        ours = _frame_times_array(body["frame_times"], body_file)
+        theirs = _frame_times_array(obj["frame_times"], object_file)
         if ours.shape != theirs.shape or not np.array_equal(ours, theirs):
             raise AdapterError(object_file, "frame_times", f"differ from those of {body_file.name}")
     for data, source in ((body, body_file), (obj, object_file)):
@@ -217,10 +219,15 @@ def _check_frame_times(
             frame_seconds(data["frame_times"], source, n_frames)
 
 
+def _frame_times_array(value: object, source: Path) -> np.ndarray:
+    """``frame_times`` as read (a list from JSON or an array), as an array; ragged lists are an error."""
+    return list_array(value, source, "frame_times") if isinstance(value, list | tuple) else np.asarray(value)
+
+
 def frame_seconds(value: object, source: Path, n_frames: int) -> np.ndarray:
     """(T,) seconds of BEHAVE ``frame_times``: numbers, or frame folder names ``t0003.000`` (seconds after
     the ``t``); ``AdapterError`` unless there is one per frame and they strictly increase."""
-    array = np.asarray(value)
+    array = _frame_times_array(value, source)
     if array.ndim != 1 or len(array) != n_frames:
         raise AdapterError(source, "frame_times", f"has shape {array.shape}, expected ({n_frames},): one per frame")
     if array.dtype.kind in "USO":

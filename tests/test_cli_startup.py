@@ -86,4 +86,4 @@ def test_predict_stage_reports_missing_options_before_loading_a_model(capsys):
     from grip.cli import main
 
     assert main(["predict-stage", "cnet", "seq.h5", "--out", "out.h5"]) == 2
-    assert "predict-stage cnet needs --shards and --cnet" in capsys.readouterr().err
+    assert "grip predict-stage cnet: error: needs --shards and --cnet" in capsys.readouterr().err

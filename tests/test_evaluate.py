@@ -344,3 +344,20 @@ def test_evaluate_cli_runs_every_row_through_the_inference_pipeline(scene, anny,
         only["perturbation"][k]["after"]["hands"] == v["after"]["hands"] for k, v in tables["perturbation"].items()
     )
     assert "## Methods" not in (refined / "tables.md").read_text()
+
+
+def test_evaluate_refuses_a_model_file_that_fails_its_digest(scene, anny, tmp_path, capsys):
+    """Evaluation loads through the same verification as inference (grip.models.verify): a CNet with flipped
+    bytes is one error naming the file, unless --allow-unverified-weights."""
+    from grip.models import save_model
+
+    path = write_sequence(palm_sequence(anny, 12), scene / "tampered.h5")
+    cnet = save_model(small_networks(anny, SensorConfig(n_ambient=64))["cnet"], tmp_path / "cnet.safetensors")
+    raw = bytearray(cnet.read_bytes())
+    raw[-8:] = bytes(b ^ 0xFF for b in raw[-8:])  # the last tensor's bytes, not the header
+    cnet.write_bytes(bytes(raw))
+    args = ["evaluate", "--sequences", path, "--mesh-dir", scene, "--cnet", cnet, "--out", tmp_path / "t"]
+    args += ["--no-optimisation", "--max-frames", "1", "--no-perturbation"]
+    assert main([str(a) for a in args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert str(cnet) in err and "content_sha256" in err and "--allow-unverified-weights" in err

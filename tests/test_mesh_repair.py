@@ -417,3 +417,13 @@ def test_an_obj_face_naming_a_missing_vertex_is_one_error_not_a_crash(tmp_path, 
     assert out.returncode == 0, f"exit status {out.returncode} (-11: a segfault)\n{out.stderr[-1500:]}"
     assert out.stdout.startswith(f"{tmp_path / 'box.obj'}: ") and len(out.stdout.strip().splitlines()) == 1
     assert not (tmp_path / "out.ply").exists()
+
+
+def test_an_obj_with_a_cut_vertex_line_is_one_error(tmp_path):
+    """A truncated last line ``v 0 0`` made trimesh read every vertex with 2 coordinates (bench reliability:
+    mesh #23); the cleaner names the file instead of raising numpy's reshape error."""
+    verts, faces = box()
+    lines = [f"v {x} {y} {z}" for x, y, z in verts] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
+    (tmp_path / "cut.obj").write_text("\n".join(lines) + "\nv 0 0\n")
+    with pytest.raises(MeshError, match=r"cut\.obj: vertex lines do not all hold 3 coordinates"):
+        clean_mesh(tmp_path / "cut.obj", tmp_path / "out.ply")

@@ -22,6 +22,7 @@ FIXED_INPUTS = {
     ("behave", 129): "np.asarray of ragged frame_times raised a bare ValueError",
     ("sequence", 284): "h5py OSError reading a damaged attribute in read_sequence_id",
     ("mesh", 11): "pymeshlab's OBJ reader corrupted its heap on a face naming vertex V + 1 (segfault)",
+    ("mesh", 23): "a cut vertex line made trimesh read 2 coordinates per vertex: numpy reshape ValueError",
 }
 
 

@@ -202,3 +202,19 @@ def test_the_balanced_arm_loss_weighs_each_joint_and_bad_noise_settings_are_refu
         TrainConfig(arm_noise_scale=(2.0, 1.0))
     with pytest.raises(ValueError, match="arm_balance"):
         TrainConfig(arm_balance=-1.0)
+
+
+def test_train_rnet_refuses_a_cnet_that_fails_its_digest(shards, anny, tmp_path, capsys):
+    """The CNet that makes RNet's inputs is verified like any loaded model file (grip.models.verify)."""
+    from grip.cli import main
+    from grip.models import save_model
+
+    cnet = save_model(CNet(SMALL, InputSpec.from_body(anny, SENSOR)), tmp_path / "cnet.safetensors")
+    raw = bytearray(cnet.read_bytes())
+    raw[-8:] = bytes(b ^ 0xFF for b in raw[-8:])
+    cnet.write_bytes(bytes(raw))
+    args = ["train", "rnet", "--shards", shards / "shards", "--cnet", cnet, "--out", tmp_path / "run"]
+    args += ["--train-ids", *TRAIN, "--val-ids", *VAL, "--no-progress"]
+    assert main([str(a) for a in args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("grip train rnet: ") and str(cnet) in err and "content_sha256" in err

@@ -18,9 +18,9 @@ from grip.cli import main
 from grip.data.sequence import read_sequence, write_sequence
 from grip.demo import BOX_HALF, make_demo_sequence
 from grip.inference import DEFAULT_WEIGHTS, WEIGHTS_DIR, Pipeline
-from grip.inference.weights import WeightsVerificationError, verify_weights
 from grip.mesh.clean import clean_mesh
 from grip.models import CNet, CNetConfig, InputSpec, save_model
+from grip.models.verify import WeightsVerificationError, verify_weights
 from grip.sensors import SensorConfig
 
 N_FRAMES = 8

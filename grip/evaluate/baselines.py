@@ -126,16 +126,17 @@ class NearestNeighbour:
 
 
 def pipeline_predictors(
-    cnet: Path, rnet: Path | None, variants: dict[str, Path], body: BodyModel
+    cnet: Path, rnet: Path | None, variants: dict[str, Path], body: BodyModel, allow_unverified: bool = False
 ) -> dict[str, Predictor]:
-    """Rows of the project's inference pipeline (``grip.inference.Pipeline``).
+    """Rows of the project's inference pipeline (``grip.inference.Pipeline``; every file verified,
+    ``grip.models.verify``, unless ``allow_unverified``).
 
     "CNet": the CNet-only pipeline; "CNet+RNet": with ``rnet``; one CNet-only row per variant (ablations).
     Each row is its own pipeline, so its runtime is that of its stages alone.
     """
 
     def row(cnet_path: Path, rnet_path: Path | None) -> Predictor:
-        pipeline = Pipeline.from_files(cnet_path, rnet_path, body=body)
+        pipeline = Pipeline.from_files(cnet_path, rnet_path, body=body, allow_unverified=allow_unverified)
 
         def predict(seq: Sequence, distance: MeshDistance) -> np.ndarray:
             return pipeline.predict_sequence(seq, distance).hands.double().numpy()
@@ -148,10 +149,10 @@ def pipeline_predictors(
     return rows | {name: row(path, None) for name, path in variants.items()}
 
 
-def rnet_refiner(cnet: Path, rnet: Path, body: BodyModel) -> Predictor:
+def rnet_refiner(cnet: Path, rnet: Path, body: BodyModel, allow_unverified: bool = False) -> Predictor:
     """RNet alone on the sequence's own input fingers (``seq.pose``), with the proximity recomputed on them:
     the refinement of the perturbation benchmark (RNet was trained on perturbed ground truth)."""
-    pipeline = Pipeline.from_files(cnet, rnet, body=body)
+    pipeline = Pipeline.from_files(cnet, rnet, body=body, allow_unverified=allow_unverified)
 
     def predict(seq: Sequence, distance: MeshDistance) -> np.ndarray:
         pipeline.check_sequence(seq)
@@ -164,10 +165,12 @@ def rnet_refiner(cnet: Path, rnet: Path, body: BodyModel) -> Predictor:
     return predict
 
 
-def anet_refiner(cnet: Path, anet: Path, body: BodyModel) -> Callable[[Sequence, MeshDistance], Sequence]:
+def anet_refiner(
+    cnet: Path, anet: Path, body: BodyModel, allow_unverified: bool = False
+) -> Callable[[Sequence, MeshDistance], Sequence]:
     """ANet on the sequence's own arms: the translation refinement of the perturbation benchmark (the paper
     refines hand translation with ANet, finger rotations with RNet). Returns the sequence with denoised arms."""
-    pipeline = Pipeline.from_files(cnet, None, anet, body=body)
+    pipeline = Pipeline.from_files(cnet, None, anet, body=body, allow_unverified=allow_unverified)
 
     def refine_arms(seq: Sequence, distance: MeshDistance) -> Sequence:
         pipeline.check_sequence(seq)

@@ -102,6 +102,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbations")
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (SMPL-X sequences only)")
+    p.add_argument(
+        "--allow-unverified-weights",
+        action="store_true",
+        help="use model files that match neither their card.json sha256 nor their header digest (otherwise "
+        "every file is verified, as in grip predict)",
+    )
     p.set_defaults(func=cmd_evaluate)
 
 
@@ -200,10 +206,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             from grip.evaluate.optimisation import GraspFitter
 
             methods[OPTIMISATION_ROW] = GraspFitter(body)
-        model_rows = pipeline_predictors(args.cnet, args.rnet, variants, body)
+        allow = args.allow_unverified_weights
+        model_rows = pipeline_predictors(args.cnet, args.rnet, variants, body, allow)
         with_refiner = args.rnet is not None and not args.no_perturbation
-        refiner = rnet_refiner(args.cnet, args.rnet, body) if with_refiner else None
-        arm_refiner = anet_refiner(args.cnet, args.anet, body) if with_refiner and args.anet else None
+        refiner = rnet_refiner(args.cnet, args.rnet, body, allow) if with_refiner else None
+        arm_refiner = anet_refiner(args.cnet, args.anet, body, allow) if with_refiner and args.anet else None
         config = EvaluationConfig(every=args.every, max_frames=args.max_frames, seed=args.seed)
         from grip.models import read_header
 

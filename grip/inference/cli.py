@@ -12,7 +12,7 @@ from grip.inference import DEFAULT_WEIGHTS, WEIGHTS_DIR
 from grip.paths import PACKAGE_DIR
 
 if TYPE_CHECKING:
-    from grip.inference.weights import WeightsCheck
+    from grip.models.verify import WeightsCheck
 
 DESCRIPTION = f"""\
 Generate both hands' finger poses for canonical sequence files (body motion + rigid object
@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from grip.inference import Pipeline, body_for_weights, predict_many, resolve_weights
-    from grip.inference.weights import verify_weights
+    from grip.models.verify import verify_weights
 
     allow = args.allow_unverified_weights
     try:
@@ -151,11 +151,11 @@ def run_stage(args: argparse.Namespace) -> int:
     needs = {"cnet": ("shards", "cnet"), "rnet": ("mesh", "rnet"), "anet": ("mesh", "anet")}[args.stage]
     missing = [f"--{name}" for name in needs if getattr(args, name) is None]
     if missing:
-        print(f"grip {args.command}: error: {args.stage} needs {' and '.join(missing)}", file=sys.stderr)
+        print(f"grip {args.command} {args.stage}: error: needs {' and '.join(missing)}", file=sys.stderr)
         return 2
     from grip.data.sequence import SequenceFormatError
     from grip.inference.stages import run_anet, run_cnet, run_rnet
-    from grip.inference.weights import verify_weights
+    from grip.models.verify import verify_weights
 
     allow = args.allow_unverified_weights
     try:

@@ -48,10 +48,11 @@ from grip.inference.steps import (
     timed,
     with_rotvec,
 )
-from grip.inference.weights import body_for_weights, sensor_config_of, state_digest, verify_weights
+from grip.inference.weights import body_for_weights, sensor_config_of, state_digest
 from grip.models import ANet, CNet, RNet, load_model
 from grip.models.config import InputSpec, check_equal, to_json
 from grip.models.inputs import cnet_features, cnet_inputs, sequence_windows
+from grip.models.verify import verify_weights
 from grip.runtime import resolve_device, torch_threads
 from grip.sensors.features import SensorConfig, SensorRig, compute_sensors, sequence_features
 

@@ -41,8 +41,16 @@ def read_obj_arrays(src: Path) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]
         raise MeshError(src, f"a face names a vertex the file does not define ({exc}; 0-based)") from exc
     except Exception as exc:  # a text parser on a stranger's file: anything it raises means unreadable
         raise MeshError(src, f"unreadable OBJ file ({type(exc).__name__}: {exc})") from exc
-    verts = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), np.float64).reshape(-1, 3)
-    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), np.int64).reshape(-1, 3)
+    verts = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), np.float64)
+    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), np.int64)
+    if verts.size == 0:
+        verts = verts.reshape(0, 3)
+    if faces.size == 0:
+        faces = faces.reshape(0, 3)
+    if verts.ndim != 2 or verts.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
+        raise MeshError(
+            src, f"vertex lines do not all hold 3 coordinates (read as {verts.shape} vertices, {faces.shape} faces)"
+        )
     bad = ~np.isfinite(verts).all(axis=1)
     if not bad.any():
         return verts, faces, (0, 0)

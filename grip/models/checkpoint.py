@@ -11,7 +11,7 @@ as "not a safetensors file".
   joints, shape size, the full sensor config), the sensor config's digest, stored dtype,
   free ``info`` and ``content_sha256`` (``content_digest``: sha256 of the rest of the header and
   of every tensor's name, dtype, shape and bytes; files written before it have none), which
-  ``grip.inference.weights.verify_weights`` checks where no ``card.json`` lists the file.
+  ``grip.models.verify.verify_weights`` checks where no ``card.json`` lists the file.
   ``load_model`` rebuilds the network and refuses a file whose spec differs from the given body
   model and sensor config, naming the field.
 * Training state (``grip.train_state`` v1): tensors = ``model.*`` (state dict, float32),

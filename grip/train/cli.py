@@ -58,6 +58,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         _add_common(q)
         if kind == "rnet":
             q.add_argument("--cnet", type=Path, required=True, help="the trained CNet model file")
+            q.add_argument(
+                "--allow-unverified-weights",
+                action="store_true",
+                help="use a --cnet that matches neither its card.json sha256 nor its header digest",
+            )
             q.add_argument("--rnet-inputs", type=Path, default=None, help="RNet input folder (default OUT/rnet_inputs)")
             q.add_argument("--perturbed", type=int, default=1, help="perturbed ground-truth copies per sequence")
             q.add_argument("--noise-std", type=float, default=0.3, help="finger perturbation std (rad, axis-angle)")
@@ -111,6 +116,7 @@ def rnet_inputs_folder(args: argparse.Namespace, body, ids: list[str]) -> Path:
     """RNet's input folder: made from ``--cnet`` unless a folder made from the same CNet file and shards exists."""
     from grip.files import sha256_file
     from grip.models import load_model
+    from grip.models.verify import verify_weights
     from grip.train import rnet_inputs_from_cnet, sensor_config_from_shards
 
     folder = args.rnet_inputs or args.out / "rnet_inputs"
@@ -127,6 +133,9 @@ def rnet_inputs_folder(args: argparse.Namespace, body, ids: list[str]) -> Path:
         if stored != made_from:
             raise ValueError(f"{folder}: holds RNet inputs made otherwise ({stored}); remove it or pass --rnet-inputs")
         return folder
+    check = verify_weights(args.cnet, allow_unverified=args.allow_unverified_weights)
+    if not check.verified:
+        print(f"grip train rnet: warning: {check.problem}; used anyway (--allow-unverified-weights)", file=sys.stderr)
     cnet = load_model(args.cnet, body, sensor_config_from_shards(args.shards), kind="cnet")
     rnet_inputs_from_cnet(
         cnet,

@@ -190,6 +190,43 @@ def test_generic_round_trip(generic_chain, tmp_path):
     assert stamp["source_sha256"] == _sha256(source) and stamp["format"] == "generic"
 
 
+@pytest.mark.parametrize(("units", "up_axis"), [("mm", "y"), ("cm", "-y"), ("mm", "z")])
+def test_generic_export_goes_back_to_the_source_units_and_up_axis(smplx_dir, tmp_path, units, up_axis):
+    """A dataset read with ``--units`` / ``--up-axis`` is exported in its own frame: the exported body and object
+    motion equal the source file's (the reference: the reader's own ``to_metres_z_up`` on the source)."""
+    from grip.data.adapters.base import SmplxModelInfo
+    from grip.data.adapters.units import from_metres_z_up
+
+    write_box_ply(tmp_path / "data" / "box.ply")
+    write_box_ply(tmp_path / "m" / "box.ply")
+    metres = GenericAdapter().read(
+        write_generic(tmp_path / "m" / "seq.npz", generic_fields(n_frames=12, body_model="smplx"))
+    )
+    metres.provenance |= {"source_units": units, "source_up_axis": up_axis}
+    pelvis = SmplxModelInfo.load(smplx_dir, metres.gender).pelvis(np.asarray(metres.shape, dtype=np.float64))
+    theirs = from_metres_z_up(metres, pelvis)  # the source file, as the lab holds it
+    fields = generic_fields(n_frames=12, body_model="smplx")
+    fields |= {k: getattr(theirs, k) for k in ("root_orient", "root_transl", "object_rotation", "object_transl")}
+    source = write_generic(tmp_path / "data" / "seq.npz", fields)
+    first = GenericAdapter().read(source, units=units, up_axis=up_axis, smplx_dir=smplx_dir)
+    _same_motion(first, metres, atol=1e-5)  # reading converts to metres, z-up
+    canonical = write_sequence(first, tmp_path / "results" / "raw" / "seq.h5")
+    upgraded, new = _upgrade(canonical, tmp_path / "results" / "hands" / "seq.h5")
+    out = export_sequence(upgraded, "generic", tmp_path / "out" / "seq_grip.npz", smplx_dir=smplx_dir)
+    back = load_npz_arrays(out)
+    assert np.allclose(_rotmat(back["root_orient"]), _rotmat(fields["root_orient"]), atol=1e-5)
+    assert np.allclose(back["object_rotation"], fields["object_rotation"], atol=1e-5)
+    tolerance = 1e-5 / UNITS_PER_METRE[units]  # float32 storage of the canonical file
+    assert np.allclose(back["root_transl"], fields["root_transl"], atol=tolerance * 1e3)
+    assert np.allclose(back["object_transl"], fields["object_transl"], atol=tolerance * 1e3)
+    assert np.allclose(back["pose"][:, 24:54], new, atol=1e-6)  # the new hands, relative joints: unchanged
+    hdf5 = read_sequence(export_sequence(upgraded, "hdf5", tmp_path / "out" / "seq.h5"))
+    assert np.allclose(hdf5.root_transl, first.root_transl, atol=1e-5)  # the canonical export stays metres, z-up
+
+
+UNITS_PER_METRE = {"m": 1.0, "cm": 100.0, "mm": 1000.0}
+
+
 @pytest.mark.parametrize(("split", "written"), [("test", "test"), ("validation", "validation"), ("holdout", None)])
 def test_generic_export_keeps_the_split(tmp_path, split, written):
     write_box_ply(tmp_path / "box.ply")

@@ -7,6 +7,8 @@
   else the file's ``source_file`` provenance, followed through intermediate canonical
   files (ingest -> prepare -> predict each record the previous file).
 * ``check_target``: an export never replaces its source or the sequence it reads.
+* ``in_source_frame``: the sequence back in the units and up axis it was read in (``source.units`` /
+  ``up_axis``, ``grip ingest --units / --up-axis``), for the dataset formats.
 * ``atomic_write``: a temporary name in the target's folder, renamed when complete.
 """
 
@@ -21,6 +23,8 @@ from typing import BinaryIO
 import numpy as np
 
 import grip
+from grip.data.adapters.base import SmplxModelInfo
+from grip.data.adapters.units import from_metres_z_up, source_frame
 from grip.data.sequence import SCHEMA, Sequence, SequenceFormatError
 from grip.data.untrusted_hdf5 import open_untrusted
 from grip.files import atomic_path, portable_path, sha256_file, write_npz
@@ -31,6 +35,19 @@ MAX_SOURCE_HOPS = 8
 
 class ExportError(ValueError):
     """An export cannot be written (names the file and what is wrong)."""
+
+
+def in_source_frame(seq: Sequence, smplx_dir: str | Path | None) -> Sequence:
+    """``seq`` in the units and up axis it was read in (``from_metres_z_up``); a y-up SMPL-X body turns about
+    its rest pelvis as at reading, from the model files in ``smplx_dir`` (else ``GRIP_SMPLX_DIR``)."""
+    try:
+        _, up_axis = source_frame(seq)
+    except ValueError as exc:
+        raise ExportError(f"{seq.sequence_id}: provenance {exc}") from exc
+    pivot = None
+    if up_axis != "z" and seq.body_model == "smplx":
+        pivot = SmplxModelInfo.load(smplx_dir, seq.gender).pelvis(np.asarray(seq.shape, dtype=np.float64))
+    return from_metres_z_up(seq, pivot)
 
 
 def source_digest(source: Path | None) -> str:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from grip.data.sequence import read_sequence
-from grip.export.base import ExportError, check_target, export_provenance, resolve_source
+from grip.export.base import ExportError, check_target, export_provenance, in_source_frame, resolve_source
 from grip.export.generic import write_generic, write_hdf5
 from grip.export.grab import write_grab
 from grip.export.intercap import BODY_FILE, OBJECT_FILE, write_intercap
@@ -28,8 +28,8 @@ def export_sequence(
         out: the output file (the segment folder for ``intercap``).
         source: the raw dataset file (GRAB ``.npz``, InterCap ``res_1.pkl`` or segment);
             None: found through the sequence's ``source_file`` provenance.
-        smplx_dir: SMPL-X model folder (``grab`` / ``intercap``: the hand PCA basis); None:
-            ``GRIP_SMPLX_DIR``.
+        smplx_dir: SMPL-X model folder (``grab`` / ``intercap``: the hand PCA basis; a y-up SMPL-X source:
+            the rest pelvis); None: ``GRIP_SMPLX_DIR``.
     """
     if fmt not in FORMATS:
         raise ExportError(f"unknown export format {fmt!r}; one of {FORMATS}")
@@ -42,6 +42,8 @@ def export_sequence(
         raise ExportError(f"{sequence_file}: GRAB export needs the source GRAB .npz (--source); none found")
     protected = [sequence_file] + ([] if raw is None else [raw])
     provenance = export_provenance(seq, sequence_file, raw, fmt)
+    if fmt != "hdf5":  # the dataset's formats: back in its own units and up axis (hdf5 stays canonical)
+        seq = in_source_frame(seq, smplx_dir)
     if fmt == "intercap":
         segment = raw if raw is not None and raw.is_dir() else None
         segment = raw.parent if raw is not None and raw.name == BODY_FILE else segment

@@ -1,5 +1,8 @@
 """Units and up axis of an adapter's output: the conversion (``to_metres_z_up``) and the check (``frame_warnings``).
 
+Export undoes the conversion (``from_metres_z_up``, from the ``source_units`` / ``source_up_axis`` the
+sequence's provenance records), so an upgraded dataset goes back in its own units and up axis.
+
 Every adapter's sequences pass through both in ``Adapter.read`` (``grip ingest --units / --up-axis``, the
 workflow's ``source.units`` / ``source.up_axis``), after the adapter's own conversion.
 
@@ -84,6 +87,44 @@ def to_metres_z_up(seq: Sequence, units: str = "m", up_axis: str = "z", pivot: n
         object_rotation=object_rotation,
         object_transl=object_transl,
         provenance=provenance,
+    )
+
+
+def source_frame(seq: Sequence) -> tuple[str, str]:
+    """(units, up axis) ``seq`` was converted from at reading (its ``source_units`` / ``source_up_axis``
+    provenance; metres and z-up when it records none)."""
+    units, up_axis = seq.provenance.get("source_units", "m"), seq.provenance.get("source_up_axis", "z")
+    if units not in UNITS or up_axis not in UP_AXES:
+        raise ValueError(
+            f"source_units {units!r} / source_up_axis {up_axis!r}: expected one of {list(UNITS)} / {UP_AXES}"
+        )
+    return units, up_axis
+
+
+def from_metres_z_up(seq: Sequence, pivot: np.ndarray | None = None) -> Sequence:
+    """The inverse of ``to_metres_z_up``: ``seq`` back in the units and up axis its provenance says it came in
+    (``source_frame``), for export in the dataset's own frame; ``seq`` itself when it came in metres, z-up.
+    ``pivot``: the same rest root joint (metres) as at reading."""
+    units, up_axis = source_frame(seq)
+    if units == "m" and up_axis == "z":
+        return seq
+    scale, rotation = unit_factor(units), up_axis_rotation(up_axis)
+    root_transl = np.asarray(seq.root_transl, dtype=np.float64)
+    object_transl = np.asarray(seq.object_transl, dtype=np.float64)
+    root_orient, object_rotation = np.asarray(seq.root_orient, dtype=np.float64), seq.object_rotation
+    if up_axis != "z":
+        p = np.zeros(3) if pivot is None else np.asarray(pivot, dtype=np.float64)
+        root_transl = (root_transl + p) @ rotation - p  # rows: Q^T (p + t') - p
+        object_transl = object_transl @ rotation
+        q = torch.as_tensor(rotation.T)
+        root_orient = roma.rotmat_to_rotvec(q @ roma.rotvec_to_rotmat(torch.as_tensor(root_orient))).numpy()
+        object_rotation = rotation.T @ np.asarray(object_rotation, dtype=np.float64)
+    return dataclasses.replace(
+        seq,
+        root_orient=root_orient,
+        root_transl=root_transl / scale,
+        object_rotation=object_rotation,
+        object_transl=object_transl / scale,
     )
 
 

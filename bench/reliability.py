@@ -1335,8 +1335,12 @@ def faults(quick: bool, work: Path) -> dict[str, Any]:
 # -- full disks --------------------------------------------------------------------------------------------------------
 DISK_SCRIPT = """set -u
 D="$1"; OUT="$2"; LIST="$3"; FILL="$4"; shift 4
-mount -t tmpfs -o size=64k tmpfs "$D" || exit 97
-head -c "$FILL" /dev/zero > "$D/.filler" 2>/dev/null
+if [ "$FILL" = ro ]; then
+  mount -t tmpfs -o ro,size=64k tmpfs "$D" || exit 97
+else
+  mount -t tmpfs -o size=64k tmpfs "$D" || exit 97
+  head -c "$FILL" /dev/zero > "$D/.filler" 2>/dev/null
+fi
 "$@" > "$OUT" 2>&1
 rc=$?
 (cd "$D" && find . -mindepth 1 -type f ! -name .filler -printf '%P\\t%s\\n') > "$LIST"
@@ -1384,50 +1388,62 @@ def _disk_commands(ref: Path, project: Path, quick: bool) -> dict[str, list[str]
 
 def disk_full(project: Path, ref: Path, quick: bool) -> dict[str, Any]:
     """Each stage command with its output folder on a 64 KiB tmpfs with ``DISK_FREE_KIB`` free (with none when its
-    outputs fit): exit status, last line, temporary and other files left behind (``partial_outputs``: files a failed
-    command left, not written atomically)."""
+    outputs fit), and on a read-only tmpfs (``read_only``): exit status, last line, temporary and other files left
+    behind (``partial_outputs``: files a failed command left, not written atomically)."""
     if shutil.which("unshare") is None:
         return {"skipped": "no unshare to mount a tmpfs in"}
-    grip_exe = str(Path(sys.executable).parent / "grip")
     folder = project.parent / "disk"
     folder.mkdir()
-    script = folder / "full_disk.sh"
-    script.write_text(DISK_SCRIPT)
-    unshare = ["unshare", "-m"] if os.geteuid() == 0 else ["unshare", "-rm"]
-    out: dict[str, Any] = {"tmp_files": 0, "commands": {}}
+    (folder / "full_disk.sh").write_text(DISK_SCRIPT)
+    out: dict[str, Any] = {"tmp_files": 0, "commands": {}, "read_only": {}}
     for name, words in _disk_commands(ref, project, quick).items():
         for free_kib in (DISK_FREE_KIB, 0):  # a command whose outputs fit in the free space runs again on a full disk
-            mount = folder / f"{name.replace(' ', '_')}_{free_kib}k"
-            mount.mkdir()
-            log, listing = Path(f"{mount}.out"), Path(f"{mount}.list")
-            fill = str((64 - free_kib) * 1024)
-            cmd = [*unshare, "sh", str(script), str(mount), str(log), str(listing), fill, grip_exe]
-            cmd += [w.format(out=mount) for w in words]
-            proc = subprocess.run(cmd, capture_output=True, text=True, env=_env(), timeout=600)
-            if proc.returncode == 97 or (proc.returncode != 0 and not log.is_file()):
-                return {"skipped": f"no mount: {(proc.stderr or proc.stdout).strip()[-300:]}"}
-            if proc.returncode != 0:
+            run = _on_small_disk(folder, f"{name.replace(' ', '_')}_{free_kib}k", str((64 - free_kib) * 1024), words)
+            if "skipped" in run:
+                return run
+            if run["rc"] != 0:
                 break
-        text = log.read_text(errors="replace") if log.is_file() else ""
-        files = [line.split("\t") for line in listing.read_text().splitlines()] if listing.is_file() else []
-        tmp = [f for f, _ in files if Path(f).name.startswith(".") and "tmp" in Path(f).name]
-        lines = [line for line in text.splitlines() if line.strip()]
-        out["tmp_files"] += len(tmp)
-        out["commands"][name] = {
-            "free_kib": free_kib,
-            "rc": proc.returncode,
-            "one_line_error": 0 < proc.returncode < 128 and "Traceback" not in text,
-            "error": lines[-1][:300] if lines else "",
-            "traceback": "Traceback" in text,
-            "tmp_files": tmp,
-            "files_left": {f: int(size) for f, size in files if f not in tmp},
-        }
-    failed = [c for c in out["commands"].values() if c["rc"] != 0]
-    out["all_failed_cleanly"] = len(failed) == len(out["commands"]) and all(
-        c["one_line_error"] and not c["tmp_files"] for c in failed
-    )
-    out["partial_outputs"] = {n: c["files_left"] for n, c in out["commands"].items() if c["rc"] and c["files_left"]}
+        out["commands"][name] = {"free_kib": free_kib, **run}
+        out["read_only"][name] = _on_small_disk(folder, f"{name.replace(' ', '_')}_ro", "ro", words)
+        if "skipped" in out["read_only"][name]:
+            return out["read_only"][name]
+    runs = [*out["commands"].values(), *out["read_only"].values()]
+    out["tmp_files"] = sum(len(c["tmp_files"]) for c in runs)
+    out["all_failed_cleanly"] = all(c["rc"] != 0 and c["one_line_error"] and not c["tmp_files"] for c in runs)
+    out["partial_outputs"] = {
+        f"{kind} {n}": c["files_left"]
+        for kind, group in (("full", out["commands"]), ("read-only", out["read_only"]))
+        for n, c in group.items()
+        if c["rc"] and c["files_left"]
+    }
     return out
+
+
+def _on_small_disk(folder: Path, label: str, fill: str, words: list[str]) -> dict[str, Any]:
+    """One command writing into a fresh 64 KiB tmpfs at ``folder/label`` (``fill`` bytes taken, or ``"ro"``:
+    mounted read-only), in a private mount namespace; what it did, or ``{"skipped": ...}`` without a mount."""
+    mount = folder / label
+    mount.mkdir()
+    log, listing = Path(f"{mount}.out"), Path(f"{mount}.list")
+    unshare = ["unshare", "-m"] if os.geteuid() == 0 else ["unshare", "-rm"]
+    grip_exe = str(Path(sys.executable).parent / "grip")
+    cmd = [*unshare, "sh", str(folder / "full_disk.sh"), str(mount), str(log), str(listing), fill, grip_exe]
+    cmd += [w.format(out=mount) for w in words]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=_env(), timeout=600)
+    if proc.returncode == 97 or (proc.returncode != 0 and not log.is_file()):
+        return {"skipped": f"no mount: {(proc.stderr or proc.stdout).strip()[-300:]}"}
+    text = log.read_text(errors="replace") if log.is_file() else ""
+    files = [line.split("\t") for line in listing.read_text().splitlines()] if listing.is_file() else []
+    tmp = [f for f, _ in files if Path(f).name.startswith(".") and "tmp" in Path(f).name]
+    lines = [line for line in text.splitlines() if line.strip()]
+    return {
+        "rc": proc.returncode,
+        "one_line_error": 0 < proc.returncode < 128 and "Traceback" not in text,
+        "error": lines[-1][:300] if lines else "",
+        "traceback": "Traceback" in text,
+        "tmp_files": tmp,
+        "files_left": {f: int(size) for f, size in files if f not in tmp},
+    }
 
 
 def _env() -> dict[str, str]:

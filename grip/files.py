@@ -43,9 +43,10 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary path next to ``path`` to write to; renamed over ``path`` when the block succeeds.
 
     On an exception the temporary file is removed and ``path`` is left as it was; an ``OSError`` that names
-    no file (``ENOSPC`` from a write) is raised again naming ``path``. The temporary name
-    starts with a dot, is unique to this process and call, and keeps the suffix (h5py, numpy and video
-    writers look at it). Nothing is created in advance, so the writer's file gets the usual mode (umask).
+    no file (``ENOSPC`` from a write) or the temporary one (a read-only folder) is raised again naming
+    ``path``. The temporary name starts with a dot, is unique to this process and call, and keeps the
+    suffix (h5py, numpy and video writers look at it). Nothing is created in advance, so the writer's file
+    gets the usual mode (umask).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -54,11 +55,12 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         yield tmp
         os.replace(tmp, path)
     except OSError as exc:
-        if exc.filename is None:  # a full disk says neither the file nor where: name the target
+        if exc.filename is None or str(exc.filename) == str(tmp):  # name the target, not its temporary name
             raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
         raise
     finally:
-        tmp.unlink(missing_ok=True)
+        if os.path.lexists(tmp):  # on a read-only folder unlink fails even for a missing file (EROFS)
+            tmp.unlink(missing_ok=True)
 
 
 def atomic_write_bytes(path: str | Path, data: bytes | memoryview) -> Path:

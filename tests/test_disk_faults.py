@@ -47,18 +47,29 @@ def test_dropping_after_error_writes_a_readable_file(tmp_path: Path) -> None:
         assert np.array_equal(f["d"][()], data) and f.attrs["k"] == "v"
 
 
-@pytest.fixture
-def full_disk(tmp_path: Path):
-    """A 64 KiB tmpfs folder (a disk that fills at once); skipped where this user cannot mount."""
-    folder = tmp_path / "tiny"
+def _mounted(folder: Path, options: str):
+    """``folder`` with a tmpfs mounted on it; skipped where this user cannot mount."""
     folder.mkdir()
     if os.geteuid() != 0:
         pytest.skip("mounting a tmpfs needs root")
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(folder)], capture_output=True)
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(folder)], capture_output=True)
     if done.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
-    yield folder
-    subprocess.run(["umount", str(folder)], check=True)
+    return folder
+
+
+@pytest.fixture
+def full_disk(tmp_path: Path):
+    """A 64 KiB tmpfs folder (a disk that fills at once); skipped where this user cannot mount."""
+    yield _mounted(tmp_path / "tiny", "size=64k")
+    subprocess.run(["umount", str(tmp_path / "tiny")], check=True)
+
+
+@pytest.fixture
+def read_only_disk(tmp_path: Path):
+    """A read-only tmpfs folder; skipped where this user cannot mount (root ignores file modes: a mount it is)."""
+    yield _mounted(tmp_path / "ro", "ro,size=64k")
+    subprocess.run(["umount", str(tmp_path / "ro")], check=True)
 
 
 WRITERS = {
@@ -78,17 +89,29 @@ WRITERS = {
 }
 
 
-@pytest.mark.parametrize("writer", sorted(WRITERS))
-def test_a_full_disk_is_one_error_and_leaves_nothing(full_disk: Path, writer: str) -> None:
-    head = f"import sys\nsys.path.insert(0, {str(ROOT)!r})\nfrom pathlib import Path\nOUT = Path({str(full_disk)!r})\n"
+def _write_into(folder: Path, writer: str) -> str:
+    """Run ``WRITERS[writer]`` into ``folder`` in a child process; its last stderr line (it must raise)."""
+    head = f"import sys\nsys.path.insert(0, {str(ROOT)!r})\nfrom pathlib import Path\nOUT = Path({str(folder)!r})\n"
     script = head + textwrap.dedent(WRITERS[writer])
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert done.returncode == 1, (done.returncode, done.stderr[-2000:])  # a Python exception, not a signal
-    last = done.stderr.strip().splitlines()[-1]
-    assert last.startswith("OSError: [Errno 28] No space left on device: ") and str(full_disk) in last
     assert "Can't decrement id ref count" not in done.stderr
-    left = [p for p in full_disk.rglob("*") if p.is_file()]
+    left = [p for p in folder.rglob("*") if p.is_file()]
     assert left == [], left
+    return done.stderr.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize("writer", sorted(WRITERS))
+def test_a_full_disk_is_one_error_and_leaves_nothing(full_disk: Path, writer: str) -> None:
+    last = _write_into(full_disk, writer)
+    assert last.startswith("OSError: [Errno 28] No space left on device: ") and str(full_disk) in last
+
+
+@pytest.mark.parametrize("writer", sorted(WRITERS))
+def test_a_read_only_folder_is_one_error_naming_the_target(read_only_disk: Path, writer: str) -> None:
+    last = _write_into(read_only_disk, writer)
+    assert last.startswith("OSError: [Errno 30] Read-only file system: ") and str(read_only_disk) in last
+    assert ".tmp" not in last  # the file asked for, not the temporary name it is written under
 
 
 def test_a_video_that_does_not_fit_is_an_error_and_leaves_nothing(full_disk: Path) -> None:

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import random
 from pathlib import Path
 from typing import Any
@@ -38,6 +37,7 @@ from torch import nn
 
 import grip
 from grip.body.base import BodyModel
+from grip.files import atomic_path
 from grip.models.anet import ANet
 from grip.models.cnet import CNet
 from grip.models.config import (
@@ -71,14 +71,9 @@ class ModelFileError(ValueError):
 
 def _atomic_save(tensors: dict[str, torch.Tensor], header: dict[str, Any], path: Path) -> Path:
     """Write tensors + JSON header to ``path`` via a temporary name and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     tensors = {k: v.detach().cpu().contiguous() for k, v in tensors.items()}
-    try:
+    with atomic_path(path) as tmp:
         save_file(tensors, str(tmp), metadata={HEADER_KEY: json.dumps(header)})
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return path
 
 

@@ -81,8 +81,8 @@ class VideoWriter:
                 os.replace(self.partial, self.path)
                 done = True
         finally:
-            if not done:
-                self.partial.unlink(missing_ok=True)
+            if not done and os.path.lexists(self.partial):  # (unlink fails on a read-only folder, even for nothing)
+                self.partial.unlink()
 
 
 def mp4_problem(path: Path) -> str | None:

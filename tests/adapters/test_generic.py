@@ -311,7 +311,8 @@ def workdir():
         yield Path(tmp)
 
 
-@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# 300 here; the 10,000-example run is test_fuzz_generic_long (slow); bench reliability fuzzes every format
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_fuzz_generic(workdir, data):
     _fuzz_once(data, workdir)

@@ -337,7 +337,8 @@ def _fuzz_once(data, fuzz_env) -> None:
         validate_sequence(seq)
 
 
-@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# 300 here; the 10,000-example run is test_fuzz_grab_long (slow); bench reliability fuzzes every format
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_fuzz_grab(fuzz_env, data):
     _fuzz_once(data, fuzz_env)

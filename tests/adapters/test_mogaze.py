@@ -409,7 +409,8 @@ def _fuzz_once(data, fuzz_env) -> None:
         assert torch.isfinite(torch.as_tensor(rec.object_transl)).all()
 
 
-@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# 300 here; the 10,000-example run is test_fuzz_mogaze_long (slow); bench reliability fuzzes every format
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_fuzz_mogaze(fuzz_env, data):
     _fuzz_once(data, fuzz_env)

@@ -51,6 +51,12 @@ def read_obj_arrays(src: Path) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]
         raise MeshError(
             src, f"vertex lines do not all hold 3 coordinates (read as {verts.shape} vertices, {faces.shape} faces)"
         )
+    if len(faces) and (faces.min() < 0 or faces.max() >= len(verts)):  # never hand pymeshlab a bad index
+        raise MeshError(
+            src,
+            f"a face names vertex {int(faces.max()) + 1 if faces.min() >= 0 else int(faces.min())}, "
+            f"the file defines {len(verts)} that faces use",
+        )
     bad = ~np.isfinite(verts).all(axis=1)
     if not bad.any():
         return verts, faces, (0, 0)

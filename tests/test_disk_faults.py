@@ -140,3 +140,12 @@ def test_mp4_problem_tells_a_finished_video_from_a_cut_one(tmp_path: Path) -> No
     for cut in (len(data) - 1, len(data) // 2, 8):
         (tmp_path / "cut.mp4").write_bytes(data[:cut])
         assert mp4_problem(tmp_path / "cut.mp4") is not None, cut
+
+
+def test_a_video_into_a_read_only_folder_fails_at_once_naming_it(read_only_disk: Path) -> None:
+    """Before any frame is rendered, one OSError naming the video (imageio's own error holds ffmpeg's whole log)."""
+    from grip.render.video import VideoWriter
+
+    with pytest.raises(OSError, match=r"\[Errno 30\] Read-only file system: '.*a\.mp4'") as caught:
+        VideoWriter(read_only_disk / "a.mp4", (32, 32), 10.0)
+    assert ".tmp" not in str(caught.value) and "\n" not in str(caught.value)

@@ -427,3 +427,42 @@ def test_an_obj_with_a_cut_vertex_line_is_one_error(tmp_path):
     (tmp_path / "cut.obj").write_text("\n".join(lines) + "\nv 0 0\n")
     with pytest.raises(MeshError, match=r"cut\.obj: vertex lines do not all hold 3 coordinates"):
         clean_mesh(tmp_path / "cut.obj", tmp_path / "out.ply")
+
+
+@pytest.mark.parametrize("after", [0, 1, 4, 12])
+def test_a_ply_cut_inside_its_header_is_one_error_not_a_crash(tmp_path, after):
+    """pymeshlab's PLY reader segfaulted on a binary PLY cut right after ``element vertex`` (bench reliability:
+    mesh #167, 92 of 464 bytes; here ``after`` 0 and 1 crashed it); run in a child process, so a crash fails
+    the test instead of killing pytest."""
+    import subprocess
+    import sys
+
+    data = write_binary_ply(tmp_path / "box.ply", *box()).read_bytes()
+    cut = data.index(b"element vertex") + len(b"element vertex") + after
+    (tmp_path / "cut.ply").write_bytes(data[:cut])
+    code = (
+        "import sys\nfrom grip.mesh import MeshError, clean_mesh\n"
+        "try:\n    clean_mesh(sys.argv[1], sys.argv[2])\nexcept MeshError as exc:\n    print(exc)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "cut.ply"), str(tmp_path / "out.ply")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, f"exit status {out.returncode} (-11: a segfault)\n{out.stderr[-1500:]}"
+    assert out.stdout.startswith(f"{tmp_path / 'cut.ply'}: ") and "PLY header" in out.stdout
+
+
+def test_ply_headers_from_other_writers_pass(tmp_path):
+    """ASCII and binary PLYs with comments, obj_info, tabs and doubled spaces are well-formed headers."""
+    from grip.mesh.mesh_file import check_ply_header
+
+    verts, faces = box()
+    trimesh.Trimesh(verts, faces).export(tmp_path / "ascii.ply", encoding="ascii")
+    check_ply_header(write_binary_ply(tmp_path / "binary.ply", verts, faces))
+    check_ply_header(tmp_path / "ascii.ply")
+    text = (tmp_path / "ascii.ply").read_bytes().replace(b"element vertex", b"obj_info scanner x\nelement\tvertex  ")
+    (tmp_path / "spaced.ply").write_bytes(text)
+    check_ply_header(tmp_path / "spaced.ply")
+    assert clean_mesh(tmp_path / "spaced.ply", tmp_path / "out.ply")["watertight"]

@@ -23,6 +23,8 @@ FIXED_INPUTS = {
     ("sequence", 284): "h5py OSError reading a damaged attribute in read_sequence_id",
     ("mesh", 11): "pymeshlab's OBJ reader corrupted its heap on a face naming vertex V + 1 (segfault)",
     ("mesh", 23): "a cut vertex line made trimesh read 2 coordinates per vertex: numpy reshape ValueError",
+    ("mesh", 167): "pymeshlab's PLY reader segfaulted on a header cut right after 'element vertex'",
+    ("sequence", 334): "h5py RuntimeError from the attribute-exists check on a damaged attribute",
 }
 
 

@@ -347,9 +347,9 @@ def _attr(path: Path, f: h5py.File, key: str, group: str | None = None):
     where = key if group is None else f"{group}/{key}"
     if node is None:
         raise SequenceFormatError(path, group, "is missing")
-    if key not in node.attrs:
-        raise SequenceFormatError(path, where, "is missing")
     try:
+        if key not in node.attrs:
+            raise SequenceFormatError(path, where, "is missing")
         return node.attrs[key]
-    except (OSError, ValueError, TypeError, RuntimeError, SystemError) as exc:  # a damaged attribute
+    except (OSError, ValueError, TypeError, RuntimeError, SystemError, KeyError) as exc:  # a damaged attribute
         raise SequenceFormatError(path, where, f"is unreadable ({exc})") from exc

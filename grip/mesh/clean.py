@@ -44,7 +44,13 @@ import trimesh
 
 from grip.files import atomic_write_bytes, portable_path
 from grip.mesh.cleaned import MeshError
-from grip.mesh.mesh_file import check_face_limit, count_nonfinite, declared_counts, read_obj_arrays
+from grip.mesh.mesh_file import (
+    check_face_limit,
+    check_ply_header,
+    count_nonfinite,
+    declared_counts,
+    read_obj_arrays,
+)
 
 log = logging.getLogger(__name__)
 
@@ -338,6 +344,8 @@ def _load(src: Path, config: CleanConfig) -> tuple[pymeshlab.MeshSet, tuple[int,
         _check_not_empty(src, len(verts), len(faces), nonfinite)
         ms = _meshset(verts, faces)
     else:
+        if src.suffix.lower() == ".ply":
+            check_ply_header(src)
         ms = pymeshlab.MeshSet()
         try:
             ms.load_new_mesh(str(src))

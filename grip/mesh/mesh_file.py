@@ -104,6 +104,30 @@ def declared_counts(src: Path) -> Declared:
     return Declared(lines[0] + lines[2], lines[1] + lines[3], _NONFINITE.search(data) is not None)
 
 
+_PLY_LINE = re.compile(
+    rb"(ply|format (ascii|binary_little_endian|binary_big_endian) 1\.0|(comment|obj_info)( .*)?|element \w+ \d+"
+    rb"|property (list \w+ \w+|\w+) \w+)"
+)
+
+
+def check_ply_header(src: Path) -> None:
+    """``MeshError`` unless ``src`` starts with a complete, well-formed PLY header: pymeshlab's PLY reader
+    crashes the process (SIGSEGV) on a header cut before ``end_header``."""
+    with open(src, "rb") as handle:
+        head = handle.read(65536)
+    end = head.find(b"end_header")
+    if end < 0:
+        raise MeshError(src, "PLY header has no end_header in its first 64 KiB (a cut or damaged file)")
+    lines = [b" ".join(line.split()) for line in head[:end].split(b"\n") if line.strip()]
+    if not lines or lines[0] != b"ply":
+        raise MeshError(src, "does not start with a PLY header ('ply')")
+    for number, line in enumerate(lines, start=1):
+        if _PLY_LINE.fullmatch(line) is None:
+            raise MeshError(
+                src, f"PLY header line {number} is not a PLY header line: {line[:60].decode(errors='replace')!r}"
+            )
+
+
 def _ply_header(src: Path) -> Declared:
     """Vertex and face counts from a PLY header (ASCII or binary)."""
     with open(src, "rb") as handle:

@@ -46,6 +46,10 @@ class VideoWriter:
         self.partial = self.path.with_name(f".{self.path.stem}.tmp-{os.getpid()}{self.path.suffix or '.mp4'}")
         self.size = size
         self.frames = 0
+        try:  # fail at once, naming the file, where ffmpeg could not write (a read-only folder)
+            self.partial.touch()
+        except OSError as exc:
+            raise OSError(exc.errno, exc.strerror or str(exc), str(self.path)) from exc
         self._gen = imageio_ffmpeg.write_frames(
             str(self.partial),
             size,
@@ -62,7 +66,11 @@ class VideoWriter:
         """Send one contiguous (H, W, 3) uint8 frame (in the pipe when this returns: reuse the array)."""
         if frame.shape != (self.size[1], self.size[0], 3):
             raise RenderError(f"{self.path}: frame has shape {frame.shape}, expected {(self.size[1], self.size[0], 3)}")
-        self._gen.send(frame)
+        try:
+            self._gen.send(frame)
+        except OSError as exc:  # imageio's message holds ffmpeg's whole command and log: keep its first line
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise RenderError(f"{self.path}: ffmpeg stopped taking frames ({first})") from exc
         self.frames += 1
 
     def __enter__(self) -> VideoWriter:

@@ -34,8 +34,9 @@
   run above, plus those left by the disk-full runs: stage commands (``grip sensors``, ``grip predict-stage rnet``;
   the full run also prepare, clean-mesh, cnet, metrics, render, export) writing into a 64 KiB tmpfs with 8 KiB
   free (none when the outputs fit), mounted in a private mount namespace (``unshare -m``, ``-rm`` unprivileged;
-  ``disk_full`` says "skipped: ..." when that fails). Each must exit with a one-line error (no traceback, no
-  signal) and leave no temporary file; ``partial_outputs`` names the non-temporary files a failed command left.
+  ``disk_full`` says "skipped: ..." when that fails), and each again into a read-only tmpfs (``read_only``).
+  Each must exit with a one-line error (no traceback, no signal) and leave no temporary file;
+  ``partial_outputs`` names the non-temporary files a failed command left.
 
 ``--quick``: 2,200 fuzz inputs instead of 10,600, and two stages (sensors, predict_hands) of a shorter target
 (``results/wt/cnet/a.h5``) instead of eight stages of the whole DAG.

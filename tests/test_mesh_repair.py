@@ -392,30 +392,39 @@ def test_cleaned_union_is_cleaned_again_unchanged(tmp_path, name):
     assert report["volume_m3"] == pytest.approx(raw.volume, rel=1e-9) and report["warnings"] == []
 
 
-@pytest.mark.parametrize("index", ["9", "-9", "0", "x"])
-def test_an_obj_face_naming_a_missing_vertex_is_one_error_not_a_crash(tmp_path, index):
-    """pymeshlab's OBJ reader took face index V + 1 of a V-vertex file and corrupted its heap (a segfault at the
-    next filter): OBJ files are parsed by trimesh and reach pymeshlab as checked arrays. Run in a child process,
-    so a crash is a failed test, not a dead pytest."""
+def _clean_in_one_child(files: list[Path], out: Path) -> list[str]:
+    """``clean_mesh`` on each file in turn in ONE child process (a crash of pymeshlab kills the child, not
+    pytest); the one-line MeshError of each. A crash fails naming the file it happened on."""
     import subprocess
     import sys
 
-    verts, faces = box()
-    lines = [f"v {x} {y} {z}" for x, y, z in verts] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
-    lines[-1] = f"f 2 8 {index}"
-    (tmp_path / "box.obj").write_text("\n".join(lines) + "\n")
     code = (
         "import sys\nfrom grip.mesh import MeshError, clean_mesh\n"
-        "try:\n    clean_mesh(sys.argv[1], sys.argv[2])\nexcept MeshError as exc:\n    print(exc)\n"
+        "for src in sys.argv[2:]:\n"
+        "    try:\n        clean_mesh(src, sys.argv[1])\n        print('accepted', flush=True)\n"
+        "    except MeshError as exc:\n        print(str(exc).replace(chr(10), ' '), flush=True)\n"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code, str(tmp_path / "box.obj"), str(tmp_path / "out.ply")],
-        capture_output=True,
-        text=True,
-        timeout=300,
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(out), *map(str, files)], capture_output=True, text=True, timeout=600
     )
-    assert out.returncode == 0, f"exit status {out.returncode} (-11: a segfault)\n{out.stderr[-1500:]}"
-    assert out.stdout.startswith(f"{tmp_path / 'box.obj'}: ") and len(out.stdout.strip().splitlines()) == 1
+    lines = done.stdout.splitlines()
+    crashed = files[len(lines)] if len(lines) < len(files) else None
+    assert done.returncode == 0, f"exit status {done.returncode} (-11: a segfault) on {crashed}\n{done.stderr[-1500:]}"
+    return lines
+
+
+def test_an_obj_face_naming_a_missing_vertex_is_one_error_not_a_crash(tmp_path):
+    """pymeshlab's OBJ reader took face index V + 1 of a V-vertex file and corrupted its heap (a segfault at the
+    next filter): OBJ files are parsed by trimesh and reach pymeshlab as checked arrays."""
+    verts, faces = box()
+    files = []
+    for index in ("9", "-9", "0", "x"):
+        lines = [f"v {x} {y} {z}" for x, y, z in verts] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
+        lines[-1] = f"f 2 8 {index}"
+        files.append(tmp_path / f"box_{index}.obj")
+        files[-1].write_text("\n".join(lines) + "\n")
+    for src, line in zip(files, _clean_in_one_child(files, tmp_path / "out.ply"), strict=True):
+        assert line.startswith(f"{src}: "), line
     assert not (tmp_path / "out.ply").exists()
 
 
@@ -429,29 +438,16 @@ def test_an_obj_with_a_cut_vertex_line_is_one_error(tmp_path):
         clean_mesh(tmp_path / "cut.obj", tmp_path / "out.ply")
 
 
-@pytest.mark.parametrize("after", [0, 1, 4, 12])
-def test_a_ply_cut_inside_its_header_is_one_error_not_a_crash(tmp_path, after):
+def test_a_ply_cut_inside_its_header_is_one_error_not_a_crash(tmp_path):
     """pymeshlab's PLY reader segfaulted on a binary PLY cut right after ``element vertex`` (bench reliability:
-    mesh #167, 92 of 464 bytes; here ``after`` 0 and 1 crashed it); run in a child process, so a crash fails
-    the test instead of killing pytest."""
-    import subprocess
-    import sys
-
+    mesh #167, 92 of 464 bytes; here cuts 0 and 1 byte after it crashed it)."""
     data = write_binary_ply(tmp_path / "box.ply", *box()).read_bytes()
-    cut = data.index(b"element vertex") + len(b"element vertex") + after
-    (tmp_path / "cut.ply").write_bytes(data[:cut])
-    code = (
-        "import sys\nfrom grip.mesh import MeshError, clean_mesh\n"
-        "try:\n    clean_mesh(sys.argv[1], sys.argv[2])\nexcept MeshError as exc:\n    print(exc)\n"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code, str(tmp_path / "cut.ply"), str(tmp_path / "out.ply")],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert out.returncode == 0, f"exit status {out.returncode} (-11: a segfault)\n{out.stderr[-1500:]}"
-    assert out.stdout.startswith(f"{tmp_path / 'cut.ply'}: ") and "PLY header" in out.stdout
+    files = []
+    for after in (0, 1, 4, 12):
+        files.append(tmp_path / f"cut_{after}.ply")
+        files[-1].write_bytes(data[: data.index(b"element vertex") + len(b"element vertex") + after])
+    for src, line in zip(files, _clean_in_one_child(files, tmp_path / "out.ply"), strict=True):
+        assert line.startswith(f"{src}: ") and "PLY header" in line, line
 
 
 def test_ply_headers_from_other_writers_pass(tmp_path):

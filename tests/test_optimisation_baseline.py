@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import trimesh
 from hypothesis import given
 from hypothesis import strategies as st
@@ -28,6 +29,7 @@ def test_contact_windows_are_the_long_runs_of_true(flags, min_window):
     assert contact_windows(near, min_window) == expected
 
 
+@pytest.mark.slow  # 28 s of grasp fitting on an idle machine
 def test_fitting_touches_the_box_without_sinking_into_it_and_leaves_the_far_hand_alone(anny):
     seq, _, _ = make_demo_sequence(anny, n_frames=60)  # the right hand grasps a box; the left one never comes near
     box = trimesh.creation.box(extents=2 * BOX_HALF)

@@ -116,6 +116,7 @@ def test_meshes_allow_open_reaches_clean_mesh_only_where_set(nasty):
     assert flags == {"cup.json": False, "hand.json": False, "mug.json": True}
 
 
+@pytest.mark.slow  # a real convert job (28 s); the dry run above checks every value of every rule
 def test_a_dataset_folder_named_like_shell_code_is_read_as_named_and_nothing_runs(tmp_path):
     """The real convert job on a one-sequence generic dataset in such a folder (and an SMPL-X folder named so)."""
     from grip.data.sequence import read_sequence

@@ -45,6 +45,7 @@ import trimesh
 from grip.files import atomic_write_bytes, portable_path
 from grip.mesh.cleaned import MeshError
 from grip.mesh.mesh_file import (
+    Declared,
     check_face_limit,
     check_ply_header,
     count_nonfinite,
@@ -344,20 +345,25 @@ def _load(src: Path, config: CleanConfig) -> tuple[pymeshlab.MeshSet, tuple[int,
         _check_not_empty(src, len(verts), len(faces), nonfinite)
         ms = _meshset(verts, faces)
     else:
-        if src.suffix.lower() == ".ply":
-            check_ply_header(src)
-        ms = pymeshlab.MeshSet()
-        try:
-            ms.load_new_mesh(str(src))
-        except pymeshlab.PyMeshLabException as exc:
-            raise MeshError(src, f"unreadable mesh file ({exc})") from exc
-        if ms.mesh_number() > 1:
-            ms.generate_by_merging_visible_meshes()
-        mesh = ms.current_mesh()
-        nonfinite = count_nonfinite(src, declared, mesh.vertex_number(), mesh.face_number())
-        _check_not_empty(src, mesh.vertex_number(), mesh.face_number(), nonfinite)
+        ms, nonfinite = _load_with_pymeshlab(src, declared)
+    check_face_limit(src, ms.current_mesh().face_number(), config.max_faces)
+    return ms, nonfinite
+
+
+def _load_with_pymeshlab(src: Path, declared: Declared) -> tuple[pymeshlab.MeshSet, tuple[int, int]]:
+    """A PLY / STL / OFF file read by pymeshlab (parts merged), and the NaN/Inf vertices its loader dropped."""
+    if src.suffix.lower() == ".ply":
+        check_ply_header(src)
+    ms = pymeshlab.MeshSet()
+    try:
+        ms.load_new_mesh(str(src))
+    except pymeshlab.PyMeshLabException as exc:
+        raise MeshError(src, f"unreadable mesh file ({exc})") from exc
+    if ms.mesh_number() > 1:
+        ms.generate_by_merging_visible_meshes()
     mesh = ms.current_mesh()
-    check_face_limit(src, mesh.face_number(), config.max_faces)
+    nonfinite = count_nonfinite(src, declared, mesh.vertex_number(), mesh.face_number())
+    _check_not_empty(src, mesh.vertex_number(), mesh.face_number(), nonfinite)
     return ms, nonfinite
 
 

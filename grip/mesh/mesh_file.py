@@ -99,9 +99,9 @@ def declared_counts(src: Path) -> Declared:
             return Declared(faces=int(np.frombuffer(head[80:84], "<u4")[0]))
         data = src.read_bytes()
         return Declared(faces=data.count(b"endfacet"), nonfinite_hint=_NONFINITE.search(data) is not None)
-    data = src.read_bytes()  # OBJ: at most max_bytes
+    data = src.read_bytes()  # OBJ: at most max_bytes; its NaN/Inf vertices are counted exactly when it is read
     lines = [data.count(b"\n" + key) + int(data.startswith(key)) for key in (b"v ", b"f ", b"v\t", b"f\t")]
-    return Declared(lines[0] + lines[2], lines[1] + lines[3], _NONFINITE.search(data) is not None)
+    return Declared(lines[0] + lines[2], lines[1] + lines[3])
 
 
 _PLY_LINE = re.compile(
@@ -156,7 +156,8 @@ def count_nonfinite(src: Path, declared: Declared, vertices: int, faces: int) ->
     """(vertices with NaN/Inf coordinates, faces using them) in ``src``: pymeshlab's loader drops both silently.
 
     Counted from the file with trimesh, only when the loaded mesh has fewer vertices (PLY, OFF) or faces
-    (STL) than the file declares, or a text file holds a NaN/Inf token (OBJ, ASCII STL). An STL has no
+    (STL) than the file declares, or an ASCII STL holds a NaN/Inf token (OBJ files never reach pymeshlab's
+    loader: ``read_obj_arrays`` counts theirs). An STL has no
     shared vertices: each face corner counts.
     """
     suspect = declared.nonfinite_hint

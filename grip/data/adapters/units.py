@@ -66,27 +66,37 @@ def unit_factor(units: str) -> float:
 def to_metres_z_up(seq: Sequence, units: str = "m", up_axis: str = "z", pivot: np.ndarray | None = None) -> Sequence:
     """``seq`` (translations in ``units``, world ``up_axis`` up) in metres and z-up (module docstring);
     ``seq`` itself when there is nothing to convert. ``pivot``: (3,) the rest root joint, metres (default 0)."""
-    scale, rotation = unit_factor(units), up_axis_rotation(up_axis)
+    scale = unit_factor(units)
     if scale == 1.0 and up_axis == "z":
         return seq
-    root_transl = np.asarray(seq.root_transl, dtype=np.float64) * scale
-    object_transl = np.asarray(seq.object_transl, dtype=np.float64) * scale
-    root_orient, object_rotation = np.asarray(seq.root_orient, dtype=np.float64), seq.object_rotation
+    seq = _scaled(seq, scale)
     if up_axis != "z":
-        p = np.zeros(3) if pivot is None else np.asarray(pivot, dtype=np.float64)
-        root_transl = (root_transl + p) @ rotation.T - p
-        object_transl = object_transl @ rotation.T
-        q = torch.as_tensor(rotation)
-        root_orient = roma.rotmat_to_rotvec(q @ roma.rotvec_to_rotmat(torch.as_tensor(root_orient))).numpy()
-        object_rotation = rotation @ np.asarray(object_rotation, dtype=np.float64)
+        seq = _world_turned(seq, up_axis_rotation(up_axis), pivot)
     provenance = dict(seq.provenance) | {"source_units": units, "source_up_axis": up_axis}
+    return dataclasses.replace(seq, provenance=provenance)
+
+
+def _scaled(seq: Sequence, scale: float) -> Sequence:
+    """``seq`` with its body root and object translations times ``scale`` (float64)."""
     return dataclasses.replace(
         seq,
-        root_orient=root_orient,
-        root_transl=root_transl,
-        object_rotation=object_rotation,
-        object_transl=object_transl,
-        provenance=provenance,
+        root_transl=np.asarray(seq.root_transl, dtype=np.float64) * scale,
+        object_transl=np.asarray(seq.object_transl, dtype=np.float64) * scale,
+    )
+
+
+def _world_turned(seq: Sequence, rotation: np.ndarray, pivot: np.ndarray | None) -> Sequence:
+    """``seq`` with the world turned by the (3, 3) ``rotation``: root orientation ``Q R``, root translation
+    about the rest root joint ``p`` (``t' = Q (p + t) - p``), object ``Q R_o`` and ``Q t_o``."""
+    p = np.zeros(3) if pivot is None else np.asarray(pivot, dtype=np.float64)
+    q = torch.as_tensor(rotation)
+    root_orient = torch.as_tensor(np.asarray(seq.root_orient, dtype=np.float64))
+    return dataclasses.replace(
+        seq,
+        root_orient=roma.rotmat_to_rotvec(q @ roma.rotvec_to_rotmat(root_orient)).numpy(),
+        root_transl=(np.asarray(seq.root_transl, dtype=np.float64) + p) @ rotation.T - p,
+        object_rotation=rotation @ np.asarray(seq.object_rotation, dtype=np.float64),
+        object_transl=np.asarray(seq.object_transl, dtype=np.float64) @ rotation.T,
     )
 
 
@@ -108,24 +118,9 @@ def from_metres_z_up(seq: Sequence, pivot: np.ndarray | None = None) -> Sequence
     units, up_axis = source_frame(seq)
     if units == "m" and up_axis == "z":
         return seq
-    scale, rotation = unit_factor(units), up_axis_rotation(up_axis)
-    root_transl = np.asarray(seq.root_transl, dtype=np.float64)
-    object_transl = np.asarray(seq.object_transl, dtype=np.float64)
-    root_orient, object_rotation = np.asarray(seq.root_orient, dtype=np.float64), seq.object_rotation
     if up_axis != "z":
-        p = np.zeros(3) if pivot is None else np.asarray(pivot, dtype=np.float64)
-        root_transl = (root_transl + p) @ rotation - p  # rows: Q^T (p + t') - p
-        object_transl = object_transl @ rotation
-        q = torch.as_tensor(rotation.T)
-        root_orient = roma.rotmat_to_rotvec(q @ roma.rotvec_to_rotmat(torch.as_tensor(root_orient))).numpy()
-        object_rotation = rotation.T @ np.asarray(object_rotation, dtype=np.float64)
-    return dataclasses.replace(
-        seq,
-        root_orient=root_orient,
-        root_transl=root_transl / scale,
-        object_rotation=object_rotation,
-        object_transl=object_transl / scale,
-    )
+        seq = _world_turned(seq, up_axis_rotation(up_axis).T, pivot)
+    return _scaled(seq, 1.0 / unit_factor(units))
 
 
 def frame_warnings(seq: Sequence) -> list[str]:

@@ -13,6 +13,7 @@ BENCHMARKS = {
     "dag": "bench.dag",
     "fk": "bench.fk",
     "inference": "bench.inference",
+    "physics": "bench.physics",
     "reliability": "bench.reliability",
     "render": "bench.render",
     "sensors": "bench.sensors",

@@ -35,6 +35,8 @@ weights:
 physics:
   every: 3
   max_frames: 24
+  max_supported: 8
+  protocol: grip
 preview:
   width: 480
   height: 360

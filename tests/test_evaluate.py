@@ -31,7 +31,7 @@ from grip.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from grip.mesh.clean import clean_mesh
 from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
 from grip.physics import free_fall_displacement
-from grip.physics.sequence import select_frames
+from grip.physics.frames import select_frames
 from grip.sensors import SensorConfig
 from grip.sensors.precompute import precompute_shards
 
@@ -52,8 +52,11 @@ def scene(tmp_path_factory):
         yield folder
 
 
-def palm_sequence(body, n_frames: int) -> Sequence:
-    """The demo sequence (input hands = ground truth) with the box touching the right hand's last-frame palm."""
+def palm_sequence(body, n_frames: int, lifted: bool = False) -> Sequence:
+    """The demo sequence (input hands = ground truth) with the box touching the right hand's last-frame palm.
+
+    The box stays where the palm touches it, so that frame is a supported one (touched where the box rests);
+    ``lifted``: the box rests 5 cm lower on every frame before the last, so that frame is a carried one."""
     seq, _, _ = make_demo_sequence(body, n_frames=n_frames)
     seq = with_input_hands(seq, body, "gt")
     rotation, centre = seq.object_rotation[0], seq.object_transl[0]  # columns (volar, radial, distal)
@@ -65,7 +68,8 @@ def palm_sequence(body, n_frames: int) -> Sequence:
         seq,
         object_mesh="box.ply",
         object_rotation=np.broadcast_to(rotation @ PERMUTATION, (T, 3, 3)).copy(),
-        object_transl=np.broadcast_to(centre - gap * rotation[:, 0], (T, 3)).copy(),
+        object_transl=np.broadcast_to(centre - gap * rotation[:, 0], (T, 3))
+        - [0.0, 0.0, 0.05 * lifted] * (np.arange(T) < T - 1)[:, None],
     )
 
 
@@ -95,7 +99,7 @@ def test_frames_are_subsampled_then_spread_evenly():
 
 
 def test_check_physics_supports_the_box_only_with_gravity_into_the_palm(scene, anny):
-    path = write_sequence(palm_sequence(anny, 40), scene / "palm.h5")
+    path = write_sequence(palm_sequence(anny, 40, lifted=True), scene / "palm.h5")
     readings = {}
     for flag in ("--no-gravity-world", "--gravity-world"):
         out = scene / f"physics{flag}.json"
@@ -107,7 +111,9 @@ def test_check_physics_supports_the_box_only_with_gravity_into_the_palm(scene, a
         assert summary["hold_stable_share"] == float(frames["hold_stable"].mean())
         assert summary["protocol_displacement_mm_mean"] == pytest.approx(1000 * frames["protocol_displacement"].mean())
         assert summary["failing_frames"]["hold"] == frames["frames"][~frames["hold_stable"]].tolist()
-        assert summary["physics_config"]["contact_stiffness"] == 0.0  # rigid contacts, the evaluation default
+        assert summary["protocol"] == "grip" and summary["physics_config"]["contact_stiffness"] == 3000.0
+        assert summary["frame_kinds"]["carried"] == 1 and summary["supported"]["frames_checked"] == 0
+        assert summary["left_out"]["no hand contact"] == summary["frames"] - 1
         readings[flag] = frames
     into_palm, along_palm = readings["--no-gravity-world"], readings["--gravity-world"]
     assert into_palm["hold_stable"].all() and into_palm["protocol_displacement"][0] < 0.02  # supported for 1 s
@@ -194,7 +200,10 @@ def test_tables_rank_ground_truth_flat_hands_and_nearest_neighbour(scene, anny, 
         assert rows["ground truth"]["hands"][side]["mpvpe_mm"] == 0.0
         assert rows["nearest neighbour"]["hands"][side]["mpvpe_mm"] < 1e-3  # float32 6D storage of the shards
     assert rows["input flat"]["hands"]["right"]["mpvpe_mm"] > 1.0 and rows["input flat"]["hands"]["right"]["cc_mm"] > 0
-    assert all(row["physics"]["frames_checked"] == 1 and row["runtime_ms_per_frame"] >= 0 for row in rows.values())
+    # the palm touches the box where it rests: a supported frame, checked with the support present
+    assert all(row["physics"]["frames_checked"] == 0 for row in rows.values())
+    assert all(row["physics"]["supported"]["frames_checked"] == 1 for row in rows.values())
+    assert all(row["runtime_ms_per_frame"] >= 0 for row in rows.values())
     pose, shift = tables["perturbation"]["hand pose 0.3 rad"], tables["perturbation"]["hand translation 0.02 m"]
     assert pose["before"]["hands"]["right"]["mpjpe_mm"] > 1.0 and pose["after"]["hands"]["right"]["mpjpe_mm"] == 0.0
     # The refiner returns the ground-truth fingers, which the translation-noise input already has: no change.

@@ -38,8 +38,8 @@ CAPTIONS = {
     "metrics.png": "Distribution over sequences of the mean vertex error (MPVPE, sequences with ground truth) "
     "and of the mean exact penetration volume over contact frames, per hand.",
     "per_object.png": "Per object: mean exact penetration volume, MPVPE where there is ground truth, and the share "
-    "of checked contact frames that are stable under the 5-step rule.",
-    "physics.png": "Physics pass rates: share of checked contact frames stable under the 5-step rule (< 1 mm) "
+    "of checked carried frames (a hand touches the object, which is off its support) stable under the 5-step rule.",
+    "physics.png": "Physics pass rates: share of checked carried frames stable under the 5-step rule (< 1 mm) "
     "and held for 1 s (< 2 cm), over all sequences and per object.",
     "heatmaps.png": "Contact frequency of each hand vertex over the contact frames, pooled over sequences, on the "
     "flat hand seen from the palm: prediction, and ground truth where it exists.",
@@ -257,7 +257,7 @@ def plot_physics(path: Path, overall: dict[str, Any], objects: dict[str, dict[st
     if not overall.get("physics"):
         empty_panel(ax, "no physics results")
     else:
-        _bars(ax, list(groups), shares, "share of checked contact frames")
+        _bars(ax, list(groups), shares, "share of checked carried frames")
         ax.set_ylim(0, 1)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
@@ -276,6 +276,36 @@ def _pair(hands: dict[str, Any] | None, key: str) -> str:
     return " / ".join(_fmt((hands.get(side) or {}).get(key)) for side in DISPLAY_SIDES)
 
 
+def physics_overview(physics: dict[str, Any]) -> list[list[str]]:
+    """Overview rows of pooled physics: the protocol, what each reading checked, why the other frames were left out."""
+    kinds, left_out, supported = (
+        physics.get("frame_kinds") or {},
+        physics.get("left_out") or {},
+        physics.get("supported"),
+    )
+    rows = [
+        ["physics protocol", str(physics.get("protocol", "-"))],
+        [
+            "carried frames checked (a hand holds the object off its support)",
+            f"{physics.get('frames_checked', 0)} of {kinds.get('carried', 0)}",
+        ],
+        ["carried: stable (rule)", _fmt(physics.get("rule_stable_share"), "{:.0%}")],
+        ["carried: held 1 s", _fmt(physics.get("hold_stable_share"), "{:.0%}")],
+    ]
+    if supported is not None:
+        rows += [
+            [
+                "supported frames checked (touched while resting; support present)",
+                f"{supported.get('frames_checked', 0)} of {kinds.get('supported', 0)}",
+            ],
+            ["supported: stable (rule)", _fmt(supported.get("rule_stable_share"), "{:.0%}")],
+            ["supported: held 1 s", _fmt(supported.get("hold_stable_share"), "{:.0%}")],
+        ]
+    if left_out:
+        rows.append(["frames left out", ", ".join(f"{reason}: {n}" for reason, n in left_out.items())])
+    return rows
+
+
 def summary_tables(
     dataset: str, results: Results, failures: dict[str, str], similarity: dict[str, Any]
 ) -> list[tuple[str, list[str], list[list[str]]]]:
@@ -288,9 +318,7 @@ def summary_tables(
         ["with metrics", str(len(results.metrics))],
         ["with physics", str(len(results.physics))],
         ["frames", str(overall["frames"])],
-        ["physics frames checked", str(physics.get("frames_checked", 0))],
-        ["stable (rule)", _fmt(physics.get("rule_stable_share"), "{:.0%}")],
-        ["held 1 s", _fmt(physics.get("hold_stable_share"), "{:.0%}")],
+        *physics_overview(physics),
         ["failures", str(len(failures))],
     ]
     per_sequence = []
@@ -298,7 +326,8 @@ def summary_tables(
         p, hands = record.get("physics") or {}, record.get("hands")
         cells = [_pair(hands, k) for k in ("mpvpe_mm", "penetration_exact_cm3_mean", "contact_ratio")]
         shares = [_fmt(p.get(k), "{:.0%}") for k in ("rule_stable_share", "hold_stable_share")]
-        per_sequence.append([key, _object_of(key, results), str(record.get("frames", 0)), *cells, *shares])
+        checked = f"{p.get('frames_checked', 0)} / {(p.get('supported') or {}).get('frames_checked', 0)}"
+        per_sequence.append([key, _object_of(key, results), str(record.get("frames", 0)), *cells, checked, *shares])
     header = [
         "sequence",
         "object",
@@ -306,6 +335,7 @@ def summary_tables(
         "MPVPE R / L (mm)",
         "penetration R / L (cm^3)",
         "contact ratio R / L",
+        "physics frames carried / supported",
         "stable (rule)",
         "held 1 s",
     ]

@@ -44,7 +44,8 @@ from grip.evaluate.sequence import HandEvaluator
 from grip.geometry.distance import MeshDistance
 from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
 from grip.metrics import DEFAULT_CONFIG, MetricConfig
-from grip.physics.sequence import SequencePhysics, physics_summary, select_frames
+from grip.physics.protocols import DEFAULT_PROTOCOL, protocol_config
+from grip.physics.sequence import SequencePhysics, physics_summary, plan_frames
 from grip.physics.stability import PhysicsConfig
 from grip.synth.noise import add_hand_pose_noise, add_hand_translation_noise
 
@@ -102,7 +103,8 @@ class EvaluationConfig:
     every: int = 3
     max_frames: int = 40
     gravity_world: bool = True
-    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    physics: PhysicsConfig = field(default_factory=lambda: protocol_config(DEFAULT_PROTOCOL))
+    protocol: str = DEFAULT_PROTOCOL
     metrics: MetricConfig = DEFAULT_CONFIG
     pose_noise: tuple[float, ...] = (0.3, 0.5)
     translation_noise: tuple[float, ...] = (0.01, 0.02)
@@ -154,6 +156,21 @@ def _weighted(values: list[tuple[float | None, float]]) -> float | None:
     return sum(v * w for v, w in kept) / total if total else None
 
 
+def pool_physics(summaries: list[dict[str, Any]]) -> dict[str, Any]:
+    """Frames checked summed; shares and mean displacements weighted by frames checked."""
+    pooled: dict[str, Any] = {"frames_checked": sum(p["frames_checked"] for p in summaries)}
+    for key in PHYSICS_WEIGHTED:
+        pooled[key] = _weighted([(p.get(key), p["frames_checked"]) for p in summaries])
+    for key in ("frame_kinds", "left_out"):  # counts, summed
+        counts = [p[key] for p in summaries if p.get(key)]
+        if counts:
+            pooled[key] = {name: sum(c.get(name, 0) for c in counts) for name in counts[0]}
+    protocols = sorted({p["protocol"] for p in summaries if p.get("protocol")})
+    if protocols:
+        pooled["protocol"] = ", ".join(protocols)
+    return pooled
+
+
 def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
     """Pool per-sequence results (each with ``hands`` and optional ``physics`` and ``runtime_s``) into one.
 
@@ -178,10 +195,10 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
     out["hands"] = hands
     physics = [r["physics"] for r in results if r.get("physics")]
     if physics:
-        pooled = {"frames_checked": sum(p["frames_checked"] for p in physics)}
-        for key in PHYSICS_WEIGHTED:
-            pooled[key] = _weighted([(p.get(key), p["frames_checked"]) for p in physics])
-        out["physics"] = pooled
+        out["physics"] = pool_physics(physics)
+        supported = [p["supported"] for p in physics if p.get("supported")]
+        if supported:
+            out["physics"]["supported"] = pool_physics(supported)
     runtimes = [r["runtime_s"] for r in results if "runtime_s" in r]
     if runtimes and out["frames"]:
         out["runtime_ms_per_frame"] = 1000.0 * sum(runtimes) / out["frames"]
@@ -213,16 +230,20 @@ def evaluate_methods(
     for item in items:
         evaluator, mesh = _evaluator(body, item, config)
         contact, _ = evaluator.contact(evaluator.gt_sd[:, :, :-1])
-        frames = select_frames(contact.any(axis=1), config.every, config.max_frames)
+        plan = plan_frames(item.seq, mesh, contact.any(axis=1), config.every, config.max_frames)
         with SequencePhysics(body, item.seq.shape, mesh, config.physics) as physics:
             for name, predict in methods.items():
                 start = time.perf_counter()
                 fingers = predict(item.seq, item.distance)
                 runtime = time.perf_counter() - start
                 result = evaluator.evaluate(fingers)
-                readings = physics.check(item.seq, result.hands, result.sd, frames, config.gravity_world)
+                carried, supported = physics.check_planned(
+                    item.seq, result.hands, result.sd, plan, config.gravity_world
+                )
                 summary = {k: v for k, v in result.summary.items() if k != "config"} | {"runtime_s": runtime}
-                summary["physics"] = json_ready(physics_summary(frames, readings, config.physics))
+                summary["physics"] = json_ready(
+                    physics_summary(plan, carried, supported, config.physics, config.protocol)
+                )
                 per_sequence[name].append(summary)
                 if progress:
                     progress(f"{item.seq.sequence_id}: {name}")
@@ -425,11 +446,14 @@ def write_tables(
         "# Evaluation tables",
         "",
         f"{len(sequences)} test sequences, {frames} frames. Per-hand cells are right / left. Penetration: mean over"
-        f" contact frames. Physics: share of the checked contact frames (one in {config.every}, at most"
-        f" {config.max_frames} per sequence) where the object moves < {physics.rule_threshold * 1000:g} mm in"
-        f" {physics.rule_steps} steps (rule) and < {physics.hold_threshold * 100:g} cm in {physics.hold_seconds:g} s"
-        f' (held), hands static, object {physics.mass:g} kg, friction {physics.friction:g}; "35 steps": the'
-        f" mean displacement after {physics.protocol_steps} steps (the older protocol).",
+        f" contact frames. Physics (protocol {config.protocol!r}): share of the checked carried frames (a hand"
+        f" touches the object, which is off its support; one in {config.every}, at most {config.max_frames} per"
+        f" sequence) where the object moves < {physics.rule_threshold * 1000:g} mm in {physics.rule_steps} steps"
+        f" (rule) and < {physics.hold_threshold * 100:g} cm in {physics.hold_seconds:g} s (held), hands static,"
+        f" object {physics.mass:g} kg, friction {physics.friction:g}, contact stiffness"
+        f' {physics.contact_stiffness:g} N/m; "35 steps": the mean displacement after {physics.protocol_steps}'
+        f" steps (the older protocol). Frames touched while the object rests on its support are checked with the"
+        f" support present and reported apart (tables.json, physics.supported).",
     ]
     if main["rows"]:
         text += ["", "## Methods", "", main_table(main["rows"])]

@@ -1,19 +1,26 @@
 """The physics stage (``grip check-physics``): is the object held by both hands at a sequence's contact frames?
 
-Every checked frame is a fresh pybullet world with the object dynamic at its pose and both hands
-static, each split into one concave mesh per bone (Bullet keeps at most four contacts per body pair, see
-``grip.body.hand_meshes.static_meshes``); only bones with a vertex within ``PHYSICS_REACH`` of the object
-are added. Nothing else (no body, no table) is static. Gravity is world -z, or the object's own -z
-(``gravity_world=False``, the older protocol on objects in their canonical frame).
+The checked frames come from ``grip.physics.frames``: the carried frames (a hand touches the object and
+the object is off its support) are the reading; the supported frames (touched while it rests) are checked
+with that support present and reported apart; frames without contact are left out. Contact comes from the
+sequence's ``contact`` labels, else from where a hand vertex is within ``grip.data.posing.CONTACT_REACH``
+of the object. Each kind is subsampled by ``select_frames``.
 
-Hands are posed by ``grip.data.posing.HandPosing`` (closed surfaces (T, 2, V + 1, 3), world frame, metres);
-the checked frames are the contact frames (the sequence's ``contact`` labels, else where a hand vertex is
-within ``grip.data.posing.CONTACT_REACH`` of the object), subsampled by ``select_frames``.
+Every checked frame is a fresh pybullet world in the object's frame (the object at the origin, the hands
+and the support moved into its frame, gravity turned with them: the same problem as in world coordinates,
+and the frame the synthetic data's gates simulate in). The object is dynamic, both hands static, each split
+into one concave mesh per bone (Bullet keeps at most four contacts per body pair, see
+``grip.body.hand_meshes.static_meshes``); only bones with a vertex within ``PHYSICS_REACH`` of the object
+are added. Gravity is world -z, or the object's own -z (``gravity_world=False``, the older protocol on
+objects in their canonical frame; supported frames are then not checked).
+
+Hands are posed by ``grip.data.posing.HandPosing`` (closed surfaces (T, 2, V + 1, 3), world frame, metres).
+The protocol (``grip.physics.protocols``) names the simulation settings; every summary carries them.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -26,20 +33,57 @@ from grip.data.jsonable import json_ready
 from grip.data.posing import HandPosing, PosedHands, contact_mask, signed_distances
 from grip.data.sequence import Sequence
 from grip.geometry.distance import MeshDistance
-from grip.physics.stability import PhysicsConfig, StabilityChecker, StabilityReadings
+from grip.physics.frames import FrameKinds, frame_kinds, lowest_points, select_frames
+from grip.physics.protocols import DEFAULT_PROTOCOL, protocol_config, protocol_readings
+from grip.physics.stability import PhysicsConfig, StabilityChecker, StabilityReadings, Support
 
 PHYSICS_REACH = 0.01  # m: hand bones with no vertex this close to the object are left out of the world
 MM = 1000.0
+UP = np.array([0.0, 0.0, 1.0])
+
+__all__ = ["PhysicsFrames", "SequencePhysics", "check_sequence_physics", "physics_summary", "select_frames"]
 
 
-def select_frames(mask: np.ndarray, every: int = 3, max_frames: int = 40) -> np.ndarray:
-    """(K,) frame indices: the True frames of a (T,) mask, every ``every``-th, at most ``max_frames`` evenly spaced."""
-    if every < 1 or max_frames < 0:
-        raise ValueError(f"every must be >= 1 and max_frames >= 0, got {every} and {max_frames}")
-    frames = np.flatnonzero(np.asarray(mask, dtype=bool))[::every]
-    if len(frames) > max_frames:
-        frames = frames[np.unique(np.round(np.linspace(0, len(frames) - 1, max_frames)).astype(np.int64))]
-    return frames
+@dataclass(frozen=True)
+class PhysicsFrames:
+    """The frames a check reads: the kinds of all T frames, the sampled carried (K1,) and supported (K2,)."""
+
+    kinds: FrameKinds
+    carried: np.ndarray
+    supported: np.ndarray
+    every: int
+    max_frames: int
+    max_supported: int
+
+    def left_out(self) -> dict[str, int]:
+        """Frames not checked, by reason."""
+        counts = self.kinds.counts()
+        return {
+            "no hand contact": counts["no_contact"],
+            "carried, not sampled": counts["carried"] - len(self.carried),
+            "supported, not sampled": counts["supported"] - len(self.supported),
+        }
+
+
+def plan_frames(
+    seq: Sequence,
+    mesh: trimesh.Trimesh,
+    contact: np.ndarray,
+    every: int = 3,
+    max_frames: int = 40,
+    max_supported: int | None = None,
+) -> PhysicsFrames:
+    """Kinds of the frames of ``seq`` with (T,) contact (any hand), and the sampled frames of each kind.
+
+    ``max_supported``: at most this many supported frames (default: a third of ``max_frames``, rounded up).
+    """
+    max_supported = -(-max_frames // 3) if max_supported is None else max_supported
+    hull = np.asarray(mesh.convex_hull.vertices)
+    lowest = lowest_points(hull, seq.object_rotation, seq.object_transl)
+    kinds = frame_kinds(lowest, contact)
+    carried = select_frames(kinds.carried, every, max_frames)
+    supported = select_frames(kinds.supported, every, max_supported)
+    return PhysicsFrames(kinds, carried, supported, every, max_frames, max_supported)
 
 
 class SequencePhysics:
@@ -48,7 +92,7 @@ class SequencePhysics:
     def __init__(
         self, body: BodyModel, shape: np.ndarray, mesh: trimesh.Trimesh, config: PhysicsConfig | None = None
     ) -> None:
-        self.config = config if config is not None else PhysicsConfig()
+        self.config = config if config is not None else protocol_config(DEFAULT_PROTOCOL)
         self.checker = StabilityChecker(np.asarray(mesh.vertices), np.asarray(mesh.faces), self.config)
         shape_t = torch.as_tensor(np.asarray(shape), dtype=body.dtype)
         self.hands = [HandBones(body, shape_t, side) for side in HANDS]
@@ -60,32 +104,63 @@ class SequencePhysics:
         self.checker.close()
 
     def static_meshes(self, surfaces: np.ndarray, sd: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-        """One frame's (2, V + 1, 3) world surfaces and (2, V + 1) signed distances -> per-bone static meshes."""
+        """One frame's (2, V + 1, 3) surfaces and (2, V + 1) signed distances -> per-bone static meshes."""
         return [
             mesh for h, hand in enumerate(self.hands) for mesh in hand.static_meshes(surfaces[h], sd[h] < PHYSICS_REACH)
         ]
 
     def check(
-        self, seq: Sequence, hands: PosedHands, sd: np.ndarray, frames: np.ndarray, gravity_world: bool = True
+        self,
+        seq: Sequence,
+        hands: PosedHands,
+        sd: np.ndarray,
+        frames: np.ndarray,
+        gravity_world: bool = True,
+        support_height: np.ndarray | None = None,
     ) -> StabilityReadings:
-        """Readings (K,) at ``frames`` (K,) of hands posed over the sequence, with (T, 2, V + 1) distances."""
+        """Readings (K,) at ``frames`` (K,) of hands posed over the sequence, with (T, 2, V + 1) distances.
+
+        ``support_height``: (T,) heights of a flat world support (z-up) to add under the object, or None.
+        Each frame is simulated in the object's frame (see the module docstring).
+        """
         readings = []
         for t in np.asarray(frames, dtype=np.int64):
             rotation = seq.object_rotation[t].astype(np.float64)
-            down = np.array([0.0, 0.0, -1.0])
-            gravity = down if gravity_world else rotation @ down
-            meshes = self.static_meshes(hands.surfaces[t], sd[t])
-            readings.append(self.checker.check(meshes, rotation, seq.object_transl[t].astype(np.float64), gravity))
+            transl = seq.object_transl[t].astype(np.float64)
+            gravity = rotation.T @ -UP if gravity_world else -UP
+            local = [((v - transl) @ rotation, f) for v, f in self.static_meshes(hands.surfaces[t], sd[t])]
+            support = None
+            if support_height is not None:
+                under = np.array([transl[0], transl[1], float(support_height[t])])
+                support = Support(under, UP).transformed(rotation.T, -rotation.T @ transl)
+            readings.append(self.checker.check(local, np.eye(3), np.zeros(3), gravity, support=support))
         return StabilityReadings.stack(readings)
 
+    def check_planned(
+        self, seq: Sequence, hands: PosedHands, sd: np.ndarray, plan: PhysicsFrames, gravity_world: bool = True
+    ) -> tuple[StabilityReadings, StabilityReadings]:
+        """Readings of the carried frames, and of the supported frames with their support present.
 
-def physics_arrays(frames: np.ndarray, readings: StabilityReadings) -> dict[str, np.ndarray]:
-    """Per-frame arrays for an ``.npz``: ``frames`` (K,) and every reading field (K,) (m, rad, bool)."""
-    return {"frames": np.asarray(frames, dtype=np.int64)} | {k: np.asarray(v) for k, v in vars(readings).items()}
+        With ``gravity_world=False`` no supported frame is checked (the support is a world surface).
+        """
+        carried = self.check(seq, hands, sd, plan.carried, gravity_world)
+        supported_frames = plan.supported if gravity_world else plan.supported[:0]
+        supported = self.check(seq, hands, sd, supported_frames, gravity_world, plan.kinds.support_height)
+        return carried, supported
 
 
-def physics_summary(frames: np.ndarray, readings: StabilityReadings, config: PhysicsConfig) -> dict[str, Any]:
-    """Shares and means of K readings (None where K = 0), failing frames (rule, hold), the config."""
+def physics_arrays(
+    plan: PhysicsFrames, carried: StabilityReadings, supported: StabilityReadings
+) -> dict[str, np.ndarray]:
+    """Per-frame arrays for an ``.npz``: ``frames`` (K1,) and every reading field (K1,) of the carried frames
+    (m, rad, bool); the same with a ``supported_`` prefix for the supported frames (K2,)."""
+    arrays = {"frames": np.asarray(plan.carried, dtype=np.int64)} | {k: np.asarray(v) for k, v in vars(carried).items()}
+    arrays["supported_frames"] = np.asarray(plan.supported[: len(supported)], dtype=np.int64)
+    return arrays | {f"supported_{k}": np.asarray(v) for k, v in vars(supported).items()}
+
+
+def readings_summary(frames: np.ndarray, readings: StabilityReadings) -> dict[str, Any]:
+    """Shares and means of K readings (None where K = 0) and the failing frames (rule, hold)."""
     n = len(frames)
 
     def share(flags: np.ndarray) -> float | None:
@@ -105,6 +180,26 @@ def physics_summary(frames: np.ndarray, readings: StabilityReadings, config: Phy
             "rule": [int(t) for t, ok in zip(frames, readings.rule_stable, strict=True) if not ok],
             "hold": [int(t) for t, ok in zip(frames, readings.hold_stable, strict=True) if not ok],
         },
+    }
+
+
+def physics_summary(
+    plan: PhysicsFrames,
+    carried: StabilityReadings,
+    supported: StabilityReadings,
+    config: PhysicsConfig,
+    protocol: str = DEFAULT_PROTOCOL,
+) -> dict[str, Any]:
+    """The carried frames' readings at the top level, the supported frames' under ``supported``, what was
+    checked and left out (``frame_kinds``, ``left_out``), the protocol, its readings and the config."""
+    checked_supported = plan.supported[: len(supported)]
+    return {
+        **readings_summary(plan.carried, carried),
+        "supported": readings_summary(checked_supported, supported),
+        "frame_kinds": plan.kinds.counts(),
+        "left_out": plan.left_out() | {"supported, not checked": len(plan.supported) - len(checked_supported)},
+        "protocol": protocol,
+        "readings": protocol_readings(config),
         "physics_config": asdict(config),
     }
 
@@ -118,23 +213,25 @@ def check_sequence_physics(
     every: int = 3,
     max_frames: int = 40,
     gravity_world: bool = True,
+    max_supported: int | None = None,
+    protocol: str = DEFAULT_PROTOCOL,
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """``grip check-physics`` on one sequence: the hands of ``seq.pose`` at its subsampled contact frames.
+    """``grip check-physics`` on one sequence: the hands of ``seq.pose`` at its subsampled carried frames,
+    and at its supported frames with the support present.
 
-    Contact frames: the file's labels, else where a hand vertex is within ``CONTACT_REACH`` of the object.
-    Returns the JSON-ready summary (no timings: the same inputs give the same bytes) and the per-frame
-    arrays (``physics_arrays``).
+    ``config``: the simulation (default: the ``protocol``'s). Returns the JSON-ready summary (no timings:
+    the same inputs give the same bytes) and the per-frame arrays (``physics_arrays``).
     """
-    config = config if config is not None else PhysicsConfig()
+    config = config if config is not None else protocol_config(protocol)
     hands = HandPosing(body, seq.shape)(seq)
     sd = signed_distances(distance, seq, hands.surfaces)
     contact, source = contact_mask(seq.contact, sd[:, :, :-1])
-    frames = select_frames(contact.any(axis=1), every, max_frames)
-    if len(frames):
+    plan = plan_frames(seq, mesh, contact.any(axis=1), every, max_frames, max_supported)
+    empty = StabilityReadings.stack([])
+    carried, supported = empty, empty
+    if len(plan.carried) or len(plan.supported):
         with SequencePhysics(body, seq.shape, mesh, config) as physics:
-            readings = physics.check(seq, hands, sd, frames, gravity_world)
-    else:
-        readings = StabilityReadings.stack([])
+            carried, supported = physics.check_planned(seq, hands, sd, plan, gravity_world)
     summary = {
         "sequence": seq.sequence_id,
         "object_id": seq.object_id,
@@ -143,8 +240,10 @@ def check_sequence_physics(
         "contact_frames": int(contact.any(axis=1).sum()),
         "every": every,
         "max_frames": max_frames,
+        "max_supported": plan.max_supported,
         "gravity": "world -z" if gravity_world else "object -z",
-        "static_bodies": "both hands, one concave mesh per bone within 1 cm of the object",
-        **physics_summary(frames, readings, config),
+        "static_bodies": "both hands, one concave mesh per bone within 1 cm of the object; "
+        "the support surface on supported frames",
+        **physics_summary(plan, carried, supported, config, protocol),
     }
-    return json_ready(summary), physics_arrays(frames, readings)
+    return json_ready(summary), physics_arrays(plan, carried, supported)

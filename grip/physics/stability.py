@@ -42,6 +42,8 @@ from tqdm import tqdm
 from grip.physics.vhacd import Decomposition, VhacdSettings, decompose
 
 Mesh = tuple[np.ndarray, np.ndarray]  # (V,3) float vertices, (F,3) int faces
+SUPPORT_HALF_EXTENT = 1.0  # m: the support surface is a 2 m x 2 m slab centred under the object
+SUPPORT_THICKNESS = 0.1  # m
 STATIC_FRICTION = 1.0  # Bullet multiplies coefficients: with 1.0 here, the object's friction is the contact's
 ROTATION_TOLERANCE = 1e-3  # max |R^T R - I| accepted for an object rotation
 
@@ -138,6 +140,26 @@ class MassProperties:
     principal_inertia: np.ndarray
 
 
+@dataclass(frozen=True)
+class Support:
+    """A flat static support (table, floor): a point on its top face (3,) and its upward normal (3,),
+    in the frame of the static meshes."""
+
+    point: np.ndarray
+    normal: np.ndarray
+
+    def __post_init__(self) -> None:
+        point, normal = np.asarray(self.point, dtype=np.float64), _unit(self.normal, "support normal")
+        if point.shape != (3,) or not np.isfinite(point).all():
+            raise ValueError(f"support point must be a finite (3,) vector, got {self.point!r}")
+        object.__setattr__(self, "point", point)
+        object.__setattr__(self, "normal", normal)
+
+    def transformed(self, rotation: np.ndarray, transl: np.ndarray) -> Support:
+        """The support in the frame where a point x is ``rotation @ x + transl``."""
+        return Support(rotation @ self.point + transl, rotation @ self.normal)
+
+
 def free_fall_displacement(n_steps: int, gravity: float = 9.81, time_step: float = 1 / 240) -> float:
     """Distance (m) fallen from rest in n semi-implicit Euler steps: g dt^2 n(n+1)/2 (2.55 mm for 5 steps)."""
     return gravity * time_step**2 * n_steps * (n_steps + 1) / 2
@@ -193,16 +215,18 @@ class StabilityChecker:
         object_transl: np.ndarray,
         gravity_direction: Sequence[float] = (0.0, 0.0, -1.0),
         stop_on_rule_failure: bool = False,
+        support: Support | None = None,
     ) -> StabilityReading:
         """Simulate the object from rest at pose (R (3,3), t (3,)) among static (V,3)/(F,3) meshes.
 
         ``stop_on_rule_failure``: a gate's shortcut; when the 5-step rule fails, stop there (the
-        protocol and hold readings are then NaN and ``hold_stable`` False).
+        protocol and hold readings are then NaN and ``hold_stable`` False). ``support``: a flat static
+        surface added to the world (a table the object rests on).
         """
         rotation, transl = _validated_pose(object_rotation, object_transl, "object pose")
         gravity = self.config.gravity * _unit(gravity_direction)
         meshes = [_validated_mesh(v, f, f"static mesh {i}") for i, (v, f) in enumerate(static_meshes)]
-        return self._simulate(meshes, rotation, transl, gravity, stop_on_rule_failure)
+        return self._simulate(meshes, rotation, transl, gravity, stop_on_rule_failure, support)
 
     def check_frames(
         self,
@@ -232,13 +256,21 @@ class StabilityChecker:
         return StabilityReadings.stack(readings)
 
     def _simulate(
-        self, meshes: list[Mesh], rotation: np.ndarray, transl: np.ndarray, gravity: np.ndarray, stop: bool = False
+        self,
+        meshes: list[Mesh],
+        rotation: np.ndarray,
+        transl: np.ndarray,
+        gravity: np.ndarray,
+        stop: bool = False,
+        support: Support | None = None,
     ) -> StabilityReading:
         """A fresh world, the object at rest at (R, t): run ``hold_steps`` steps and read three of them."""
         c, cid = self.config, self.client
         if cid is None:
             raise RuntimeError("StabilityChecker is closed")
         self._build_world(meshes, gravity)
+        if support is not None:
+            self._add_support(support)
         start = rotation @ self.mass_properties.center_of_mass + transl
         start_q = _quaternion(rotation @ self.mass_properties.principal_axes)
         p.resetBasePositionAndOrientation(self.object_id, start.tolist(), start_q, physicsClientId=cid)
@@ -290,6 +322,19 @@ class StabilityChecker:
                     physicsClientId=cid,
                 )
 
+    def _add_support(self, support: Support) -> None:
+        """A static slab whose top face is the support's plane, centred under the point."""
+        c, cid = self.config, self.client
+        half = [SUPPORT_HALF_EXTENT, SUPPORT_HALF_EXTENT, SUPPORT_THICKNESS / 2]
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+        centre = support.point - support.normal * (SUPPORT_THICKNESS / 2)
+        body = p.createMultiBody(
+            0.0, shape, basePosition=centre.tolist(), baseOrientation=_z_to(support.normal), physicsClientId=cid
+        )
+        p.changeDynamics(
+            body, -1, lateralFriction=STATIC_FRICTION, collisionMargin=c.collision_margin, physicsClientId=cid
+        )
+
     def _create_object(self) -> int:
         """The dynamic object body: V-HACD hulls, inertial frame at the centre of mass along principal axes."""
         props, c, cid = self.mass_properties, self.config, self.client
@@ -338,12 +383,18 @@ def _angle(q0: Sequence[float], q1: Sequence[float]) -> float:
     return float(2.0 * np.arctan2(np.linalg.norm([x, y, z]), abs(w)))
 
 
-def _unit(direction: Sequence[float]) -> np.ndarray:
+def _unit(direction: Sequence[float], what: str = "gravity_direction") -> np.ndarray:
     """(3,) unit vector of a non-zero finite direction."""
     d = np.asarray(direction, dtype=np.float64)
     if d.shape != (3,) or not np.isfinite(d).all() or not np.linalg.norm(d) > 0:
-        raise ValueError(f"gravity_direction must be a finite non-zero (3,) vector, got {direction!r}")
+        raise ValueError(f"{what} must be a finite non-zero (3,) vector, got {direction!r}")
     return d / np.linalg.norm(d)
+
+
+def _z_to(normal: np.ndarray) -> list[float]:
+    """pybullet quaternion of a rotation taking +z to the unit ``normal`` (3,)."""
+    rotation, _ = Rotation.align_vectors([normal], [[0.0, 0.0, 1.0]])
+    return rotation.as_quat().tolist()
 
 
 def _validated_pose(rotation: np.ndarray, transl: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:

@@ -49,8 +49,8 @@ class VhacdSettings:
     refit: bool = True  # tighten each hull onto the true surface (see the module docstring)
 
     def __post_init__(self) -> None:
-        if not 10_000 <= self.resolution <= 16_000_000:
-            raise ValueError(f"vhacd resolution must be in [10000, 16000000], got {self.resolution}")
+        if not 1_000 <= self.resolution <= 16_000_000:
+            raise ValueError(f"vhacd resolution must be in [1000, 16000000], got {self.resolution}")
         if not 0.0 <= self.concavity <= 1.0:
             raise ValueError(f"vhacd concavity must be in [0, 1], got {self.concavity}")
         if not 4 <= self.max_vertices_per_hull <= 1024:

@@ -37,6 +37,8 @@ from grip.data.sequence import PHASES, Sequence
 from grip.geometry.rotations import axis_angle_to_matrix
 from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
 from grip.metrics.penetration import intersection_volume, solid
+from grip.physics.frames import lowest_points as object_lowest_points
+from grip.physics.protocols import DEFAULT_PROTOCOL, protocol_config
 from grip.physics.stability import PhysicsConfig
 from grip.synth.grasp import GraspConfig
 from grip.synth.hand import GraspHand
@@ -45,7 +47,8 @@ from grip.synth.library import GraspSource
 LIFT_CLEARANCE = 0.005  # m above the table: a frame is carried
 # Soft finger pads: a static rigid hand cannot squeeze, so compliant contacts (3000 N/m, 30 N s/m) stand in
 # for the pads' give. Measured on 32 candidates of 4 objects: 1 s holds went from 4 (rigid) to 8.
-SYNTH_PHYSICS = PhysicsConfig(contact_stiffness=3000.0, contact_damping=30.0)
+# These are the calibrated ``grip`` protocol's settings: the physics stage reads written data the same way.
+SYNTH_PHYSICS = protocol_config(DEFAULT_PROTOCOL)
 
 
 @dataclass(frozen=True)
@@ -106,8 +109,7 @@ def held_frames(seq: Sequence) -> np.ndarray:
 
 def lowest_points(seq: Sequence, object_vertices: np.ndarray, frames: np.ndarray) -> np.ndarray:
     """(F,) height of the object's lowest vertex (V, 3) at ``frames`` (F,)."""
-    rot, tr = seq.object_rotation[frames], seq.object_transl[frames]
-    return np.einsum("tij,vj->tvi", rot, object_vertices)[..., 2].min(1) + tr[:, 2]
+    return object_lowest_points(object_vertices, seq.object_rotation[frames], seq.object_transl[frames])
 
 
 def carried_frames(seq: Sequence, object_vertices: np.ndarray, frames: np.ndarray) -> np.ndarray:

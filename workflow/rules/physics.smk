@@ -1,4 +1,5 @@
-# Physics checks (pybullet): the paper's 5-step rule, the 35-step protocol and a 1 s hold on contact frames.
+# Physics checks (pybullet): the paper's 5-step rule, the 35-step displacement and a 1 s hold on carried frames, and on
+# supported frames with the support present.
 
 
 rule check_physics:
@@ -23,7 +24,10 @@ rule check_physics:
         body=BODY_OPTIONS,
         every=config["physics"]["every"],
         max_frames=config["physics"]["max_frames"],
+        max_supported=config["physics"]["max_supported"],
+        protocol=config["physics"]["protocol"],
     shell:
         "grip check-physics {input.sequence:q} --mesh {input.mesh:q} --out {output.summary:q}"
-        " --frames-npz {output.frames:q} --every {params.every:q} --max-frames {params.max_frames:q} {params.body:q}"
+        " --frames-npz {output.frames:q} --every {params.every:q} --max-frames {params.max_frames:q}"
+        " --max-supported {params.max_supported:q} --protocol {params.protocol:q} {params.body:q}"
         " > {log:q} 2>&1"

@@ -152,10 +152,18 @@ properties:
     default: {}
   physics:
     type: object
-    description: the physics checks (pybullet) at contact frames
+    description: >-
+      the physics checks (pybullet) at carried frames (a hand touches the object, which is off its support) and at
+      supported frames (touched while it rests; checked with the support present)
     properties:
-      every: {type: integer, minimum: 1, default: 3, description: check every N-th contact frame ...}
-      max_frames: {type: integer, minimum: 1, default: 24, description: ... and at most this many per sequence}
+      every: {type: integer, minimum: 1, default: 3, description: check every N-th carried or supported frame ...}
+      max_frames: {type: integer, minimum: 1, default: 24, description: ... at most this many carried frames}
+      max_supported: {type: integer, minimum: 0, default: 8, description: ... and this many supported frames}
+      protocol:
+        type: string
+        enum: [grip, grasptta]
+        default: grip
+        description: "grip: soft pads, 0.2 kg, friction 1 (calibrated on ground truth); grasptta: rigid, 1 kg, friction 3"
     additionalProperties: false
     default: {}
   preview:

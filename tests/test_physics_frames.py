@@ -1,0 +1,123 @@
+"""Which frames physics reads (carried / supported / no contact), the support surface, the named protocols."""
+
+from __future__ import annotations
+
+import grip  # noqa: F401  (first: sets OMP_WAIT_POLICY)
+
+# isort: split
+import numpy as np
+import pytest
+import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from grip.physics import PROTOCOLS, StabilityChecker, Support, protocol_config
+from grip.physics.frames import LIFT_CLEARANCE, frame_kinds, lowest_points, resting_heights
+from grip.physics.protocols import protocol_readings
+
+TABLE, SHELF = 0.75, 1.0
+
+
+def lift_to_shelf() -> tuple[np.ndarray, np.ndarray]:
+    """(T,) lowest points and contact: rests on a table, grasped, lifted, put on a shelf, released."""
+    lowest = np.r_[[TABLE] * 10, [TABLE] * 5, np.linspace(TABLE + 0.02, SHELF + 0.05, 20), [SHELF] * 5, [SHELF] * 10]
+    contact = np.r_[[False] * 10, [True] * 30, [False] * 10]
+    return lowest, contact
+
+
+def test_lowest_point_of_a_turned_box_is_its_lowest_corner():
+    box = trimesh.creation.box((0.2, 0.1, 0.05))
+    turn = Rotation.from_euler("xyz", [0.3, -0.7, 1.1]).as_matrix()
+    transl = np.array([0.4, -0.2, 0.9])
+    expected = (box.vertices @ turn.T + transl)[:, 2].min()
+    got = lowest_points(box.convex_hull.vertices, turn[None], transl[None])
+    assert got.shape == (1,) and got[0] == pytest.approx(expected, abs=1e-12)
+
+
+def test_a_lift_from_table_to_shelf_is_carried_between_the_two_supports():
+    lowest, contact = lift_to_shelf()
+    kinds = frame_kinds(lowest, contact)
+    assert np.flatnonzero(kinds.supported).tolist() == [*range(10, 15), *range(35, 40)]
+    assert np.flatnonzero(kinds.carried).tolist() == list(range(15, 35))
+    assert kinds.support_height[12] == TABLE and kinds.support_height[37] == SHELF
+    assert kinds.counts() == {"frames": 50, "contact": 30, "carried": 20, "supported": 10, "no_contact": 20}
+
+
+def test_pushing_an_object_along_the_floor_is_supported_on_every_frame():
+    lowest = np.full(30, 0.0) + 1e-4 * np.sin(np.arange(30))  # slides, never lifted
+    contact = np.r_[[False] * 5, [True] * 20, [False] * 5]
+    kinds = frame_kinds(lowest, contact)
+    assert kinds.supported.sum() == 20 and not kinds.carried.any()
+
+
+def test_an_object_touched_on_every_frame_rests_at_its_lowest():
+    lowest = np.r_[[0.5] * 5, np.linspace(0.5, 0.8, 10), [0.8] * 5]
+    kinds = frame_kinds(lowest, np.ones(20, bool))
+    assert kinds.supported[:5].all() and kinds.carried[6:].all()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.floats(-2.0, 2.0), st.booleans()), min_size=1, max_size=60))
+def test_resting_heights_come_from_the_nearest_free_frames(frames):
+    lowest = np.array([h for h, _ in frames])
+    contact = np.array([c for _, c in frames])
+    before, after = resting_heights(lowest, contact)
+    free = np.flatnonzero(~contact)
+    for t in range(len(lowest)):
+        if len(free) == 0:
+            assert before[t] == after[t] == lowest.min()
+            continue
+        earlier, later = free[free <= t], free[free >= t]
+        assert before[t] == lowest[earlier[-1] if len(earlier) else later[0]]
+        assert after[t] == lowest[later[0] if len(later) else earlier[-1]]
+    kinds = frame_kinds(lowest, contact)
+    assert not (kinds.carried & kinds.supported).any() and ((kinds.carried | kinds.supported) == contact).all()
+    near = np.minimum(np.abs(lowest - before), np.abs(lowest - after))
+    assert (kinds.supported == contact & (near <= LIFT_CLEARANCE)).all()
+
+
+@pytest.fixture(scope="module")
+def box_checker(tmp_path_factory):
+    box = trimesh.creation.box((0.04, 0.04, 0.04))
+    with StabilityChecker(box.vertices, box.faces, cache_dir=tmp_path_factory.mktemp("vhacd")) as checker:
+        yield checker
+
+
+def test_a_box_on_its_support_stays_and_falls_without_it(box_checker):
+    on_table = Support(np.array([0.0, 0.0, -0.02]), np.array([0.0, 0.0, 1.0]))  # the box's bottom face
+    resting = box_checker.check([], np.eye(3), np.zeros(3), support=on_table)
+    falling = box_checker.check([], np.eye(3), np.zeros(3))
+    assert resting.rule_stable and resting.hold_stable and resting.hold_displacement < 1e-3
+    assert not falling.rule_stable and not falling.hold_stable
+
+
+def test_the_support_turned_with_gravity_reads_the_same(box_checker):
+    turn = Rotation.from_euler("xyz", [0.4, 0.9, -0.3]).as_matrix()
+    table = Support(np.array([0.3, -0.1, 0.73]), np.array([0.0, 0.0, 1.0]))
+    pose = np.array([0.3, -0.1, 0.75])  # the box on the table, world frame
+    world = box_checker.check([], np.eye(3), pose, support=table)
+    local = box_checker.check(
+        [], turn, turn @ pose, gravity_direction=turn @ [0.0, 0.0, -1.0], support=table.transformed(turn, np.zeros(3))
+    )
+    assert world.hold_stable and local.hold_stable
+    assert local.hold_displacement == pytest.approx(world.hold_displacement, abs=2e-4)
+
+
+def test_a_support_needs_a_finite_point_and_a_direction():
+    with pytest.raises(ValueError, match="support normal"):
+        Support(np.zeros(3), np.zeros(3))
+    with pytest.raises(ValueError, match="support point"):
+        Support(np.array([0.0, np.nan, 0.0]), np.array([0.0, 0.0, 1.0]))
+
+
+def test_protocols_name_their_settings_and_readings():
+    grip_config, tta = protocol_config("grip"), protocol_config("grasptta")
+    assert grip_config.contact_stiffness == 3000.0 and grip_config.mass == 0.2 and grip_config.friction == 1.0
+    assert tta.contact_stiffness == 0.0 and tta.mass == 1.0 and tta.friction == 3.0 and tta.vhacd_resolution == 1000
+    assert set(PROTOCOLS) == {"grip", "grasptta"}
+    readings = protocol_readings(tta)
+    assert readings["rule"]["steps"] == 5 and readings["displacement"]["steps"] == 35
+    assert readings["hold"]["threshold_mm"] == 20.0
+    with pytest.raises(ValueError, match="unknown physics protocol 'paper'"):
+        protocol_config("paper")

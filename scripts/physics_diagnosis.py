@@ -86,7 +86,7 @@ def diagnose(body, seq, mesh_path: Path, max_frames: int) -> list[dict]:
             supported = bool(plan.kinds.supported[t])
             row["kind"] = "supported" if supported else "carried"
             if supported:
-                new = soft.check(gt, hands, sd, np.array([t]), support_height=plan.kinds.support_height)
+                new = soft.check(gt, hands, sd, np.array([t]), on_support=True)
                 row |= {"new_rule": bool(new.rule_stable[0]), "new_hold": bool(new.hold_stable[0])}
             else:
                 rigid_local = rigid.check(gt, hands, sd, np.array([t]))

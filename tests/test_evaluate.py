@@ -121,6 +121,22 @@ def test_check_physics_supports_the_box_only_with_gravity_into_the_palm(scene, a
     assert not along_palm["rule_stable"].any() and not along_palm["hold_stable"].any()
 
 
+def test_check_physics_runs_graspttas_protocol_and_names_its_parameters(scene, anny):
+    path = write_sequence(palm_sequence(anny, 40, lifted=True), scene / "palm_tta.h5")
+    out = scene / "physics_tta.json"
+    run_cli("check-physics", path, "--mesh", scene / "box.ply", "--out", out, "--protocol", "grasptta")
+    summary = json.loads(out.read_text())
+    config = summary["physics_config"]
+    assert summary["protocol"] == "grasptta" and summary["frames_checked"] == 1
+    assert (config["mass"], config["friction"], config["contact_stiffness"], config["vhacd_resolution"]) == (
+        1.0,
+        3.0,
+        0.0,
+        1000,
+    )
+    assert summary["readings"]["displacement"]["steps"] == 35 and summary["readings"]["rule"]["threshold_mm"] == 1.0
+
+
 def test_check_physics_without_contact_checks_no_frame(scene, anny):
     seq = palm_sequence(anny, 40)
     far = dataclasses.replace(seq, contact=None, object_transl=seq.object_transl + np.array([0.0, 0.0, 1.0]))

@@ -32,7 +32,9 @@ def test_report_gathers_results_plots_them_and_lists_failures(scene, anny, tmp_p
     }
     for name, sequence in sequences.items():
         path = write_sequence(sequence, tmp_path / f"{name}.h5")
-        run_cli("metrics", path, "--mesh", scene / "box.ply", "--out", results / "metrics" / f"{name}.json")
+        # the offset sequence is an upgrade of the ground truth's file: its input hands are measured beside it
+        inputs = ["--input-hands", tmp_path / "gt.h5"] if name == "offset" else []
+        run_cli("metrics", path, "--mesh", scene / "box.ply", "--out", results / "metrics" / f"{name}.json", *inputs)
         if name != "lonely":  # its physics output is missing: a failure the report must list
             run_cli(
                 "check-physics",
@@ -44,6 +46,7 @@ def test_report_gathers_results_plots_them_and_lists_failures(scene, anny, tmp_p
                 "--max-frames",
                 "2",
                 "--no-gravity-world",
+                *inputs,
             )
     failures = tmp_path / "failed.json"
     failures.write_text(json.dumps({"broken_take": "object/mesh: mesh file x.ply does not exist"}))
@@ -66,6 +69,19 @@ def test_report_gathers_results_plots_them_and_lists_failures(scene, anny, tmp_p
     for text in ("broken_take", "mesh file x.ply does not exist", "take7.h5", "lonely", "physics output missing"):
         assert text in markdown and text in page
     assert "| sequences | 3 |" in markdown and "| with physics | 2 |" in markdown
+    # The report leads with the quality table: all sequences' generated hands, the one input-hand set beside.
+    assert markdown.split("## ")[1].startswith("Quality without ground truth")
+    rows = {tuple(cell.strip() for cell in line.split("|")[1:4]) for line in markdown.splitlines()}
+    assert ("all", "generated", "3") in rows and ("all", "input", "1") in rows
+    offset, gt_metrics = (json.loads((results / "metrics" / f"{n}.json").read_text()) for n in ("offset", "gt"))
+    assert offset["input_hands"]["hands"]["right"] == {
+        k: v for k, v in gt_metrics["hands"]["right"].items() if k in offset["input_hands"]["hands"]["right"]
+    }
+    physics = json.loads((results / "physics" / "offset.json").read_text())
+    gt_physics = json.loads((results / "physics" / "gt.json").read_text())
+    assert physics["input_hands"]["frames_checked"] == gt_physics["frames_checked"]
+    assert physics["input_hands"]["failing_frames"] == gt_physics["failing_frames"]
+    assert "Worst sequences" in markdown
     assert "| frames | 180 |" in markdown
     # Heatmap similarity of the pooled maps (two exact sequences, one with an offset finger): right hand correlated.
     pearson = re.search(r"\| Pearson, pooled maps \| ([0-9.]+) \|", markdown)

@@ -28,6 +28,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, required=True, help="summary JSON")
     p.add_argument("--npz", type=Path, default=None, help="per-frame and heatmap arrays (default: --out with .npz)")
     p.add_argument("--reference", type=Path, default=None, help="sequence file holding the ground truth (hands_gt)")
+    p.add_argument(
+        "--input-hands",
+        type=Path,
+        default=None,
+        help="the same sequence with its input hands (the file before upgrading): measured the same way, beside",
+    )
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (SMPL-X sequences only)")
     p.set_defaults(func=cmd_metrics)
 
@@ -111,6 +117,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_evaluate)
 
 
+def input_hand_metrics(evaluator, input_seq, path: Path) -> dict:
+    """The metrics of the input hands of ``input_seq`` (same frames and object as the evaluated sequence)."""
+    from grip.files import portable_path
+
+    seq = evaluator.seq
+    if input_seq.n_frames != seq.n_frames or input_seq.body_model != seq.body_model:
+        raise ValueError(
+            f"{path}: the input-hands file has {input_seq.n_frames} frames of {input_seq.body_model!r}, "
+            f"the sequence {seq.n_frames} of {seq.body_model!r}"
+        )
+    summary = evaluator.evaluate(on=input_seq).summary
+    keys = ("hands", "object_unheld_motion", "contact_source")
+    return {"file": portable_path(path)} | {k: summary[k] for k in keys}
+
+
 def cmd_metrics(args: argparse.Namespace) -> int:
     import time
 
@@ -124,10 +145,13 @@ def cmd_metrics(args: argparse.Namespace) -> int:
         reference = read_sequence(args.reference) if args.reference else seq
         if args.reference and reference.hands_gt is None:
             raise ValueError(f"{args.reference}: the reference has no ground-truth hands (hands_gt)")
-        result = HandEvaluator(body, seq, mesh, distance, reference).evaluate()
+        evaluator = HandEvaluator(body, seq, mesh, distance, reference)
+        result = evaluator.evaluate()
+        summary = result.summary | {"reference": portable_path(args.reference) if args.reference else None}
+        if args.input_hands:
+            summary["input_hands"] = input_hand_metrics(evaluator, read_sequence(args.input_hands), args.input_hands)
     except (ValueError, OSError) as exc:
         return cli_error("metrics", exc)
-    summary = result.summary | {"reference": portable_path(args.reference) if args.reference else None}
     write_npz(args.npz or args.out.with_suffix(".npz"), result.arrays)
     write_json(args.out, summary)
     print(

@@ -30,9 +30,13 @@ import numpy as np
 
 from grip.body import load_body_model
 from grip.evaluate.plots import agg_pyplot, empty_panel, grouped_bars, plot_heatmaps
+from grip.evaluate.quality import Link, quality_table, worst_sequences
 from grip.evaluate.tables import aggregate
 from grip.metrics import heatmap_similarity
 
+QUALITY_TITLE = (
+    "Quality without ground truth (generated hands, and the input hands measured the same way; R / L: right / left)"
+)
 PLOTS = ("metrics.png", "per_object.png", "physics.png", "heatmaps.png")
 CAPTIONS = {
     "metrics.png": "Distribution over sequences of the mean vertex error (MPVPE, sequences with ground truth) "
@@ -307,9 +311,14 @@ def physics_overview(physics: dict[str, Any]) -> list[list[str]]:
 
 
 def summary_tables(
-    dataset: str, results: Results, failures: dict[str, str], similarity: dict[str, Any]
+    dataset: str,
+    results: Results,
+    failures: dict[str, str],
+    similarity: dict[str, Any],
+    previews: list[Preview] = (),
 ) -> list[tuple[str, list[str], list[list[str]]]]:
-    """(title, header, rows) of the report's tables: overview, per sequence, failures, heatmap similarity."""
+    """(title, header, rows) of the report's tables: quality without ground truth (dataset and per object, the
+    input hands beside), the worst sequences, overview, per sequence, failures, heatmap similarity."""
     records = _records(results)
     overall = aggregate(list(records.values()))
     physics = overall.get("physics") or {}
@@ -339,7 +348,12 @@ def summary_tables(
         "stable (rule)",
         "held 1 s",
     ]
+    links = {p.sequence: p.video or p.sheet for p in previews if p.video or p.sheet}
+    quality_header, quality_rows = quality_table(results.metrics, results.physics)
+    worst_header, worst_rows = worst_sequences(results.metrics, results.physics, links)
     tables = [
+        (QUALITY_TITLE, quality_header, quality_rows),
+        ("Worst sequences (generated hands)", worst_header, worst_rows or [["none", "", "", "", ""]]),
         (f"{dataset}: overview", ["", "value"], overview),
         ("Sequences", header, per_sequence),
         ("Failures", ["sequence", "error"], [[k, v] for k, v in failures.items()] or [["none", ""]]),
@@ -379,7 +393,7 @@ def _markdown(
     lines = []
     for title, header, rows in tables:
         lines += [f"## {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-        lines += ["| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |" for row in rows] + [""]
+        lines += ["| " + " | ".join(_markdown_cell(cell) for cell in row) + " |" for row in rows] + [""]
     for name, caption in figures:
         lines += [f"![{caption}]({name})", "", f"*{caption}*", ""]
     if previews:
@@ -392,6 +406,16 @@ def _markdown(
             caption = _caption("sheet", preview)
             lines += [f"![{caption}]({preview.sheet})", "", f"*{caption}*", ""]
     return "\n".join(lines)
+
+
+def _markdown_cell(cell: str) -> str:
+    text = cell.replace("|", "\\|")
+    return f"[{text}]({cell.url})" if isinstance(cell, Link) else text
+
+
+def _html_cell(cell: str) -> str:
+    e = html.escape
+    return f"<a href='{e(cell.url)}'>{e(cell)}</a>" if isinstance(cell, Link) else e(cell)
 
 
 def _caption(kind: str, preview: Preview) -> str:
@@ -434,7 +458,7 @@ def _html(
     ]
     for title, header, rows in tables:
         parts.append(f"<h2>{e(title)}</h2><table><tr>" + "".join(f"<th>{e(h)}</th>" for h in header) + "</tr>")
-        parts += ["<tr>" + "".join(f"<td>{e(c)}</td>" for c in row) + "</tr>" for row in rows]
+        parts += ["<tr>" + "".join(f"<td>{_html_cell(c)}</td>" for c in row) + "</tr>" for row in rows]
         parts.append("</table>")
     for name, caption in figures:
         parts.append(f"<figure><img src='{e(name)}' alt='{e(caption)}'><figcaption>{e(caption)}</figcaption></figure>")
@@ -475,8 +499,8 @@ def write_report(
         target = out / f"curve_{Path(curve).name}"
         shutil.copyfile(curve, target)
         figures.append((target.name, f"Training curve {Path(curve).stem}, as written by the trainer."))
-    tables = summary_tables(dataset, results, failures, similarity_scores(results, maps))
     previews = find_previews(results_dir, out)
+    tables = summary_tables(dataset, results, failures, similarity_scores(results, maps), previews)
     (out / "summary.md").write_text(f"# {dataset}: evaluation report\n\n" + _markdown(tables, figures, previews))
     (out / "summary.html").write_text(_html(dataset, tables, figures, previews))
     return [out / "summary.md", out / "summary.html", *[out / name for name, _ in figures]]

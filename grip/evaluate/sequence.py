@@ -47,12 +47,15 @@ from grip.metrics import (
     contact_consistency,
     contact_heatmap,
     contact_ratio,
+    contact_slip,
     heatmap_similarity,
     jitter,
+    label_agreement,
     max_penetration_depth,
     mpjpe,
     mpvpe,
     timing_error,
+    unheld_motion,
     velocity_error,
 )
 
@@ -111,6 +114,7 @@ class HandEvaluator:
         config: MetricConfig = DEFAULT_CONFIG,
     ) -> None:
         self.body, self.seq, self.distance, self.config = body, seq, distance, config
+        self.hull = np.asarray(mesh.convex_hull.vertices)  # (P, 3): the object's extreme points
         self.posing = HandPosing(body, seq.shape)
         self.penetration = PenetrationVolume(
             np.asarray(mesh.vertices), np.asarray(mesh.faces), self.posing.faces, config
@@ -148,9 +152,11 @@ class HandEvaluator:
 
         Summary (JSON-ready, NaN as None): per hand (``hands.left`` / ``hands.right``) penetration (exact and
         voxel, cm^3: mean over contact frames, max over all frames), max penetration depth (mm), contact ratio,
-        jitter (mm/s^3), and with ground truth MPVPE, MPJPE (mm, wrist excluded), CC (mm), velocity and
-        acceleration error, ground-truth jitter, grasp/release timing error (frames); counts used to weight
-        means across sequences; the heatmap similarity (Pearson, IoU) with ground truth.
+        jitter (mm/s^3), contact slip (mm per frame, ``grip.metrics.interaction``), with contact labels the share
+        of labelled frames touching and of unlabelled frames touching; the object's motion while no hand touches
+        it (``object_unheld_motion``: frames, cm); and with ground truth MPVPE, MPJPE (mm, wrist excluded),
+        CC (mm), velocity and acceleration error, ground-truth jitter, grasp/release timing error (frames);
+        counts used to weight means across sequences; the heatmap similarity (Pearson, IoU) with ground truth.
         Arrays: ``penetration_exact``, ``penetration_voxel`` (T, 2) cm^3, ``depth`` (T, 2) mm, ``contact``,
         ``grasp``, ``touching`` (T, 2) bool, ``heatmap`` (2, V) contact frequency over each hand's contact
         frames, ``heatmap_frames`` (2,), and with ground truth ``heatmap_gt`` (2, V).
@@ -167,6 +173,8 @@ class HandEvaluator:
         ratio = np.full(2, np.nan) if self.grasp is None else contact_ratio(sd, self.grasp, self.config)
         fps = self.seq.fps
         hand_jitter = _smoothness(jitter, 4, hands.vertices, fps)
+        slip = contact_slip(local[:, :, :-1], sd, self.grasp, self.config)
+        agreement = None if self.labels is None else label_agreement(hand_touching, self.labels)
         for h, side in enumerate(HANDS):
             mask = contact[:, h]
             per_hand[side] |= {
@@ -180,7 +188,13 @@ class HandEvaluator:
                 "penetration_depth_mm_max": float(depth[:, h].max()),
                 "contact_ratio": float(ratio[h]),
                 "jitter_mm_s3": float(hand_jitter[h]),
+                "slip_mm_per_frame": float(slip[h]),
             }
+            if agreement is not None:
+                per_hand[side] |= {
+                    "labelled_touching_share": float(agreement.labelled_touching[h]),
+                    "unlabelled_touching_share": float(agreement.unlabelled_touching[h]),
+                }
         arrays = {
             "penetration_exact": exact,
             "penetration_voxel": voxel,
@@ -201,12 +215,18 @@ class HandEvaluator:
             "has_ground_truth": self.gt is not None,
             "contact_source": contact_source,
             "grasp_source": self.grasp_source,
+            "object_unheld_motion": self.unheld(hand_touching.any(axis=1))._asdict(),
         }
         if self.gt is not None:
             self._ground_truth_metrics(hands, sd, hand_touching, per_hand, arrays, summary)
         summary["hands"] = per_hand
         summary["config"] = asdict(self.config)
         return SequenceMetrics(json_ready(summary), arrays, hands, sd_closed)
+
+    def unheld(self, touching_any: np.ndarray):
+        """``UnheldMotion`` of the object over (T,) frames where some hand touches it (``touching_any``)."""
+        points = np.einsum("tij,pj->tpi", self.seq.object_rotation.astype(np.float64), self.hull)
+        return unheld_motion(points + self.seq.object_transl[:, None].astype(np.float64), touching_any)
 
     def _ground_truth_metrics(
         self, hands: PosedHands, sd: np.ndarray, hand_touching: np.ndarray, per_hand: dict, arrays: dict, summary: dict

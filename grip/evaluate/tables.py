@@ -61,6 +61,9 @@ HAND_WEIGHTS = {
     "penetration_exact_cm3_mean": "contact_frames",
     "penetration_voxel_cm3_mean": "contact_frames",
     "contact_ratio": "grasp_frames",
+    "slip_mm_per_frame": "grasp_frames",
+    "labelled_touching_share": "contact_frames",
+    "unlabelled_touching_share": "frames",
     "grasp_timing_error_frames": "grasps_gt",
     "release_timing_error_frames": "releases_gt",
 }

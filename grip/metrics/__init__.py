@@ -28,6 +28,10 @@ _LAZY |= dict.fromkeys(
     "grip.metrics.penetration",
 )
 _LAZY |= dict.fromkeys(
+    ("LabelAgreement", "UnheldMotion", "contact_slip", "label_agreement", "unheld_motion"),
+    "grip.metrics.interaction",
+)
+_LAZY |= dict.fromkeys(
     (
         "ContactConsistency",
         "TimingError",
@@ -46,6 +50,7 @@ _LAZY |= dict.fromkeys(
 
 if TYPE_CHECKING:
     from grip.metrics.config import DEFAULT_CONFIG, MetricConfig
+    from grip.metrics.interaction import LabelAgreement, UnheldMotion, contact_slip, label_agreement, unheld_motion
     from grip.metrics.penetration import (
         HeatmapSimilarity,
         PenetrationVolume,
@@ -78,24 +83,29 @@ __all__ = [
     "DEFAULT_CONFIG",
     "ContactConsistency",
     "HeatmapSimilarity",
+    "LabelAgreement",
     "MetricConfig",
     "PenetrationVolume",
     "TimingError",
+    "UnheldMotion",
     "acceleration_error",
     "contact_consistency",
     "contact_events",
     "contact_heatmap",
     "contact_ratio",
     "contact_runs",
+    "contact_slip",
     "hand_signed_distance",
     "heatmap_similarity",
     "intersection_volume",
     "jitter",
+    "label_agreement",
     "lattice_winding",
     "max_penetration_depth",
     "mpjpe",
     "mpvpe",
     "solid",
     "timing_error",
+    "unheld_motion",
     "velocity_error",
 ]

@@ -48,6 +48,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--mass", type=float, default=None, help="object mass in kg (default: the protocol's)")
     p.add_argument("--friction", type=float, default=None, help="Coulomb friction (default: the protocol's)")
+    p.add_argument(
+        "--input-hands",
+        type=Path,
+        default=None,
+        help="the same sequence with its input hands (the file before upgrading): checked on the same frames, beside",
+    )
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (SMPL-X sequences only)")
     p.set_defaults(func=cmd_check_physics)
 
@@ -81,12 +87,14 @@ def _physics_config(args: argparse.Namespace):
 def cmd_check_physics(args: argparse.Namespace) -> int:
     import time
 
+    from grip.data.sequence import read_sequence
     from grip.files import write_json, write_npz
     from grip.physics.sequence import check_sequence_physics
 
     start = time.perf_counter()
     try:
         seq, body, mesh, distance = stage_inputs(args.sequence, args.mesh, args.smplx_dir)
+        input_seq = read_sequence(args.input_hands) if args.input_hands else None
         summary, arrays = check_sequence_physics(
             body,
             seq,
@@ -98,6 +106,7 @@ def cmd_check_physics(args: argparse.Namespace) -> int:
             args.gravity_world,
             args.max_supported,
             args.protocol,
+            input_seq,
         )
     except (ValueError, OSError) as exc:
         return cli_error("check-physics", exc)

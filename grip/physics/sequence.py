@@ -2,9 +2,10 @@
 
 The checked frames come from ``grip.physics.frames``: the carried frames (a hand touches the object and
 the object is off its support) are the reading; the supported frames (touched while it rests) are checked
-with that support present and reported apart; frames without contact are left out. Contact comes from the
-sequence's ``contact`` labels, else from where a hand vertex is within ``grip.data.posing.CONTACT_REACH``
-of the object. Each kind is subsampled by ``select_frames``.
+with a flat support present, touching the object's collision shape from below, and reported apart; frames
+without contact are left out. Contact comes from the sequence's ``contact`` labels, else from where a hand
+vertex is within ``grip.data.posing.CONTACT_REACH`` of the object. Each kind is subsampled by
+``select_frames``.
 
 Every checked frame is a fresh pybullet world in the object's frame (the object at the origin, the hands
 and the support moved into its frame, gravity turned with them: the same problem as in world coordinates,
@@ -35,7 +36,7 @@ from grip.data.sequence import Sequence
 from grip.geometry.distance import MeshDistance
 from grip.physics.frames import FrameKinds, frame_kinds, lowest_points, select_frames
 from grip.physics.protocols import DEFAULT_PROTOCOL, protocol_config, protocol_readings
-from grip.physics.stability import PhysicsConfig, StabilityChecker, StabilityReadings, Support
+from grip.physics.stability import PhysicsConfig, StabilityChecker, StabilityReadings
 
 PHYSICS_REACH = 0.01  # m: hand bones with no vertex this close to the object are left out of the world
 MM = 1000.0
@@ -116,12 +117,13 @@ class SequencePhysics:
         sd: np.ndarray,
         frames: np.ndarray,
         gravity_world: bool = True,
-        support_height: np.ndarray | None = None,
+        on_support: bool = False,
     ) -> StabilityReadings:
         """Readings (K,) at ``frames`` (K,) of hands posed over the sequence, with (T, 2, V + 1) distances.
 
-        ``support_height``: (T,) heights of a flat world support (z-up) to add under the object, or None.
-        Each frame is simulated in the object's frame (see the module docstring).
+        ``on_support``: add a flat support against gravity that touches the object's collision shape from
+        below (the table the object rests on). Each frame is simulated in the object's frame (see the module
+        docstring).
         """
         readings = []
         for t in np.asarray(frames, dtype=np.int64):
@@ -129,10 +131,7 @@ class SequencePhysics:
             transl = seq.object_transl[t].astype(np.float64)
             gravity = rotation.T @ -UP if gravity_world else -UP
             local = [((v - transl) @ rotation, f) for v, f in self.static_meshes(hands.surfaces[t], sd[t])]
-            support = None
-            if support_height is not None:
-                under = np.array([transl[0], transl[1], float(support_height[t])])
-                support = Support(under, UP).transformed(rotation.T, -rotation.T @ transl)
+            support = self.checker.resting_support(np.eye(3), np.zeros(3), -gravity) if on_support else None
             readings.append(self.checker.check(local, np.eye(3), np.zeros(3), gravity, support=support))
         return StabilityReadings.stack(readings)
 
@@ -145,7 +144,7 @@ class SequencePhysics:
         """
         carried = self.check(seq, hands, sd, plan.carried, gravity_world)
         supported_frames = plan.supported if gravity_world else plan.supported[:0]
-        supported = self.check(seq, hands, sd, supported_frames, gravity_world, plan.kinds.support_height)
+        supported = self.check(seq, hands, sd, supported_frames, gravity_world, on_support=True)
         return carried, supported
 
 
@@ -215,12 +214,14 @@ def check_sequence_physics(
     gravity_world: bool = True,
     max_supported: int | None = None,
     protocol: str = DEFAULT_PROTOCOL,
+    input_seq: Sequence | None = None,
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """``grip check-physics`` on one sequence: the hands of ``seq.pose`` at its subsampled carried frames,
     and at its supported frames with the support present.
 
-    ``config``: the simulation (default: the ``protocol``'s). Returns the JSON-ready summary (no timings:
-    the same inputs give the same bytes) and the per-frame arrays (``physics_arrays``).
+    ``config``: the simulation (default: the ``protocol``'s). ``input_seq``: the same sequence with its input
+    hands, checked on the same frames (its readings under ``input_hands``). Returns the JSON-ready summary (no
+    timings: the same inputs give the same bytes) and the per-frame arrays (``physics_arrays``).
     """
     config = config if config is not None else protocol_config(protocol)
     hands = HandPosing(body, seq.shape)(seq)
@@ -229,9 +230,14 @@ def check_sequence_physics(
     plan = plan_frames(seq, mesh, contact.any(axis=1), every, max_frames, max_supported)
     empty = StabilityReadings.stack([])
     carried, supported = empty, empty
+    inputs: dict[str, Any] | None = None
     if len(plan.carried) or len(plan.supported):
         with SequencePhysics(body, seq.shape, mesh, config) as physics:
             carried, supported = physics.check_planned(seq, hands, sd, plan, gravity_world)
+            if input_seq is not None:
+                inputs = input_physics(physics, body, seq, input_seq, distance, plan, gravity_world)
+    elif input_seq is not None:
+        inputs = readings_summary(plan.carried, empty) | {"supported": readings_summary(plan.supported, empty)}
     summary = {
         "sequence": seq.sequence_id,
         "object_id": seq.object_id,
@@ -246,4 +252,25 @@ def check_sequence_physics(
         "the support surface on supported frames",
         **physics_summary(plan, carried, supported, config, protocol),
     }
+    if inputs is not None:
+        summary["input_hands"] = inputs
     return json_ready(summary), physics_arrays(plan, carried, supported)
+
+
+def input_physics(
+    physics: SequencePhysics,
+    body: BodyModel,
+    seq: Sequence,
+    input_seq: Sequence,
+    distance: MeshDistance,
+    plan: PhysicsFrames,
+    gravity_world: bool,
+) -> dict[str, Any]:
+    """Readings of ``input_seq``'s hands (the input of ``seq``) on the frames ``plan`` chose for ``seq``."""
+    if input_seq.n_frames != seq.n_frames:
+        raise ValueError(f"input hands: {input_seq.n_frames} frames, the sequence has {seq.n_frames}")
+    hands = HandPosing(body, input_seq.shape)(input_seq)
+    sd = signed_distances(distance, seq, hands.surfaces)
+    carried, supported = physics.check_planned(seq, hands, sd, plan, gravity_world)
+    checked = plan.supported[: len(supported)]
+    return readings_summary(plan.carried, carried) | {"supported": readings_summary(checked, supported)}

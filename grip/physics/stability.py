@@ -39,13 +39,14 @@ import trimesh
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
-from grip.physics.vhacd import Decomposition, VhacdSettings, decompose
+from grip.physics.vhacd import Decomposition, VhacdSettings, decompose, read_hulls
 
 Mesh = tuple[np.ndarray, np.ndarray]  # (V,3) float vertices, (F,3) int faces
 SUPPORT_HALF_EXTENT = 1.0  # m: the support surface is a 2 m x 2 m slab centred under the object
 SUPPORT_THICKNESS = 0.1  # m
 STATIC_FRICTION = 1.0  # Bullet multiplies coefficients: with 1.0 here, the object's friction is the contact's
 ROTATION_TOLERANCE = 1e-3  # max |R^T R - I| accepted for an object rotation
+BULLET_DEFAULT_DAMPING = 0.1  # N s/m: btCollisionObject's contact damping where none is set
 
 
 @dataclass(frozen=True)
@@ -65,8 +66,8 @@ class PhysicsConfig:
     vhacd_resolution: int = 100_000
     vhacd_concavity: float = 0.001
     vhacd_max_vertices_per_hull: int = 64
-    contact_stiffness: float = 0.0  # N/m; > 0 makes the static bodies' contacts compliant (soft finger pads)
-    contact_damping: float = 0.0  # N s/m, with ``contact_stiffness``
+    contact_stiffness: float = 0.0  # N/m; > 0 makes the static meshes' contacts compliant (soft finger pads)
+    contact_damping: float = 0.0  # N s/m, with ``contact_stiffness`` (see ``pad_contact``)
 
     def __post_init__(self) -> None:
         for name in ("mass", "time_step", "gravity", "rule_threshold", "hold_seconds", "hold_threshold"):
@@ -78,6 +79,11 @@ class PhysicsConfig:
         for name in ("rule_steps", "protocol_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"PhysicsConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.contact_stiffness > 0 and 2 * self.contact_damping < BULLET_DEFAULT_DAMPING:
+            raise ValueError(
+                f"PhysicsConfig.contact_damping must be >= {BULLET_DEFAULT_DAMPING / 2} with soft contacts, "
+                f"got {self.contact_damping}"
+            )
         if self.hold_steps < 1:
             raise ValueError(f"PhysicsConfig.hold_seconds={self.hold_seconds} is under one time step")
         self.vhacd_settings()  # validates the V-HACD fields
@@ -86,6 +92,17 @@ class PhysicsConfig:
     def hold_steps(self) -> int:
         """Steps of the hold test: ``hold_seconds / time_step`` rounded (240 by default)."""
         return round(self.hold_seconds / self.time_step)
+
+    def pad_contact(self) -> tuple[float, float]:
+        """Bullet's (contactStiffness, contactDamping) for the static meshes alone.
+
+        The two fields are per-body values as if both the object and the static mesh carried them: Bullet
+        combines two bodies' stiffnesses in series and adds their dampings, so a contact acts as a spring of
+        ``contact_stiffness / 2`` and a damper of ``2 * contact_damping``. Those effective values go on the
+        static meshes only (a body without them counts as 1e18 N/m and 0.1 N s/m), so the object's contact
+        with a support stays rigid while its hand contacts are exactly as soft as before.
+        """
+        return self.contact_stiffness / 2, 2 * self.contact_damping - BULLET_DEFAULT_DAMPING
 
     def vhacd_settings(self) -> VhacdSettings:
         """The V-HACD part of the config."""
@@ -193,8 +210,15 @@ class StabilityChecker:
         vertices, faces = _validated_mesh(object_vertices, object_faces, "object mesh")
         self.mass_properties = mass_properties(vertices, faces, self.config.mass)
         self.decomposition: Decomposition = decompose(vertices, faces, self.config.vhacd_settings(), cache_dir)
+        self.hull_points = np.vstack(read_hulls(self.decomposition.path))  # (P, 3): the collision shape's corners
         self.client: int | None = p.connect(p.DIRECT)
         self.object_id = -1  # the object's body in the world of the latest check
+
+    def resting_support(self, rotation: np.ndarray, transl: np.ndarray, up: np.ndarray) -> Support:
+        """The flat support under the object at pose (R, t), normal ``up``, touching its collision shape."""
+        up = _unit(up, "support normal")
+        corners = self.hull_points @ np.asarray(rotation).T + transl
+        return Support(corners[np.argmin(corners @ up)], up)
 
     def __enter__(self) -> StabilityChecker:
         return self
@@ -314,13 +338,8 @@ class StabilityChecker:
                 body, -1, lateralFriction=STATIC_FRICTION, collisionMargin=c.collision_margin, physicsClientId=cid
             )
             if c.contact_stiffness > 0:
-                p.changeDynamics(
-                    body,
-                    -1,
-                    contactStiffness=c.contact_stiffness,
-                    contactDamping=c.contact_damping,
-                    physicsClientId=cid,
-                )
+                stiffness, damping = c.pad_contact()
+                p.changeDynamics(body, -1, contactStiffness=stiffness, contactDamping=damping, physicsClientId=cid)
 
     def _add_support(self, support: Support) -> None:
         """A static slab whose top face is the support's plane, centred under the point."""
@@ -358,10 +377,6 @@ class StabilityChecker:
             activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING,
             physicsClientId=cid,
         )
-        if c.contact_stiffness > 0:
-            p.changeDynamics(
-                body, -1, contactStiffness=c.contact_stiffness, contactDamping=c.contact_damping, physicsClientId=cid
-            )
         return body
 
 

@@ -1,9 +1,11 @@
-# Metrics per sequence: errors against ground truth where it exists, penetration, contact, smoothness.
+# Metrics per sequence: errors against ground truth where it exists, penetration, contact, slip, smoothness, the object
+# moving unheld; the input hands measured the same way beside them.
 
 
 rule compute_metrics:
     input:
         sequence="results/{dataset}/hands/{sequence}.h5",
+        input_hands="results/{dataset}/input/{sequence}.h5",
         mesh=mesh_of,
     output:
         summary="results/{dataset}/metrics/{sequence}.json",
@@ -23,4 +25,4 @@ rule compute_metrics:
         body=BODY_OPTIONS,
     shell:
         "grip metrics {input.sequence:q} --mesh {input.mesh:q} --out {output.summary:q} --npz {output.arrays:q}"
-        " {params.body:q} > {log:q} 2>&1"
+        " --input-hands {input.input_hands:q} {params.body:q} > {log:q} 2>&1"

@@ -5,6 +5,7 @@
 rule check_physics:
     input:
         sequence="results/{dataset}/hands/{sequence}.h5",
+        input_hands="results/{dataset}/input/{sequence}.h5",
         mesh=mesh_of,
     output:
         summary="results/{dataset}/physics/{sequence}.json",
@@ -29,5 +30,6 @@ rule check_physics:
     shell:
         "grip check-physics {input.sequence:q} --mesh {input.mesh:q} --out {output.summary:q}"
         " --frames-npz {output.frames:q} --every {params.every:q} --max-frames {params.max_frames:q}"
-        " --max-supported {params.max_supported:q} --protocol {params.protocol:q} {params.body:q}"
+        " --max-supported {params.max_supported:q} --protocol {params.protocol:q}"
+        " --input-hands {input.input_hands:q} {params.body:q}"
         " > {log:q} 2>&1"

@@ -7,14 +7,18 @@ import grip  # noqa: F401  (first: sets OMP_WAIT_POLICY)
 # isort: split
 import numpy as np
 import pytest
+import torch
 import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
+from grip.body.forearms import ForearmPoser, forearm_vertices
+from grip.geometry.rotations import axis_angle_to_matrix
 from grip.physics import PROTOCOLS, StabilityChecker, Support, protocol_config
 from grip.physics.frames import LIFT_CLEARANCE, frame_kinds, lowest_points, resting_heights
 from grip.physics.protocols import protocol_readings
+from grip.physics.sequence import SequencePhysics
 
 TABLE, SHELF = 0.75, 1.0
 
@@ -121,3 +125,28 @@ def test_protocols_name_their_settings_and_readings():
     assert readings["hold"]["threshold_mm"] == 20.0
     with pytest.raises(ValueError, match="unknown physics protocol 'paper'"):
         protocol_config("paper")
+
+
+def test_forearms_are_posed_as_the_full_body_poses_them(anny):
+    shape = anny.default_shape()
+    torch.manual_seed(0)
+    rotations = axis_angle_to_matrix(0.3 * torch.randn(3, anny.n_joints, 3, dtype=torch.float64)).to(anny.dtype)
+    transl = torch.tensor([[0.1, -0.2, 0.9]] * 3, dtype=anny.dtype)
+    poser = ForearmPoser(anny, shape)
+    full = anny.forward(shape, rotations, transl).vertices.double().numpy()
+    for side, posed, faces in zip(("left", "right"), poser.vertices(rotations, transl), poser.faces, strict=True):
+        ids = forearm_vertices(anny, shape, side)
+        assert posed.shape == (3, len(ids), 3) and np.abs(posed - full[:, ids]).max() < 1e-5
+        assert len(faces) > 100 and faces.min() >= 0 and faces.max() < len(ids)
+        wanted = {tuple(sorted(f)) for f in np.asarray(anny.faces) if np.isin(f, ids).all()}
+        assert {tuple(sorted(ids[f])) for f in faces} == wanted
+
+
+def test_a_forearm_joins_the_scene_only_within_reach_of_the_object(anny):
+    box = trimesh.creation.box((0.1, 0.1, 0.1))  # object frame: top face at z = 0.05
+    with SequencePhysics(anny, anny.default_shape().numpy(), box) as physics:
+        sizes = [int(faces.max()) + 1 for faces in physics.forearms.faces]
+        above = [np.tile([0.0, 0.0, 0.05 + gap], (n, 1)) for n, gap in zip(sizes, (0.02, 0.005), strict=True)]
+        meshes = physics.forearm_meshes(above)  # left 2 cm above the top face, right 5 mm above
+        assert len(meshes) == 1 and meshes[0][1] is physics.forearms.faces[1]
+        assert physics.forearm_meshes([np.add(v, [0.0, 0.0, 0.5]) for v in above]) == []

@@ -93,8 +93,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="JSON/YAML split -> sequence ids, read instead of the provenance splits",
     )
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--every", type=int, default=3, help="physics: every N-th contact frame")
-    p.add_argument("--max-frames", type=int, default=40, help="physics: at most this many frames per sequence")
+    p.add_argument("--every", type=int, default=3, help="physics: every N-th carried (and supported) frame")
+    p.add_argument("--max-frames", type=int, default=40, help="physics: at most this many carried frames per sequence")
+    p.add_argument(
+        "--protocol", choices=("grip", "grasptta"), default="grip", help="physics protocol (see grip check-physics)"
+    )
     p.add_argument("--no-perturbation", action="store_true", help="skip the perturbation benchmark (needs --rnet)")
     p.add_argument(
         "--no-optimisation",
@@ -235,7 +238,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         with_refiner = args.rnet is not None and not args.no_perturbation
         refiner = rnet_refiner(args.cnet, args.rnet, body, allow) if with_refiner else None
         arm_refiner = anet_refiner(args.cnet, args.anet, body, allow) if with_refiner and args.anet else None
-        config = EvaluationConfig(every=args.every, max_frames=args.max_frames, seed=args.seed)
+        from grip.physics.protocols import protocol_config
+
+        config = EvaluationConfig(
+            every=args.every,
+            max_frames=args.max_frames,
+            seed=args.seed,
+            physics=protocol_config(args.protocol),
+            protocol=args.protocol,
+        )
         from grip.models import read_header
 
         models = {"CNet": read_header(args.cnet)["config"]}

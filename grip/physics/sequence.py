@@ -12,7 +12,8 @@ and the support moved into its frame, gravity turned with them: the same problem
 and the frame the synthetic data's gates simulate in). The object is dynamic, both hands static, each split
 into one concave mesh per bone (Bullet keeps at most four contacts per body pair, see
 ``grip.body.hand_meshes.static_meshes``); only bones with a vertex within ``PHYSICS_REACH`` of the object
-are added. Gravity is world -z, or the object's own -z (``gravity_world=False``, the older protocol on
+are added, and each forearm (``grip.body.forearms``) with a vertex within that reach of the object's
+bounding box. Gravity is world -z, or the object's own -z (``gravity_world=False``, the older protocol on
 objects in their canonical frame; supported frames are then not checked).
 
 Hands are posed by ``grip.data.posing.HandPosing`` (closed surfaces (T, 2, V + 1, 3), world frame, metres).
@@ -29,6 +30,7 @@ import torch
 import trimesh
 
 from grip.body.base import HANDS, BodyModel
+from grip.body.forearms import ForearmPoser
 from grip.body.hand_meshes import HandBones
 from grip.data.jsonable import json_ready
 from grip.data.posing import HandPosing, PosedHands, contact_mask, signed_distances
@@ -96,7 +98,10 @@ class SequencePhysics:
         self.config = config if config is not None else protocol_config(DEFAULT_PROTOCOL)
         self.checker = StabilityChecker(np.asarray(mesh.vertices), np.asarray(mesh.faces), self.config)
         shape_t = torch.as_tensor(np.asarray(shape), dtype=body.dtype)
+        self.body = body
         self.hands = [HandBones(body, shape_t, side) for side in HANDS]
+        self.forearms = ForearmPoser(body, shape_t)
+        self.reach_box = np.asarray(mesh.bounds) + np.array([[-1.0], [1.0]]) * PHYSICS_REACH  # object frame
 
     def __enter__(self) -> SequencePhysics:
         return self
@@ -110,6 +115,16 @@ class SequencePhysics:
             mesh for h, hand in enumerate(self.hands) for mesh in hand.static_meshes(surfaces[h], sd[h] < PHYSICS_REACH)
         ]
 
+    def forearm_meshes(self, local: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per side (V, 3) forearm vertices in the object's frame -> the static meshes of those within reach
+        (a vertex inside the object's bounding box grown by ``PHYSICS_REACH``)."""
+        lo, hi = self.reach_box
+        return [
+            (v, faces)
+            for v, faces in zip(local, self.forearms.faces, strict=True)
+            if len(faces) and ((v >= lo) & (v <= hi)).all(axis=1).any()
+        ]
+
     def check(
         self,
         seq: Sequence,
@@ -118,33 +133,48 @@ class SequencePhysics:
         frames: np.ndarray,
         gravity_world: bool = True,
         on_support: bool = False,
+        body_seq: Sequence | None = None,
     ) -> StabilityReadings:
         """Readings (K,) at ``frames`` (K,) of hands posed over the sequence, with (T, 2, V + 1) distances.
 
         ``on_support``: add a flat support against gravity that touches the object's collision shape from
-        below (the table the object rests on). Each frame is simulated in the object's frame (see the module
-        docstring).
+        below (the table the object rests on). The forearms near the object are static too, posed from
+        ``body_seq`` (default: ``seq``; the sequence the hands belong to). Each frame is simulated in the
+        object's frame (see the module docstring).
         """
+        frames = np.asarray(frames, dtype=np.int64)
+        if len(frames) == 0:
+            return StabilityReadings.stack([])
+        body_seq = seq if body_seq is None else body_seq
+        rotations = body_seq.joint_rotations(torch.float64)[frames].to(self.body.dtype)
+        arms = self.forearms.vertices(rotations, torch.as_tensor(body_seq.root_transl[frames], dtype=self.body.dtype))
         readings = []
-        for t in np.asarray(frames, dtype=np.int64):
+        for k, t in enumerate(frames):
             rotation = seq.object_rotation[t].astype(np.float64)
             transl = seq.object_transl[t].astype(np.float64)
             gravity = rotation.T @ -UP if gravity_world else -UP
             local = [((v - transl) @ rotation, f) for v, f in self.static_meshes(hands.surfaces[t], sd[t])]
+            local += self.forearm_meshes([(side[k] - transl) @ rotation for side in arms])
             support = self.checker.resting_support(np.eye(3), np.zeros(3), -gravity) if on_support else None
             readings.append(self.checker.check(local, np.eye(3), np.zeros(3), gravity, support=support))
         return StabilityReadings.stack(readings)
 
     def check_planned(
-        self, seq: Sequence, hands: PosedHands, sd: np.ndarray, plan: PhysicsFrames, gravity_world: bool = True
+        self,
+        seq: Sequence,
+        hands: PosedHands,
+        sd: np.ndarray,
+        plan: PhysicsFrames,
+        gravity_world: bool = True,
+        body_seq: Sequence | None = None,
     ) -> tuple[StabilityReadings, StabilityReadings]:
         """Readings of the carried frames, and of the supported frames with their support present.
 
         With ``gravity_world=False`` no supported frame is checked (the support is a world surface).
         """
-        carried = self.check(seq, hands, sd, plan.carried, gravity_world)
+        carried = self.check(seq, hands, sd, plan.carried, gravity_world, body_seq=body_seq)
         supported_frames = plan.supported if gravity_world else plan.supported[:0]
-        supported = self.check(seq, hands, sd, supported_frames, gravity_world, on_support=True)
+        supported = self.check(seq, hands, sd, supported_frames, gravity_world, on_support=True, body_seq=body_seq)
         return carried, supported
 
 
@@ -248,8 +278,8 @@ def check_sequence_physics(
         "max_frames": max_frames,
         "max_supported": plan.max_supported,
         "gravity": "world -z" if gravity_world else "object -z",
-        "static_bodies": "both hands, one concave mesh per bone within 1 cm of the object; "
-        "the support surface on supported frames",
+        "static_bodies": "both hands, one concave mesh per bone within 1 cm of the object; the forearms within "
+        "1 cm of its bounding box; the support surface on supported frames",
         **physics_summary(plan, carried, supported, config, protocol),
     }
     if inputs is not None:
@@ -271,6 +301,6 @@ def input_physics(
         raise ValueError(f"input hands: {input_seq.n_frames} frames, the sequence has {seq.n_frames}")
     hands = HandPosing(body, input_seq.shape)(input_seq)
     sd = signed_distances(distance, seq, hands.surfaces)
-    carried, supported = physics.check_planned(seq, hands, sd, plan, gravity_world)
+    carried, supported = physics.check_planned(seq, hands, sd, plan, gravity_world, body_seq=input_seq)
     checked = plan.supported[: len(supported)]
     return readings_summary(plan.carried, carried) | {"supported": readings_summary(checked, supported)}

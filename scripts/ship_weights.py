@@ -150,6 +150,36 @@ def main() -> int:
     return 0
 
 
+def physics_entry(tables: dict, diagnosis_md: str, description: str) -> dict:
+    """The card's calibrated-physics entry: the pooled rows of a ``grip evaluate`` run with the calibrated
+    protocol, the diagnosis table of ``scripts/physics_diagnosis.py`` and a description of the test data."""
+    return {
+        "rows": tables["rows"],
+        "sequences": len(tables["sequences"]),
+        "diagnosis_md": diagnosis_md.strip(),
+        "description": description,
+    }
+
+
+def physics_section(entry: dict) -> list[str]:
+    """Markdown lines of the calibrated-physics section."""
+    from grip.evaluate.tables import main_table
+
+    return [
+        "## Physics, calibrated reading (`grip check-physics --protocol grip`)",
+        "",
+        entry["description"],
+        "",
+        main_table(entry["rows"]),
+        "",
+        "Why ground truth failed the old reading (`scripts/physics_diagnosis.py`; each failing frame gets the "
+        "first cause that explains it):",
+        "",
+        entry["diagnosis_md"],
+        "",
+    ]
+
+
 def _ablation_section(tables: dict, title: str) -> dict:
     """The variant rows of an earlier evaluation (with its own CNet and CNet+RNet rows to compare against)
     and their paired differences, as markdown."""
@@ -225,6 +255,12 @@ def _markdown(card: dict) -> str:
             main_table(tables["rows"]),
             "",
         ]
+        if card.get("calibrated_physics"):
+            lines += [
+                "Physics columns of this table: the old reading (every third contact frame, rigid hands, world "
+                "coordinates, no support, nothing else static); the calibrated reading is in its own section below.",
+                "",
+            ]
         if tables.get("differences_md"):
             lines += [
                 "Paired differences (A - B, 95 % interval of a bootstrap over the test sequences; one "
@@ -267,6 +303,8 @@ def _markdown(card: dict) -> str:
             section["differences_md"],
             "",
         ]
+    if card.get("calibrated_physics"):
+        lines += physics_section(card["calibrated_physics"])
     if card.get("seed_study_md"):
         lines += [
             "## Seed study (`scripts/seed_study.py`)",

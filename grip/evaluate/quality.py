@@ -31,7 +31,7 @@ HEADER = (
     "carried: rule / hold",
     "supported: rule / hold",
 )
-DISPLAY_SIDES = ("right", "left")
+DISPLAY_SIDES = ("right", "left")  # the paper's R / L order
 SCALE = {"jitter_mm_s3": 1e-3}  # shown in m/s^3
 
 
@@ -73,7 +73,8 @@ def pooled(records: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def _fmt(value: Any, spec: str) -> str:
+def format_value(value: Any, spec: str = "{:.2f}") -> str:
+    """A table cell: ``spec`` applied to ``value``, "-" for None."""
     return "-" if value is None else spec.format(value)
 
 
@@ -83,14 +84,14 @@ def _row(group: str, hand_set: str, pool: dict[str, Any]) -> list[str]:
     for _, key, spec in HAND_COLUMNS:
         values = [(hands.get(side) or {}).get(key) for side in DISPLAY_SIDES]
         values = [None if v is None else v * SCALE.get(key, 1.0) for v in values]
-        cells.append(" / ".join(_fmt(v, spec) for v in values))
+        cells.append(" / ".join(format_value(v, spec) for v in values))
     unheld = pool["unheld"]
     cells.append(f"{unheld['frames']}, {unheld['travel_cm']:.1f}" if pool.get("hands") else "-")
     physics = pool.get("physics") or {}
     supported = physics.get("supported") or {}
     for readings in (physics, supported):
         shares = [readings.get(k) for k in ("rule_stable_share", "hold_stable_share")]
-        cells.append(" / ".join(_fmt(v, "{:.0%}") for v in shares))
+        cells.append(" / ".join(format_value(v, "{:.0%}") for v in shares))
     return cells
 
 
@@ -136,7 +137,7 @@ def worst_sequences(
                     name,
                     str(record.get("object_id", "?")),
                     "-" if shown < 0 else f"{shown:.2f}",
-                    _fmt(hold(record), "{:.0%}"),
+                    format_value(hold(record), "{:.0%}"),
                 ]
             )
     return ["why", "sequence", "object", "penetration, worse hand (cm^3)", "carried: held 1 s"], rows

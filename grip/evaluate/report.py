@@ -30,7 +30,8 @@ import numpy as np
 
 from grip.body import load_body_model
 from grip.evaluate.plots import agg_pyplot, empty_panel, grouped_bars, plot_heatmaps
-from grip.evaluate.quality import Link, quality_table, worst_sequences
+from grip.evaluate.quality import DISPLAY_SIDES, Link, quality_table, worst_sequences
+from grip.evaluate.quality import format_value as _fmt
 from grip.evaluate.tables import aggregate
 from grip.metrics import heatmap_similarity
 
@@ -55,7 +56,6 @@ PREVIEW_CAPTIONS = {
     "view, the input close-up and the output close-up.",
 }
 LOG_MARKERS = ("error", "traceback")
-DISPLAY_SIDES = ("right", "left")  # the paper's R / L order
 
 
 @dataclass
@@ -269,10 +269,6 @@ def plot_physics(path: Path, overall: dict[str, Any], objects: dict[str, dict[st
 
 
 # -- text -------------------------------------------------------------------------------------------
-
-
-def _fmt(value: Any, spec: str = "{:.2f}") -> str:
-    return "-" if value is None else spec.format(value)
 
 
 def _pair(hands: dict[str, Any] | None, key: str) -> str:

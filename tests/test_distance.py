@@ -131,3 +131,24 @@ def test_real_mesh_against_the_exact_reference(tmp_path, record_property):
     assert near.sum() > 400 and err.max() < 1e-4
     assert ((fast < 0) == (exact < 0))[np.abs(exact) > 1e-5].all()
     assert (exact < 0).sum() > 100  # inside points were checked
+
+
+def test_far_points_are_signed_as_the_winding_number_says_around_sharp_corners(tmp_path):
+    """The demo's random_004 (a sharp-cornered object): far grid points whose closest point is an edge or a
+    corner once read 10-25 cm inside (signed by one face's normal); every sample must agree with trimesh."""
+    from pathlib import Path
+
+    from grip.mesh.clean import clean_mesh
+
+    raw = Path(__file__).resolve().parents[1] / "data" / "demo" / "meshes" / "random_004.ply"
+    clean_mesh(raw, tmp_path / "random_004.ply")
+    mesh = trimesh.load(tmp_path / "random_004.ply", process=False)
+    distance = MeshDistance.build(mesh.vertices, mesh.faces, watertight=True)
+    axis = np.linspace(-0.3, 0.3, 31)
+    points = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
+    signed = distance.signed_distance(torch.as_tensor(points, dtype=torch.float32)).numpy()
+    clear = np.abs(signed) > 1e-3  # off the surface: the sign is defined
+    assert ((signed < 0) == mesh.contains(points))[clear].all()
+    far = torch.tensor([[0.00090953, -0.16516886, 0.06339841]])  # a point that read -98.8 mm
+    exact = exact_signed_distance(far.double(), torch.as_tensor(mesh.vertices), torch.as_tensor(mesh.faces))
+    assert distance.signed_distance(far)[0] == pytest.approx(float(exact[0]), abs=0.01)

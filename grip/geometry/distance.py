@@ -32,7 +32,7 @@ import trimesh
 from grip.geometry.triangles import closest_point_on_triangle, solid_angles
 from grip.paths import configure_model_caches
 
-GRID_FORMAT_VERSION = 1
+GRID_FORMAT_VERSION = 2  # 2: grid signs from the winding number
 
 
 @dataclass(frozen=True)
@@ -101,19 +101,23 @@ def _kernels():
     return _warp_kernels
 
 
-def _bvh_query(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray, watertight: bool):
-    """Exact signed distance (N,) and closest face (N,) of points to the mesh, with warp's BVH."""
+def _bvh_query(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray):
+    """Exact signed distance (N,) and closest face (N,) of points to the mesh, with warp's BVH.
+
+    The sign comes from the winding number, also for watertight meshes: the closest face's normal (warp's
+    ``mesh_query_point_sign_normal``) gives the wrong sign where the closest point is an edge or a corner
+    (measured: a column of nodes 12-25 cm outside the demo's ``random_004`` read 10-25 cm inside)."""
     k = _kernels()
     wp = k.wp
     mesh = wp.Mesh(
         points=wp.array(vertices.astype(np.float32), dtype=wp.vec3),
         indices=wp.array(faces.astype(np.int32).ravel(), dtype=wp.int32),
-        support_winding_number=not watertight,
+        support_winding_number=True,
     )
     pts = wp.array(points.astype(np.float32), dtype=wp.vec3)
     dist = wp.zeros(len(points), dtype=float)
     face = wp.zeros(len(points), dtype=wp.int32)
-    wp.launch(k.bvh_query, dim=len(points), inputs=[mesh.id, pts, dist, face, 0 if watertight else 1])
+    wp.launch(k.bvh_query, dim=len(points), inputs=[mesh.id, pts, dist, face, 1])
     wp.synchronize()
     return dist.numpy().astype(np.float64), face.numpy().astype(np.int64)
 
@@ -164,7 +168,7 @@ class MeshDistance:
             ("coarse", config.coarse_margin, config.coarse_spacing),
         ):
             origin, counts = _grid_axes(lo - margin, hi + margin, step)
-            sd, face = _bvh_query(vertices, faces, _grid_points(origin, counts, step), watertight)
+            sd, face = _bvh_query(vertices, faces, _grid_points(origin, counts, step))
             grids[name] = {
                 "origin": origin,
                 "counts": counts,

@@ -13,7 +13,7 @@ from pathlib import Path
 import trimesh
 
 from grip.files import sha256_file
-from grip.geometry.distance import DistanceGridConfig, MeshDistance
+from grip.geometry.distance import GRID_FORMAT_VERSION, DistanceGridConfig, MeshDistance
 from grip.paths import cache_dir
 
 
@@ -46,7 +46,8 @@ def load_clean_mesh(path: str | Path) -> trimesh.Trimesh:
 def distance_for_mesh(mesh_path: str | Path, grid: DistanceGridConfig | None = None) -> MeshDistance:
     """The distance structure of a cleaned mesh, built on first use and cached by the mesh's bytes and grid."""
     grid = grid or DistanceGridConfig()
-    key = hashlib.sha256(f"{sha256_file(mesh_path, chars=16)}{sorted(asdict(grid).items())}".encode()).hexdigest()[:20]
+    text = f"{sha256_file(mesh_path, chars=16)}{sorted(asdict(grid).items())}v{GRID_FORMAT_VERSION}"
+    key = hashlib.sha256(text.encode()).hexdigest()[:20]
     cached = cache_dir() / "grip" / "distance" / f"{key}.npz"
     if cached.is_file():
         return MeshDistance.load(cached)

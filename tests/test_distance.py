@@ -111,6 +111,7 @@ def test_empty_mesh_is_an_error():
         MeshDistance.build(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64))
 
 
+@pytest.mark.slow  # 20 s; the sharp-corner test below checks a real mesh against independent references by default
 def test_real_mesh_against_the_exact_reference(tmp_path, record_property):
     """pybullet_data's duck (cleaned, 16 cm, 4,212 faces): <= 0.1 mm within 2 cm, right sign inside."""
     import pybullet_data

@@ -37,6 +37,7 @@ def test_contact_shift_gives_the_point_its_old_distance(gap):
     assert -trimesh.proximity.signed_distance(target, point[None])[0] == pytest.approx(gap, abs=1e-9)
 
 
+@pytest.mark.slow  # 21 s: a whole transfer (predict, metrics, physics); the helpers above stay in the default suite
 def test_grip_transfer_writes_the_sequence_mesh_and_summary(anny, tmp_path):
     """The demo sequence moved onto a sphere of the box's size; hands from the shipped weights."""
     trimesh.creation.box(extents=2 * BOX_HALF).export(tmp_path / "box.ply")

@@ -58,6 +58,10 @@ class PhysicsFrames:
     max_frames: int
     max_supported: int
 
+    def checked_supported(self, readings: StabilityReadings) -> np.ndarray:
+        """The supported frames those readings cover (none when the check skipped them)."""
+        return self.supported[: len(readings)]
+
     def left_out(self) -> dict[str, int]:
         """Frames not checked, by reason."""
         counts = self.kinds.counts()
@@ -155,7 +159,7 @@ class SequencePhysics:
             gravity = rotation.T @ -UP if gravity_world else -UP
             local = [((v - transl) @ rotation, f) for v, f in self.static_meshes(hands.surfaces[t], sd[t])]
             local += self.forearm_meshes([(side[k] - transl) @ rotation for side in arms])
-            support = self.checker.resting_support(np.eye(3), np.zeros(3), -gravity) if on_support else None
+            support = self.checker.resting_support(-gravity) if on_support else None
             readings.append(self.checker.check(local, np.eye(3), np.zeros(3), gravity, support=support))
         return StabilityReadings.stack(readings)
 
@@ -184,7 +188,7 @@ def physics_arrays(
     """Per-frame arrays for an ``.npz``: ``frames`` (K1,) and every reading field (K1,) of the carried frames
     (m, rad, bool); the same with a ``supported_`` prefix for the supported frames (K2,)."""
     arrays = {"frames": np.asarray(plan.carried, dtype=np.int64)} | {k: np.asarray(v) for k, v in vars(carried).items()}
-    arrays["supported_frames"] = np.asarray(plan.supported[: len(supported)], dtype=np.int64)
+    arrays["supported_frames"] = np.asarray(plan.checked_supported(supported), dtype=np.int64)
     return arrays | {f"supported_{k}": np.asarray(v) for k, v in vars(supported).items()}
 
 
@@ -221,7 +225,7 @@ def physics_summary(
 ) -> dict[str, Any]:
     """The carried frames' readings at the top level, the supported frames' under ``supported``, what was
     checked and left out (``frame_kinds``, ``left_out``), the protocol, its readings and the config."""
-    checked_supported = plan.supported[: len(supported)]
+    checked_supported = plan.checked_supported(supported)
     return {
         **readings_summary(plan.carried, carried),
         "supported": readings_summary(checked_supported, supported),
@@ -302,5 +306,5 @@ def input_physics(
     hands = HandPosing(body, input_seq.shape)(input_seq)
     sd = signed_distances(distance, seq, hands.surfaces)
     carried, supported = physics.check_planned(seq, hands, sd, plan, gravity_world, body_seq=input_seq)
-    checked = plan.supported[: len(supported)]
+    checked = plan.checked_supported(supported)
     return readings_summary(plan.carried, carried) | {"supported": readings_summary(checked, supported)}

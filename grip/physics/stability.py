@@ -214,11 +214,10 @@ class StabilityChecker:
         self.client: int | None = p.connect(p.DIRECT)
         self.object_id = -1  # the object's body in the world of the latest check
 
-    def resting_support(self, rotation: np.ndarray, transl: np.ndarray, up: np.ndarray) -> Support:
-        """The flat support under the object at pose (R, t), normal ``up``, touching its collision shape."""
+    def resting_support(self, up: np.ndarray) -> Support:
+        """The flat support under the object at its own frame's origin, normal ``up``, touching its collision shape."""
         up = _unit(up, "support normal")
-        corners = self.hull_points @ np.asarray(rotation).T + transl
-        return Support(corners[np.argmin(corners @ up)], up)
+        return Support(self.hull_points[np.argmin(self.hull_points @ up)], up)
 
     def __enter__(self) -> StabilityChecker:
         return self

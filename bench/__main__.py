@@ -20,6 +20,7 @@ BENCHMARKS = {
     "shards": "bench.shards",
     "startup": "bench.startup",
     "synth": "bench.synth",
+    "upgrade": "bench.upgrade",
 }
 
 

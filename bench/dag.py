@@ -1,11 +1,12 @@
-"""Workflow scale: wall time of a dry run (``snakemake -n -q``) over a generated 10,000-sequence table.
+"""Workflow scale: wall time and peak memory of a dry run (``snakemake -n``) over a generated 10,000-sequence table.
 
 The table comes from a synthetic config with ``sequences: N`` (config/synth/train.yaml's objects): the
-workflow reads its plan, so no data file exists or is read while the DAG is built. Each sequence has
-8 jobs (ingest, sensors, predict_hands, refine_hands, check_physics, compute_metrics, render_preview,
-export), plus one clean_mesh per object, synth, report and all. ``--quick``: 1,000 sequences.
-Reported: the wall time of ``snakemake -n -q`` (printing 80,000 job descriptions instead adds about
-70 %), the jobs planned (a second dry run, ``--quiet rules``, prints their counts) and the time per job.
+workflow reads its plan, so no data file exists or is read while the DAG is built. Each per-sequence stage
+(ingest, sensors, predict_hands, refine_hands, check_physics, compute_metrics, render_preview, export) is one
+job per chunk of sequences (config ``chunk``), plus one clean_mesh per object, synth, failures, report, verify
+and all. ``--quick``: the 10,000-sequence run only. Reported: ``dry_run_10k_s`` (the wall time of ``snakemake
+-n``, job descriptions printed), its peak memory, the jobs planned (a second dry run, ``--quiet rules``, prints
+their counts) and the time per job.
 """
 
 from __future__ import annotations
@@ -33,31 +34,37 @@ def _configs(folder: Path, n_sequences: int) -> Path:
     return folder / "config.yaml"
 
 
-def run(quick: bool = False) -> dict:
-    n_sequences = 1000 if quick else 10_000
+def dry_run(n_sequences: int) -> dict:
+    """One ``snakemake -n -q`` over ``n_sequences``: wall seconds, jobs planned, the dry run's peak memory."""
+    import resource
+
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         config = _configs(folder, n_sequences)
-        cmd = [
-            sys.executable,
-            "-m",
-            "snakemake",
-            "-n",
-            "--snakefile",
-            str(ROOT / "Snakefile"),
-            "--directory",
-            str(folder),
-            "--configfile",
-            str(config),
-        ]
+        cmd = [sys.executable, "-m", "snakemake", "-n", "--snakefile", str(ROOT / "Snakefile")]
+        cmd += ["--directory", str(folder), "--configfile", str(config)]
         start = time.perf_counter()
-        subprocess.run([*cmd, "-q"], capture_output=True, text=True, check=True)
+        subprocess.run(cmd, capture_output=True, text=True, check=True)
         seconds = time.perf_counter() - start
+        peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss  # the largest child so far: this one
         out = subprocess.run([*cmd, "--quiet", "rules"], capture_output=True, text=True, check=True).stdout
         jobs = int(re.search(r"^total\s+(\d+)$", out, re.M).group(1))
-    return {
-        "sequences": n_sequences,
-        "jobs": jobs,
-        "dry_run_s": round(seconds, 2),
-        "ms_per_job": round(1000 * seconds / jobs, 3),
+    return {"sequences": n_sequences, "jobs": jobs, "seconds": seconds, "peak_rss_mb": peak_kb / 1024}
+
+
+def run(quick: bool = False) -> dict:
+    """``--quick``: the 10,000-sequence dry run; full: also 1,000 and 30,000 sequences (how it scales)."""
+    sizes = (10_000,) if quick else (1_000, 10_000, 30_000)
+    runs = {n: dry_run(n) for n in sizes}
+    big = runs[10_000]
+    result = {
+        "sequences": big["sequences"],
+        "jobs": big["jobs"],
+        "dry_run_10k_s": round(big["seconds"], 2),
+        "dry_run_peak_rss_mb": round(big["peak_rss_mb"], 1),
+        "ms_per_job": round(1000 * big["seconds"] / big["jobs"], 3),
     }
+    for n, r in runs.items():
+        if n != 10_000:
+            result[f"dry_run_{n // 1000}k_s"] = round(r["seconds"], 2)
+    return result

@@ -40,6 +40,8 @@ physics:
 preview:
   width: 480
   height: 360
+  sample: 2  # previews for 2 sequences per object (or: all)
+  sequences: []  # and for these
 export:
   format: hdf5
 transfer:
@@ -47,6 +49,7 @@ transfer:
     - {sequence: duck_s01_00002, object: random_001}
     - {sequence: random_009_s00_00004, object: toy_cylinder}
 seed: 0
+chunk: 32  # sequences per job of each per-sequence stage
 train:
   cnet: config/train/cnet.yaml
   rnet: config/train/rnet.yaml

@@ -47,7 +47,42 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="<stage>")
     for register in registrars():
         register(sub)
+    register_batch(sub)
     return parser
+
+
+def register_batch(sub: argparse._SubParsersAction) -> None:
+    """``grip batch``: here, not in ``grip.workflow.cli``, because it runs this module's ``main`` per job."""
+    p = sub.add_parser(
+        "batch",
+        help="run many grip commands in one process (the workflow's chunk jobs), each with its own log and outputs",
+        description="Run grip commands one after another in this process, so the imports, the body model and the "
+        "per-object structures load once. Each job is a JSON object: name, argv (the command's words without "
+        "'grip'), log, outputs, and optional folders (outputs that are folders) and inputs. A job that fails "
+        "leaves failure markers (empty files, empty folders) at its outputs and the others go on; a job whose "
+        "input is a failure marker does not run. Exit status 0 once every job ran; the last line is a JSON summary.",
+    )
+    p.add_argument("jobs", nargs="*", help="jobs, one JSON object per word")
+    p.add_argument("--jobs-file", type=argparse.FileType("r"), default=None, help="jobs, one JSON object per line")
+    p.set_defaults(func=cmd_batch)
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    import json
+
+    from grip.workflow.batch import BatchJob, run_batch
+
+    words = list(args.jobs)
+    if args.jobs_file is not None:
+        words += [line for line in args.jobs_file.read().splitlines() if line.strip()]
+    try:
+        jobs = [BatchJob.from_json(word) for word in words]
+    except ValueError as exc:
+        print(f"grip batch: error: {exc}", file=sys.stderr)
+        return 2
+    result = run_batch(jobs, main)
+    print(json.dumps(result.summary()))
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -209,3 +209,12 @@ def portable_path(path: str | Path, start: str | Path | None = None) -> str:
     if absolute.is_relative_to(here) != base.is_relative_to(here):
         return absolute.as_posix()
     return Path(os.path.relpath(absolute, base)).as_posix()
+
+
+def is_failure_marker(path: str | Path) -> bool:
+    """True for the output of a stage that failed for this sequence: an empty file, or an empty folder (the
+    workflow's chunk jobs leave these, ``grip.workflow.batch``; no result is ever empty)."""
+    path = Path(path)
+    if path.is_dir():
+        return not any(path.iterdir())
+    return path.is_file() and path.stat().st_size == 0

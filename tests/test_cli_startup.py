@@ -18,7 +18,7 @@ HEAVY = (
 SUBCOMMANDS = (
     *("body-info", "body-assets", "ingest", "validate", "sensors", "render", "export", "synth", "demo"),
     *("clean-mesh", "table", "prepare", "predict", "predict-stage", "train", "check-physics", "metrics", "report"),
-    *("evaluate", "transfer"),
+    *("evaluate", "transfer", "batch"),
 )
 NETWORKS = ("cnet", "rnet", "anet")
 

@@ -33,6 +33,7 @@ from grip.evaluate.plots import agg_pyplot, empty_panel, grouped_bars, plot_heat
 from grip.evaluate.quality import DISPLAY_SIDES, Link, quality_table, worst_sequences
 from grip.evaluate.quality import format_value as _fmt
 from grip.evaluate.tables import aggregate
+from grip.files import is_failure_marker
 from grip.metrics import heatmap_similarity
 
 QUALITY_TITLE = (
@@ -65,6 +66,7 @@ class Results:
     metrics: dict[str, dict[str, Any]] = field(default_factory=dict)
     physics: dict[str, dict[str, Any]] = field(default_factory=dict)
     heatmaps: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    failed: dict[str, str] = field(default_factory=dict)  # sequence id -> the kind whose file is a failure marker
 
 
 def gather(results_dir: Path) -> Results:
@@ -75,6 +77,9 @@ def gather(results_dir: Path) -> Results:
         folders = sorted(d for d in Path(results_dir).rglob(kind) if d.is_dir())
         for path in sorted(p for folder in folders for p in folder.rglob("*.json")):
             key = next(path.relative_to(f) for f in folders if f in path.parents).with_suffix("").as_posix()
+            if is_failure_marker(path):  # the stage failed for this sequence: failures.json says why
+                out.failed.setdefault(key, kind)
+                continue
             data = json.loads(path.read_text())
             getattr(out, kind)[key] = data
             npz = path.with_suffix(".npz")
@@ -108,7 +113,8 @@ def find_previews(results_dir: Path, out: Path) -> list[Preview]:
     found: dict[str, dict[str, Path]] = {}
     for folder in sorted(d for d in Path(results_dir).rglob("previews") if d.is_dir()):
         for path in sorted(folder.rglob("*")):
-            if path.suffix in (".mp4", ".png") and path.is_file() and not path.name.startswith("."):
+            hidden = path.name.startswith(".")
+            if path.suffix in (".mp4", ".png") and path.is_file() and not hidden and not is_failure_marker(path):
                 found.setdefault(path.relative_to(folder).with_suffix("").as_posix(), {})[path.suffix] = path
     return [
         Preview(key, _relative_url(files.get(".mp4"), out), _relative_url(files.get(".png"), out))
@@ -138,8 +144,8 @@ def read_failures(paths: list[Path]) -> dict[str, str]:
 
 
 def missing_outputs(results: Results) -> dict[str, str]:
-    """Sequences with one of their two results (metrics, physics) missing."""
-    out = {}
+    """Sequences with one of their two results (metrics, physics) missing or failed."""
+    out = {key: f"{kind} failed (see failures.json)" for key, kind in results.failed.items()}
     for key in sorted(set(results.metrics) | set(results.physics)):
         for kind in ("metrics", "physics"):
             if key not in getattr(results, kind):
@@ -482,7 +488,7 @@ def write_report(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = gather(results_dir)
-    failures = read_failures(list(failure_files)) | missing_outputs(results)
+    failures = missing_outputs(results) | read_failures(list(failure_files))  # failures.json says why
     objects = per_object(results)
     overall = aggregate(list(_records(results).values()))
     maps = pooled_heatmaps(results)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import asdict
+from functools import lru_cache
 from pathlib import Path
 
 import trimesh
@@ -30,10 +31,20 @@ class MeshError(ValueError):
 
 
 def load_clean_mesh(path: str | Path) -> trimesh.Trimesh:
-    """Read a cleaned PLY back exactly as written (``process=False``: no merging or reordering)."""
+    """Read a cleaned PLY back exactly as written (``process=False``: no merging or reordering).
+
+    A process reads each file once (``grip batch`` runs a chunk of one object's sequences): the mesh is
+    kept by path, size and mtime, and every call gets its own copy (callers may move it).
+    """
     path = Path(path)
     if not path.is_file():
         raise MeshError(path, "file does not exist")
+    stat = path.stat()
+    return _read_clean_mesh(str(path), stat.st_size, stat.st_mtime_ns).copy()
+
+
+@lru_cache(maxsize=8)
+def _read_clean_mesh(path: str, size: int, mtime_ns: int) -> trimesh.Trimesh:
     try:
         mesh = trimesh.load(path, file_type="ply", process=False, force="mesh")
     except Exception as exc:
@@ -50,9 +61,15 @@ def distance_for_mesh(mesh_path: str | Path, grid: DistanceGridConfig | None = N
     key = hashlib.sha256(text.encode()).hexdigest()[:20]
     cached = cache_dir() / "grip" / "distance" / f"{key}.npz"
     if cached.is_file():
-        return MeshDistance.load(cached)
+        return _load_distance(str(cached), cached.stat().st_mtime_ns)
     mesh = load_clean_mesh(mesh_path)
     distance = MeshDistance.build(mesh.vertices, mesh.faces, grid, watertight=bool(mesh.is_watertight))
     cached.parent.mkdir(parents=True, exist_ok=True)
     distance.save(cached)
     return distance
+
+
+@lru_cache(maxsize=8)
+def _load_distance(path: str, mtime_ns: int) -> MeshDistance:
+    """A cached distance structure, read once per process (its arrays are only read)."""
+    return MeshDistance.load(path)

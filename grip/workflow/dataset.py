@@ -30,9 +30,10 @@ from grip.data.adapters.base import check_sequence_id
 from grip.data.input_hands import with_input_hands
 from grip.data.sequence import SequenceFormatError, read_sequence, write_sequence
 from grip.data.untrusted_hdf5 import open_untrusted
-from grip.files import portable_path, sha256_file
+from grip.files import is_failure_marker, portable_path, sha256_file
 from grip.paths import DEFAULT_WEIGHTS
 from grip.synth.config import load_config, plan
+from grip.workflow.batch import last_error
 
 NETWORKS = ("cnet", "rnet", "anet")
 ADAPTERS = ("synth", "canonical", "generic", "grab", "intercap", "mogaze", "behave")
@@ -146,7 +147,7 @@ def synth_failures(dataset: str, synth_dir: str | Path, planned: list[str], root
     log = root / "logs" / "synth" / f"{dataset}.log"
     errors = card.get("failed_sequences") or {}
     missing = [s for s in planned if s not in written]
-    fallback = _last_error(log) if missing and not card else "synth wrote no file for it"
+    fallback = last_error(log) if missing and not card else "synth wrote no file for it"
     return {s: {"stage": "synth", "log": str(log), "error": str(errors.get(s) or fallback)} for s in missing}
 
 
@@ -249,17 +250,11 @@ def collect_failures(dataset: str, sequences: dict[str, str], stages: list[str],
     for sequence, object_id in sequences.items():
         for stage in stages:
             rule, pattern = stage.split(":", 1)
-            if (root / pattern.format(dataset=dataset, sequence=sequence, object=object_id)).exists():
+            output = root / pattern.format(dataset=dataset, sequence=sequence, object=object_id)
+            if output.exists() and not is_failure_marker(output):
                 continue
             key = object_id if "{object}" in pattern else sequence
             log = root / "logs" / rule / dataset / f"{key}.log"
-            failures[sequence] = {"stage": rule, "log": str(log), "error": _last_error(log)}
+            failures[sequence] = {"stage": rule, "log": str(log), "error": last_error(log)}
             break
     return failures
-
-
-def _last_error(log: Path) -> str:
-    """A log's last line holding "error", else its last line; "no log" without one."""
-    lines = [ln for ln in log.read_text(errors="replace").splitlines() if ln.strip()] if log.is_file() else []
-    errors = [ln for ln in lines if "error" in ln.lower()] or lines
-    return errors[-1] if errors else "no log"

@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from tests.workflow.run import ROOT, snakemake
+from tests.workflow.run import ROOT, job_stats, shell_commands, snakemake
 
 # config folder -> (targets, rules the dry run must plan)
 MATRIX = {
@@ -32,10 +32,11 @@ def test_a_test_config_plans_its_targets(name, tmp_path):
     out = snakemake(tmp_path, *targets, "--dry-run", "--printshellcmds", configfile=configfile, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     text = out.stdout + out.stderr
-    planned = {line.split()[0] for line in text.split("Job stats:", 1)[1].split("\n\n", 1)[0].splitlines()[3:]}
+    planned = set(job_stats(text))  # chunk rules by their stage
     assert rules <= planned, f"{name}: {sorted(rules - planned)} not planned"
     smplx_dir = (yaml.safe_load(configfile.read_text()).get("body_model") or {}).get("smplx_dir")
-    if smplx_dir:  # the body-model options reach every command that loads a body
-        for command in ("grip ingest", "grip prepare", "grip sensors", "grip render", "grip export", "grip train"):
-            lines = [ln for ln in text.splitlines() if ln.removeprefix("Shell command: ").startswith(command)]
-            assert lines and all(f"--smplx-dir {smplx_dir}" in ln for ln in lines), command
+    if smplx_dir:  # the body-model options reach every command that loads a body (chunk jobs: each sequence's)
+        commands = [words for _, words in shell_commands(text)]
+        for command in ("ingest", "prepare", "sensors", "render", "export", "train"):
+            found = [w for w in commands if w[:2] == ["grip", command]]
+            assert found and all(w[w.index("--smplx-dir") + 1] == smplx_dir for w in found), command

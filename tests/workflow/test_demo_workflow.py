@@ -26,10 +26,6 @@ STAGES = (
 )
 
 
-def _demo_is_synth() -> bool:
-    return yaml.safe_load((ROOT / "config" / "config.yaml").read_text())["source"]["adapter"] == "synth"
-
-
 def run_demo(workdir: Path, *args: str, configfile: Path = ROOT / "config" / "config.yaml", timeout: int = 900):
     """Snakemake on the shipped config (or ``configfile``) in ``workdir``."""
     return snakemake(workdir, *args, configfile=configfile, timeout=timeout)
@@ -59,18 +55,28 @@ def test_the_demo_plans_every_stage_for_its_six_sequences(demo_work):
     assert "denoise_arms" not in jobs  # the demo's arms are clean
 
 
-def test_the_slurm_profile_groups_four_sequences_post_sensor_stages_per_job(demo_work):
-    if _demo_is_synth():
-        pytest.xfail("after a finished synth checkpoint Snakemake merges the groups again (test_synth_checkpoint.py)")
+def test_previews_are_planned_for_the_sample_and_the_named_sequences_only(demo_work, tmp_path):
+    config = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+    config["preview"] |= {"sample": 0, "sequences": ["duck_s01_00002"]}
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(config))
+    out = run_demo(demo_work, "--dry-run", configfile=tmp_path / "config.yaml")
+    assert out.returncode == 0, out.stderr[-3000:]
+    text = out.stdout + out.stderr
+    assert job_stats(text)["render_preview"] == 1 and job_stats(text)["check_physics"] == 6
+    assert "previews/duck_s01_00002.mp4" in text and "previews/box_large_s00_00000.mp4" not in text
+
+
+def test_the_slurm_profile_submits_one_job_per_chunk_and_stage(demo_work):
+    """No group jobs: each chunk job is one SLURM job, asking for its rule's runtime per sequence."""
     out = run_demo(demo_work, "--dry-run", "--profile", str(ROOT / "workflow" / "profiles" / "slurm"))
     assert out.returncode == 0, out.stderr[-3000:]
     text = out.stdout + out.stderr
-    groups = text.split("Group job hands")[1:]
-    assert len(groups) == 2  # 6 sequences, 4 per group job
-    members = [re.findall(r"rule (\w+):\n.*?wildcards: dataset=demo, sequence=(\S+)", g, re.S) for g in groups]
-    sequences = [{seq for _, seq in m} for m in members]
-    assert sorted(len(s) for s in sequences) == [2, 4] and not sequences[0] & sequences[1]
-    assert all(len(m) == 6 * len(s) for m, s in zip(members, sequences, strict=True))  # 6 stages per sequence
+    assert "Group job" not in text
+    jobs = job_stats(text)
+    for rule in STAGES[2:-1]:
+        assert jobs[rule] == 6, (rule, jobs)  # six objects of one sequence each: six chunks
+    physics = re.findall(r"rule check_physics_\w+:.*?resources: ([^\n]*)", text, re.S)
+    assert len(physics) == 6 and all("runtime=30" in r for r in physics), physics
 
 
 def test_lint_is_clean():

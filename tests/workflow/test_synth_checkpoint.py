@@ -8,7 +8,6 @@ takes it as done; real Snakemake then plans and runs the stages after it.
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
 import pytest
@@ -134,23 +133,3 @@ def test_the_written_sequences_run_and_failures_json_names_the_one_synth_did_not
     assert failures[failed.sequence_id] == {"stage": "synth", "log": f"logs/synth/{DATASET}.log", "error": ERROR}
     assert failures[corrupt.sequence_id]["stage"] == "clean_mesh"
     assert failed.sequence_id in (results / "report" / "summary.html").read_text()
-
-
-@pytest.mark.slow  # documents a Snakemake bug (15 s)
-@pytest.mark.xfail(
-    strict=True,
-    reason="Snakemake 9.27: a checkpoint finished before the run makes the DAG update at start, so the groups are "
-    "formed twice and the second pass merges the group-components chunks again (GroupJobFactory caches GroupJob "
-    "objects that merge() grows): a group job of all six sequences instead of 4 + 2 (read in snakemake's "
-    "dag.py: where synth runs in the same invocation the groups are formed once, after it; not tested here)",
-)
-def test_after_synth_the_slurm_profile_groups_four_sequences_per_job(tmp_path, anny):
-    objects = ["random_001", "random_004", "duck", "box_large", "random_009", "toy_cylinder"]
-    (tmp_path / "synth.yaml").write_text(yaml.safe_dump(SYNTH | {"sequences": 6, "objects": objects}))
-    write_config(tmp_path, DATASET, tmp_path / "synth.yaml")
-    write_synth_folder(tmp_path / "results" / DATASET / "synth", tmp_path / "synth.yaml", anny)
-    out = snakemake(tmp_path, "--dry-run", "--profile", str(ROOT / "workflow" / "profiles" / "slurm"))
-    assert out.returncode == 0, out.stderr[-3000:]
-    groups = (out.stdout + out.stderr).split("Group job hands")[1:]
-    members = [re.findall(rf"rule (\w+):\n.*?wildcards: dataset={DATASET}, sequence=(\S+)", g, re.S) for g in groups]
-    assert sorted(len({seq for _, seq in m}) for m in members) == [2, 4]  # 6 sequences, 4 per group job

@@ -95,7 +95,9 @@ def test_the_whole_dag_runs_and_a_second_run_has_nothing_to_do(project):
         assert (project / "logs" / "predict_hands" / "wt" / f"{name}.log").is_file()
     for name in ("summary.html", "summary.md", "metrics.png", "physics.png", "heatmaps.png"):
         assert (results / "report" / name).is_file(), name
-    assert (project / "benchmarks" / "refine_hands" / "wt" / "a.tsv").is_file()
+    assert (project / "benchmarks" / "chunks" / "refine_hands" / "wt" / "box_small.0.tsv").is_file()
+    assert json.loads((results / "report" / "failures.json").read_text()) == {}
+    assert json.loads((results / "report" / "upgraded.json").read_text())["failed"] == 0
     assert planned(project) == {}
 
 
@@ -137,7 +139,8 @@ def test_a_mesh_setting_reruns_that_object_and_its_sequences_only(project):
 
 
 @pytest.mark.slow
-def test_adding_a_sequence_runs_only_its_jobs(project, anny):
+def test_adding_a_sequence_runs_only_its_chunk(project, anny):
+    """c joins a's chunk (same object): that chunk reruns, in one process per stage; b's chunk does not."""
     write_sequence_file(project / "data", anny, "c", "box_small", 1.0, n_frames=20)
     jobs = planned(project)
     assert "clean_mesh" not in jobs  # its object is cleaned already
@@ -145,6 +148,9 @@ def test_adding_a_sequence_runs_only_its_jobs(project, anny):
         assert jobs.get(rule) == 1, (rule, jobs)
     assert jobs.get("report") == 1
     assert snakemake(project).returncode == 0
+    chunk_log = (project / "logs" / "chunks" / "check_physics" / "wt" / "box_small.0.log").read_text()
+    assert "] a: ok" in chunk_log and "] c: ok" in chunk_log and '"jobs": 2' in chunk_log
+    assert (project / "logs" / "check_physics" / "wt" / "c.log").is_file()
 
 
 def test_a_corrupt_input_fails_alone_and_the_report_lists_it(project):
@@ -161,6 +167,29 @@ def test_a_corrupt_input_fails_alone_and_the_report_lists_it(project):
     assert "d.h5" in (project / failures["d"]["log"]).read_text()
     assert "d" in (results / "report" / "summary.html").read_text()
     (project / "data" / "d.h5").unlink()
+
+
+@pytest.mark.slow
+def test_a_sequence_that_fails_in_its_chunk_fails_alone(project, anny):
+    """e (NaN poses) shares a's chunk: it fails at ingest, a's results are still written and its chain goes on;
+    failures.json names e's first failed stage, the run's exit status says it failed, the report lists e."""
+    import h5py
+    import numpy as np
+
+    write_sequence_file(project / "data", anny, "e", "box_small", 1.0)
+    with h5py.File(project / "data" / "e.h5", "r+") as f:
+        f["body/root_transl"][3] = np.nan
+    out = snakemake(project)
+    assert out.returncode != 0
+    results = project / "results" / "wt"
+    assert (results / "hands" / "a.h5").stat().st_size > 0 and (results / "previews" / "a.mp4").stat().st_size > 0
+    assert (results / "hands" / "e.h5").stat().st_size == 0  # a failure marker: no reader takes it for a result
+    failures = json.loads((results / "report" / "failures.json").read_text())
+    assert list(failures) == ["e"] and failures["e"]["stage"] == "ingest" and "non-finite" in failures["e"]["error"]
+    assert "e" in (results / "report" / "summary.html").read_text()
+    assert "1 of" in out.stderr and "e (ingest)" in out.stderr
+    (project / "data" / "e.h5").unlink()
+    assert snakemake(project).returncode == 0  # without e: its chunk reruns, nothing fails
 
 
 @pytest.mark.slow

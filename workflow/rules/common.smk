@@ -1,9 +1,11 @@
 # Shared workflow pieces: config validation, the sequence table, wildcard constraints, input functions.
 import grip
 from functools import lru_cache
+from grip.files import is_failure_marker
+from grip.workflow.batch import BatchJob
+from grip.workflow.chunks import plan_chunks
 from grip.workflow.dataset import sequence_table
 from grip.workflow.dataset import weight_paths
-from types import SimpleNamespace
 from snakemake.utils import validate
 
 validate(config, "../schemas/config.schema.yaml")
@@ -96,38 +98,52 @@ def _written_table(synth_dir, card_mtime):
     return {s: written[s] for s in PLANNED if s in written}
 
 
-def table_entry(wildcards):
-    """The table's entry of ``wildcards.sequence``; a clear error for a sequence it does not have."""
-    entries = table()
-    if wildcards.sequence not in entries:
-        why = " (synth did not write it: see its card.json)" if wildcards.sequence in PLANNED else ""
-        raise ValueError(f"sequence {wildcards.sequence!r} is not in dataset {DATASET!r}{why}")
-    return entries[wildcards.sequence]
-
-
 def objects():
     return sorted({entry.object_id for entry in table().values()})
 
 
 def results(stage, pattern):
-    """results/<dataset>/<stage>/<pattern> for every sequence (in input functions: sequences())."""
-    return [f"results/{DATASET}/{stage}/{s}{pattern}" for s in sequences()]
+    """results/<dataset>/<stage>/<pattern> for every sequence (in input functions: sequences()); previews for
+    the previewed ones."""
+    return [f"results/{DATASET}/{stage}/{s}{pattern}" for s in sequences() if stage != "previews" or previewed(s)]
 
 
-def raw_sequence(wildcards):
-    """The canonical file a sequence starts from: the synth output, a canonical file, or a converted one."""
+def preview_sample():
+    """The sequences with previews: ``preview.sample`` per object (the first in table order) or all, and
+    ``preview.sequences``."""
+    sample, extra = config["preview"]["sample"], set(config["preview"]["sequences"])
+    unknown = sorted(extra - set(PLANNED))
+    if unknown:
+        raise ValueError(f"preview.sequences: {unknown[0]!r} is not a sequence of dataset {DATASET!r}")
+    chosen, per_object = set(extra), {}
+    for sequence, entry in PLANNED.items():
+        per_object[entry.object_id] = per_object.get(entry.object_id, 0) + 1
+        if sample == "all" or per_object[entry.object_id] <= sample:
+            chosen.add(sequence)
+    return chosen
+
+
+PREVIEWED = preview_sample()
+
+
+def previewed(sequence):
+    return sequence in PREVIEWED
+
+
+def raw_input(sequence):
+    """What a sequence's ingest waits for: the synth folder (a checkpoint), a canonical file, or a converted one."""
     if ADAPTER == "synth":
-        return f"results/{wildcards.dataset}/synth"
+        return SYNTH_DIR
     if ADAPTER == "canonical":
-        return table_entry(wildcards).source
-    return f"results/{wildcards.dataset}/raw/{wildcards.sequence}.h5"
+        return PLANNED[sequence].source
+    return seq_file("raw", sequence, ".h5")
 
 
-def raw_sequence_file(wildcards):
-    """Like ``raw_sequence`` but the file itself (inside the synth folder for synth)."""
+def raw_source(sequence):
+    """The canonical file a sequence's ingest reads (for synth, its file in the synth folder)."""
     if ADAPTER == "synth":
-        return table_entry(wildcards).source
-    return raw_sequence(wildcards)
+        return table().get(sequence, PLANNED[sequence]).source
+    return raw_input(sequence)
 
 
 def first_of_object(wildcards):
@@ -139,18 +155,11 @@ def first_of_object(wildcards):
 
 
 def object_raw(wildcards):
-    sequence = first_of_object(wildcards)
-    return raw_sequence(SimpleNamespace(dataset=wildcards.dataset, sequence=sequence))
+    return raw_input(first_of_object(wildcards))
 
 
 def object_raw_file(wildcards):
-    sequence = first_of_object(wildcards)
-    return raw_sequence_file(SimpleNamespace(dataset=wildcards.dataset, sequence=sequence))
-
-
-def mesh_of(wildcards):
-    """The cleaned mesh of a sequence's object."""
-    return f"results/{wildcards.dataset}/meshes/{table_entry(wildcards).object_id}.ply"
+    return raw_source(first_of_object(wildcards))
 
 
 def mesh_setting(name):
@@ -158,10 +167,89 @@ def mesh_setting(name):
     return lambda wildcards: config["meshes"]["objects"].get(wildcards.object, {}).get(name, config["meshes"][name])
 
 
-def hands_input(wildcards):
+# -- chunks: each per-sequence stage runs one job per chunk (grip batch: one process, one log per sequence) -------
+# A chunk holds about config["chunk"] sequences of one object (grip.workflow.chunks: stable under additions).
+# A sequence whose command fails leaves failure markers (empty files) at its outputs and the others go on;
+# the stages after it do not run it (grip.workflow.batch). Rules are made per chunk at parse time, from the
+# planned table (for synth: its plan; a planned sequence synth did not write is marked failed at ingest).
+CHUNKS = plan_chunks({s: e.object_id for s, e in PLANNED.items()}, config["chunk"])
+
+
+def rule_name(stage, chunk):
+    """A chunk's rule: ``<stage>_<object>_<k>``, the object id made a Python name (stable when objects change)."""
+    import re
+    import zlib
+
+    tag = re.sub(r"[^A-Za-z0-9_]", "_", chunk.object_id)
+    if tag != chunk.object_id:  # "a.b" and "a_b" stay apart
+        tag += f"_{zlib.crc32(chunk.object_id.encode()):08x}"
+    return f"{stage}_{tag}_{chunk.name.rsplit('.', 1)[1]}"
+
+
+def seq_file(stage, sequence, suffix=""):
+    """results/<dataset>/<stage>/<sequence><suffix>."""
+    return f"results/{DATASET}/{stage}/{sequence}{suffix}"
+
+
+def seq_files(stage, chunk, suffix=""):
+    return [seq_file(stage, s, suffix) for s in chunk.members]
+
+
+def seq_log(stage, sequence):
+    """A sequence's own log of a stage, as before chunks: logs/<stage>/<dataset>/<sequence>.log."""
+    return f"logs/{stage}/{DATASET}/{sequence}.log"
+
+
+def seq_logs(stage, chunk):
+    return [seq_log(stage, s) for s in chunk.members]
+
+
+def chunk_log(stage, chunk):
+    """The chunk job's own log: one line per sequence (ok / FAILED, seconds) and a JSON summary."""
+    return f"logs/chunks/{stage}/{DATASET}/{chunk.name}.log"
+
+
+def chunk_benchmark(stage, chunk):
+    return f"benchmarks/chunks/{stage}/{DATASET}/{chunk.name}.tsv"
+
+
+def preview_chunk(chunk):
+    """The chunk with its previewed sequences only (render_preview's jobs)."""
+    import dataclasses
+
+    return dataclasses.replace(chunk, members=tuple(s for s in chunk.members if previewed(s)))
+
+
+def chunk_mesh(chunk):
+    """The cleaned mesh of a chunk's object."""
+    return f"results/{DATASET}/meshes/{chunk.object_id}.ply"
+
+
+def sequence_mesh(sequence):
+    """The cleaned mesh of a sequence's object."""
+    return f"results/{DATASET}/meshes/{PLANNED[sequence].object_id}.ply"
+
+
+def mesh_of(wildcards):
+    """An input function: the cleaned mesh of ``wildcards.sequence``'s object (a clear error for an unknown id)."""
+    if wildcards.sequence not in PLANNED:
+        raise ValueError(f"sequence {wildcards.sequence!r} is not in dataset {DATASET!r}")
+    return sequence_mesh(wildcards.sequence)
+
+
+def hands_file(sequence):
     """What the hand networks start from: the denoised arms if ANet runs, else the prepared input."""
-    stage = "arms" if config["arms"]["denoise"] else "input"
-    return f"results/{wildcards.dataset}/{stage}/{wildcards.sequence}.h5"
+    return seq_file("arms" if config["arms"]["denoise"] else "input", sequence, ".h5")
+
+
+def batch_jobs(chunk, job):
+    """A chunk rule's params: ``job(sequence)`` (a BatchJob) of each member, as one JSON word each."""
+    return lambda wildcards: [job(s).to_json() for s in chunk.members]
+
+
+def runtime_of(chunk, minutes):
+    """A chunk job's runtime in minutes: ``minutes`` per sequence (resources.runtime, e.g. SLURM's --time)."""
+    return minutes * len(chunk.members)
 
 
 # What the default target asks of each sequence: results/<dataset>/<stage>/<id><suffix>.
@@ -176,11 +264,14 @@ SEQUENCE_OUTPUTS = (
 
 REPORT_HTML = f"results/{DATASET}/report/summary.html"
 FAILURES_JSON = f"results/{DATASET}/report/failures.json"
+VERIFIED_JSON = f"results/{DATASET}/report/upgraded.json"
 
 
 def final_outputs(wildcards):
-    """The default target's input function: every sequence's outputs and the report."""
-    return [*(path for stage, suffix in SEQUENCE_OUTPUTS for path in results(stage, suffix)), REPORT_HTML]
+    """The default target's input function: every sequence's outputs, the report, and the check that no
+    sequence failed (rule verify; in ``--report`` mode, only the report)."""
+    outputs = [*(path for stage, suffix in SEQUENCE_OUTPUTS for path in results(stage, suffix)), REPORT_HTML]
+    return outputs if report_mode() else [*outputs, VERIFIED_JSON]
 
 
 def report_mode():
@@ -212,14 +303,19 @@ def reported_sequences():
     finished = [
         s
         for s, e in entries.items()
-        if all(Path(p).exists() for p in (*sequence_outputs(s), f"results/{DATASET}/meshes/{e.object_id}.json"))
+        if all(
+            Path(p).exists() and not is_failure_marker(p)
+            for p in (*sequence_outputs(s), f"results/{DATASET}/meshes/{e.object_id}.json")
+        )
     ]
     return finished, [s for s in PLANNED if s not in finished]
 
 
 def sequence_outputs(sequence):
-    """A sequence's default-target outputs, and its contact sheet (a file the report shows)."""
+    """A sequence's default-target outputs, and its contact sheet (a file the report shows) where previewed."""
     outputs = [f"results/{DATASET}/{stage}/{sequence}{suffix}" for stage, suffix in SEQUENCE_OUTPUTS]
+    if not previewed(sequence):
+        return [path for path in outputs if "/previews/" not in path]
     return [*outputs, f"results/{DATASET}/previews/{sequence}.png"]
 
 
@@ -246,22 +342,29 @@ def unfinished_sequences(wildcards):
     return [f"{s} ({stage(s)})" for s in reported_sequences()[1]]
 
 
-# -- failures.json (onerror): the sequences without outputs, the stage each stopped at and why ---------------------
-# The per-sequence stages in DAG order: the first whose output (the rule's first) is missing is where a
-# sequence failed (grip.workflow.dataset.collect_failures). convert runs for the adapters only (canonical and
-# synth files are read as they are), denoise_arms when arms.denoise is on; previews and export follow the hands.
-FAILURE_STAGES = (
-    *(("convert",) if ADAPTER not in ("synth", "canonical") else ()),
-    "clean_mesh",
-    "ingest",
-    *(("denoise_arms",) if config["arms"]["denoise"] else ()),
-    "sensors",
-    "predict_hands",
-    "refine_hands",
-    "check_physics",
-    "compute_metrics",
-    "render_preview",
-    "export",
+# -- failures.json: the sequences without outputs, the stage each stopped at and why ---------------------------------
+# The per-sequence stages in DAG order with their first output: the first missing, or a failure marker (an empty
+# file or folder a chunk job left), is where a sequence failed (grip.workflow.dataset.collect_failures); its log
+# is logs/<stage>/<dataset>/<sequence>.log. convert runs for the adapters only (canonical and synth files are read
+# as they are), denoise_arms when arms.denoise is on; previews and export follow the hands.
+STAGE_OUTPUTS = {
+    "convert": "results/{dataset}/raw/{sequence}.h5",
+    "clean_mesh": "results/{dataset}/meshes/{object}.ply",
+    "ingest": "results/{dataset}/input/{sequence}.h5",
+    "denoise_arms": "results/{dataset}/arms/{sequence}.h5",
+    "sensors": "results/{dataset}/sensors/{sequence}",
+    "predict_hands": "results/{dataset}/cnet/{sequence}.h5",
+    "refine_hands": "results/{dataset}/hands/{sequence}.h5",
+    "check_physics": "results/{dataset}/physics/{sequence}.json",
+    "compute_metrics": "results/{dataset}/metrics/{sequence}.json",
+    "render_preview": "results/{dataset}/previews/{sequence}.mp4",
+    "export": "results/{dataset}/export/{sequence}.h5",
+}
+FAILURE_STAGES = tuple(
+    stage
+    for stage in STAGE_OUTPUTS
+    if not (stage == "convert" and ADAPTER in ("synth", "canonical"))
+    and not (stage == "denoise_arms" and not config["arms"]["denoise"])
 )
 # What Snakemake logs when a run is stopped: Ctrl-C / SIGINT, and SIGTERM (it lets running jobs finish).
 CANCEL_MESSAGES = {
@@ -319,9 +422,9 @@ def cancel_signal(logs):
     return None
 
 
-def failure_stages():
-    """``rule:output pattern`` of each of FAILURE_STAGES, from the rules' own outputs (once every rule is defined)."""
-    return [f"{name}:{getattr(rules, name).output[0]}" for name in FAILURE_STAGES]
+def failure_stages(preview=True):
+    """``stage:output pattern`` of each of FAILURE_STAGES (without render_preview: for a sequence not previewed)."""
+    return [f"{name}:{STAGE_OUTPUTS[name]}" for name in FAILURE_STAGES if preview or name != "render_preview"]
 
 
 def collected_failures(cancelled):
@@ -341,9 +444,9 @@ def collected_failures(cancelled):
         except Exception as exc:  # a corrupt card: every planned sequence is synth's failure
             entries, card = {}, False
             failures = {s: unreadable_entry("synth", f"logs/synth/{DATASET}.log", exc) for s in PLANNED}
-    stages = failure_stages()
     for sequence, entry in entries.items():
         try:
+            stages = failure_stages(previewed(sequence))
             failures |= collect_failures(DATASET, {sequence: entry.object_id}, stages)
         except Exception as exc:
             failures[sequence] = unreadable_entry(None, None, exc)
@@ -382,7 +485,8 @@ def explained(entry, cancelled):
 
 def write_failures(logs=()):
     """FAILURES_JSON, atomically (no partial file is left behind): collected_failures; what cannot be collected
-    is named in an entry of its own. Returns the path written, or None (the folder cannot be written)."""
+    is named in an entry of its own. Returns (the path, whether its content changed), or (None, False) when the
+    folder cannot be written. An unchanged file is left as it is (its time too: nothing after it reruns)."""
     import json
 
     try:
@@ -391,16 +495,58 @@ def write_failures(logs=()):
         cancelled = None
     try:
         failures = collected_failures(cancelled)
-    except Exception as exc:  # e.g. FAILURE_STAGES naming a removed rule; say so
+    except Exception as exc:  # e.g. a stage table naming a removed stage; say so
         failures = {"(workflow)": unreadable_entry(None, None, exc)}
     try:
         from grip.files import atomic_write_bytes
 
-        text = json.dumps(failures, indent=1, default=str) + "\n"
-        return str(atomic_write_bytes(FAILURES_JSON, text.encode()))
+        text = (json.dumps(failures, indent=1, default=str) + "\n").encode()
+        if _read_bytes(FAILURES_JSON) == text:
+            return FAILURES_JSON, False
+        return str(atomic_write_bytes(FAILURES_JSON, text)), True
     except Exception as exc:
         warn(f"onerror: {FAILURES_JSON} cannot be written ({type(exc).__name__}: {exc})")
+        return None, False
+
+
+def _read_bytes(path):
+    try:
+        with open(path, "rb") as file:
+            return file.read()
+    except OSError:
         return None
+
+
+def write_failures_file(path, log):
+    """Rule failures: collected_failures of this run's table, atomically, and a line per failure in ``log``."""
+    import json
+    from grip.files import atomic_write_bytes
+
+    failures = collected_failures(None)
+    atomic_write_bytes(path, (json.dumps(failures, indent=1, default=str) + "\n").encode())
+    with open(log, "w") as out:
+        print(f"{len(failures)} sequences failed of {len(PLANNED)} planned", file=out)
+        for sequence, entry in failures.items():
+            print(f"{sequence}: {entry.get('stage')}: {entry.get('error')}", file=out)
+
+
+def verify_upgrade(failures_json, out, log):
+    """Rule verify: ``out`` (the counts) when no sequence the run asks for failed, else an error naming them (the
+    planned sequences synth did not write are reported, not asked for)."""
+    import json
+    from grip.files import write_json
+
+    failures = json.loads(open(failures_json).read())
+    asked = [s for s in sequences() if s in failures]
+    with open(log, "w") as text:
+        for sequence in asked:
+            print(
+                f"{sequence}: failed at {failures[sequence].get('stage')}: {failures[sequence].get('error')}", file=text
+            )
+    if asked:
+        named = ", ".join(f"{s} ({failures[s].get('stage')})" for s in asked[:10]) + (" ..." if len(asked) > 10 else "")
+        raise RuntimeError(f"{len(asked)} of {len(sequences())} sequences failed: {named}; see {failures_json}")
+    write_json(out, {"sequences": len(sequences()), "failed": 0, "not_written_by_synth": len(failures)})
 
 
 def report_after_failure(logs=()):
@@ -410,7 +556,9 @@ def report_after_failure(logs=()):
     import subprocess
 
     try:
-        failures = write_failures(logs)
+        failures, changed = write_failures(logs)
+        if not changed and _newer(REPORT_HTML, FAILURES_JSON):  # e.g. only verify failed; the report says it
+            return
         command = ["grip", "report", "--results", f"results/{DATASET}", "--dataset", DATASET]
         command += ["--out", f"results/{DATASET}/report", *(["--failures", failures] if failures else [])]
         os.makedirs("logs", exist_ok=True)
@@ -418,6 +566,15 @@ def report_after_failure(logs=()):
             subprocess.run([*command, *BODY_OPTIONS], stdout=log, stderr=subprocess.STDOUT, check=False)
     except (Exception, KeyboardInterrupt) as exc:  # a second Ctrl-C stops the report, not Snakemake's exit
         warn(f"onerror: the report after the failure was not written ({type(exc).__name__}: {exc})")
+
+
+def _newer(path, than):
+    import os
+
+    try:
+        return os.path.getmtime(path) >= os.path.getmtime(than)
+    except OSError:
+        return False
 
 
 def warn(message):

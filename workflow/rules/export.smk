@@ -1,22 +1,28 @@
-# Export of the upgraded dataset (canonical HDF5 here; source formats next to, never over, the raw data).
+# Export of the upgraded dataset (canonical HDF5 here; source formats next to, never over, the raw data); one job
+# per chunk (grip batch).
 
+for chunk in CHUNKS:
 
-rule export:
-    input:
-        sequence="results/{dataset}/hands/{sequence}.h5",
-    output:
-        "results/{dataset}/export/{sequence}.h5",
-    log:
-        "logs/export/{dataset}/{sequence}.log",
-    conda:
-        CONDA_ENV
-    threads: 1
-    resources:
-        mem_mb=2000,
-        runtime=10,
-    params:
-        grip_version=GRIP_VERSION,
-        body=BODY_OPTIONS,
-        format=config["export"]["format"],
-    shell:
-        "grip export {input.sequence:q} --format {params.format:q} --out {output:q} {params.body:q} > {log:q} 2>&1"
+    rule:
+        name:
+            rule_name("export", chunk)
+        input:
+            sequences=seq_files("hands", chunk, ".h5"),
+        output:
+            seq_files("export", chunk, ".h5"),
+        log:
+            chunk=chunk_log("export", chunk),
+            sequences=seq_logs("export", chunk),
+        benchmark:
+            chunk_benchmark("export", chunk)
+        conda:
+            CONDA_ENV
+        threads: 1
+        resources:
+            mem_mb=2000,
+            runtime=runtime_of(chunk, 10),
+        params:
+            grip_version=GRIP_VERSION,
+            jobs=batch_jobs(chunk, export_job),
+        shell:
+            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"

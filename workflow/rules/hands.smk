@@ -1,74 +1,85 @@
-# The hands: ANet on noisy arms (optional), CNet from the stage-1 sensors, then the proximity
-# recomputed on CNet's hands and RNet. The weights are inputs: replacing a file reruns what follows.
+# The hands: ANet on noisy arms (optional), CNet from the stage-1 sensors, then the proximity recomputed on CNet's
+# hands and RNet; one job per chunk (grip batch). The weights are inputs: replacing a file reruns what follows.
+
+for chunk in CHUNKS if config["arms"]["denoise"] else ():
+
+    rule:
+        name:
+            rule_name("denoise_arms", chunk)
+        input:
+            sequences=seq_files("input", chunk, ".h5"),
+            mesh=chunk_mesh(chunk),
+            anet=WEIGHTS["anet"],
+        output:
+            seq_files("arms", chunk, ".h5"),
+        log:
+            chunk=chunk_log("denoise_arms", chunk),
+            sequences=seq_logs("denoise_arms", chunk),
+        benchmark:
+            chunk_benchmark("denoise_arms", chunk)
+        conda:
+            CONDA_ENV
+        threads: 1
+        resources:
+            mem_mb=3000,
+            runtime=runtime_of(chunk, 20),
+        params:
+            grip_version=GRIP_VERSION,
+            jobs=batch_jobs(chunk, anet_job),
+        shell:
+            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"
 
 
-rule denoise_arms:
-    input:
-        sequence="results/{dataset}/input/{sequence}.h5",
-        mesh=mesh_of,
-        anet=WEIGHTS["anet"],
-    output:
-        "results/{dataset}/arms/{sequence}.h5",
-    log:
-        "logs/denoise_arms/{dataset}/{sequence}.log",
-    benchmark:
-        "benchmarks/denoise_arms/{dataset}/{sequence}.tsv"
-    conda:
-        CONDA_ENV
-    threads: 1
-    resources:
-        mem_mb=3000,
-        runtime=20,
-    params:
-        grip_version=GRIP_VERSION,
-    shell:
-        "grip predict-stage anet {input.sequence:q} --mesh {input.mesh:q} --anet {input.anet:q} --out {output:q}"
-        " > {log:q} 2>&1"
+for chunk in CHUNKS:
 
+    rule:
+        name:
+            rule_name("predict_hands", chunk)
+        input:
+            sequences=[hands_file(s) for s in chunk.members],
+            sensors=seq_files("sensors", chunk),
+            cnet=WEIGHTS["cnet"],
+        output:
+            seq_files("cnet", chunk, ".h5"),
+        log:
+            chunk=chunk_log("predict_hands", chunk),
+            sequences=seq_logs("predict_hands", chunk),
+        benchmark:
+            chunk_benchmark("predict_hands", chunk)
+        conda:
+            CONDA_ENV
+        threads: 1
+        resources:
+            mem_mb=4000,
+            runtime=runtime_of(chunk, 20),
+        params:
+            grip_version=GRIP_VERSION,
+            jobs=batch_jobs(chunk, cnet_job),
+        shell:
+            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"
 
-rule predict_hands:
-    input:
-        sequence=hands_input,
-        sensors="results/{dataset}/sensors/{sequence}",
-        cnet=WEIGHTS["cnet"],
-    output:
-        "results/{dataset}/cnet/{sequence}.h5",
-    log:
-        "logs/predict_hands/{dataset}/{sequence}.log",
-    benchmark:
-        "benchmarks/predict_hands/{dataset}/{sequence}.tsv"
-    conda:
-        CONDA_ENV
-    threads: 1
-    resources:
-        mem_mb=4000,
-        runtime=20,
-    params:
-        grip_version=GRIP_VERSION,
-    shell:
-        "grip predict-stage cnet {input.sequence:q} --shards {input.sensors:q} --cnet {input.cnet:q} --out {output:q}"
-        " > {log:q} 2>&1"
-
-
-rule refine_hands:
-    input:
-        sequence="results/{dataset}/cnet/{sequence}.h5",
-        mesh=mesh_of,
-        rnet=WEIGHTS["rnet"],
-    output:
-        "results/{dataset}/hands/{sequence}.h5",
-    log:
-        "logs/refine_hands/{dataset}/{sequence}.log",
-    benchmark:
-        "benchmarks/refine_hands/{dataset}/{sequence}.tsv"
-    conda:
-        CONDA_ENV
-    threads: 1
-    resources:
-        mem_mb=4000,
-        runtime=20,
-    params:
-        grip_version=GRIP_VERSION,
-    shell:
-        "grip predict-stage rnet {input.sequence:q} --mesh {input.mesh:q} --rnet {input.rnet:q} --out {output:q}"
-        " > {log:q} 2>&1"
+    rule:
+        name:
+            rule_name("refine_hands", chunk)
+        input:
+            sequences=seq_files("cnet", chunk, ".h5"),
+            mesh=chunk_mesh(chunk),
+            rnet=WEIGHTS["rnet"],
+        output:
+            seq_files("hands", chunk, ".h5"),
+        log:
+            chunk=chunk_log("refine_hands", chunk),
+            sequences=seq_logs("refine_hands", chunk),
+        benchmark:
+            chunk_benchmark("refine_hands", chunk)
+        conda:
+            CONDA_ENV
+        threads: 1
+        resources:
+            mem_mb=4000,
+            runtime=runtime_of(chunk, 20),
+        params:
+            grip_version=GRIP_VERSION,
+            jobs=batch_jobs(chunk, rnet_job),
+        shell:
+            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"

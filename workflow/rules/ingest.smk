@@ -1,49 +1,54 @@
 # Ingestion: dataset files -> canonical sequences (adapters), then the pipeline's input per sequence.
+# One job per chunk of sequences (common.smk: CHUNKS; grip batch runs each sequence's command in one process).
+
+for chunk in CHUNKS if ADAPTER not in ("synth", "canonical") else ():
+
+    rule:
+        name:
+            rule_name("convert", chunk)
+        output:
+            seq_files("raw", chunk, ".h5"),
+        log:
+            chunk=chunk_log("convert", chunk),
+            sequences=seq_logs("convert", chunk),
+        benchmark:
+            chunk_benchmark("convert", chunk)
+        conda:
+            CONDA_ENV
+        threads: 1
+        resources:
+            mem_mb=3000,
+            runtime=runtime_of(chunk, 10),
+        params:
+            grip_version=GRIP_VERSION,
+            jobs=batch_jobs(chunk, convert_job),
+        shell:
+            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"
 
 
-rule convert:
-    output:
-        "results/{dataset}/raw/{sequence}.h5",
-    log:
-        "logs/convert/{dataset}/{sequence}.log",
-    conda:
-        CONDA_ENV
-    threads: 1
-    resources:
-        mem_mb=3000,
-        runtime=10,
-    params:
-        grip_version=GRIP_VERSION,
-        body=BODY_OPTIONS,
-        adapter=ADAPTER,
-        root=config["source"].get("root"),
-        outdir=lambda wildcards: f"results/{wildcards.dataset}/raw",
-        options=adapter_options(),
-        frame=source_frame_options(),
-    shell:
-        "grip ingest --adapter {params.adapter:q} --root {params.root:q} --only {wildcards.sequence:q}"
-        " --out {params.outdir:q} {params.options:q} {params.frame:q} {params.body:q} > {log:q} 2>&1"
+for chunk in CHUNKS:
 
-
-rule ingest:
-    input:
-        raw=raw_sequence,
-        mesh=mesh_of,
-    output:
-        "results/{dataset}/input/{sequence}.h5",
-    log:
-        "logs/ingest/{dataset}/{sequence}.log",
-    conda:
-        CONDA_ENV
-    threads: 1
-    resources:
-        mem_mb=3000,
-        runtime=10,
-    params:
-        grip_version=GRIP_VERSION,
-        body=BODY_OPTIONS,
-        source=raw_sequence_file,
-        input_hands=config["input_hands"],
-    shell:
-        "grip prepare {params.source:q} --out {output:q} --mesh {input.mesh:q} --input-hands {params.input_hands:q}"
-        " {params.body:q} > {log:q} 2>&1"
+    rule:
+        name:
+            rule_name("ingest", chunk)
+        input:
+            raw=lambda wildcards, chunk=chunk: sorted({raw_input(s) for s in chunk.members}),
+            mesh=chunk_mesh(chunk),
+        output:
+            seq_files("input", chunk, ".h5"),
+        log:
+            chunk=chunk_log("ingest", chunk),
+            sequences=seq_logs("ingest", chunk),
+        benchmark:
+            chunk_benchmark("ingest", chunk)
+        conda:
+            CONDA_ENV
+        threads: 1
+        resources:
+            mem_mb=3000,
+            runtime=runtime_of(chunk, 10),
+        params:
+            grip_version=GRIP_VERSION,
+            jobs=batch_jobs(chunk, ingest_job),
+        shell:
+            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"

@@ -1,35 +1,31 @@
 # Physics checks (pybullet): the paper's 5-step rule, the 35-step displacement and a 1 s hold on carried frames, and on
-# supported frames with the support present.
+# supported frames with the support present; one job per chunk (grip batch): the object's collision shape loads once.
 
+for chunk in CHUNKS:
 
-rule check_physics:
-    input:
-        sequence="results/{dataset}/hands/{sequence}.h5",
-        input_hands="results/{dataset}/input/{sequence}.h5",
-        mesh=mesh_of,
-    output:
-        summary="results/{dataset}/physics/{sequence}.json",
-        frames="results/{dataset}/physics/{sequence}.npz",
-    log:
-        "logs/check_physics/{dataset}/{sequence}.log",
-    benchmark:
-        "benchmarks/check_physics/{dataset}/{sequence}.tsv"
-    conda:
-        CONDA_ENV
-    threads: 1
-    resources:
-        mem_mb=3000,
-        runtime=30,
-    params:
-        grip_version=GRIP_VERSION,
-        body=BODY_OPTIONS,
-        every=config["physics"]["every"],
-        max_frames=config["physics"]["max_frames"],
-        max_supported=config["physics"]["max_supported"],
-        protocol=config["physics"]["protocol"],
-    shell:
-        "grip check-physics {input.sequence:q} --mesh {input.mesh:q} --out {output.summary:q}"
-        " --frames-npz {output.frames:q} --every {params.every:q} --max-frames {params.max_frames:q}"
-        " --max-supported {params.max_supported:q} --protocol {params.protocol:q}"
-        " --input-hands {input.input_hands:q} {params.body:q}"
-        " > {log:q} 2>&1"
+    rule:
+        name:
+            rule_name("check_physics", chunk)
+        input:
+            sequences=seq_files("hands", chunk, ".h5"),
+            input_hands=seq_files("input", chunk, ".h5"),
+            mesh=chunk_mesh(chunk),
+        output:
+            summaries=seq_files("physics", chunk, ".json"),
+            frames=seq_files("physics", chunk, ".npz"),
+        log:
+            chunk=chunk_log("check_physics", chunk),
+            sequences=seq_logs("check_physics", chunk),
+        benchmark:
+            chunk_benchmark("check_physics", chunk)
+        conda:
+            CONDA_ENV
+        threads: 1
+        resources:
+            mem_mb=3000,
+            runtime=runtime_of(chunk, 30),
+        params:
+            grip_version=GRIP_VERSION,
+            jobs=batch_jobs(chunk, physics_job),
+        shell:
+            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"

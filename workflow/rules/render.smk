@@ -1,39 +1,37 @@
-# Rendered previews: side-by-side MP4 (input vs upgraded hands) and a contact sheet per sequence.
+# Rendered previews: side-by-side MP4 (input vs upgraded hands) and a contact sheet per previewed sequence (config
+# preview.sample, preview.sequences); one job per chunk, for its previewed sequences.
 
+for chunk in (preview_chunk(c) for c in CHUNKS if any(previewed(s) for s in c.members)):
 
-rule render_preview:
-    input:
-        sequence="results/{dataset}/input/{sequence}.h5",
-        upgraded="results/{dataset}/hands/{sequence}.h5",
-        mesh=mesh_of,
-    output:
-        mp4=report(
-            "results/{dataset}/previews/{sequence}.mp4",
-            caption="../report/preview.rst",
-            category="Previews",
-            subcategory="{sequence}",
-        ),
-        png=report(
-            "results/{dataset}/previews/{sequence}.png",
-            caption="../report/contact_sheet.rst",
-            category="Previews",
-            subcategory="{sequence}",
-        ),
-    log:
-        "logs/render_preview/{dataset}/{sequence}.log",
-    benchmark:
-        "benchmarks/render_preview/{dataset}/{sequence}.tsv"
-    conda:
-        CONDA_ENV
-    threads: 1
-    resources:
-        mem_mb=3000,
-        runtime=20,
-    params:
-        grip_version=GRIP_VERSION,
-        body=BODY_OPTIONS,
-        width=config["preview"]["width"],
-        height=config["preview"]["height"],
-    shell:
-        "grip render {input.sequence:q} --upgraded {input.upgraded:q} --mesh {input.mesh:q} --mp4 {output.mp4:q}"
-        " --png {output.png:q} --width {params.width:q} --height {params.height:q} {params.body:q} > {log:q} 2>&1"
+    rule:
+        name:
+            rule_name("render_preview", chunk)
+        input:
+            sequences=seq_files("input", chunk, ".h5"),
+            upgraded=seq_files("hands", chunk, ".h5"),
+            mesh=chunk_mesh(chunk),
+        output:
+            mp4=[
+                report(path, caption="../report/preview.rst", category="Previews", subcategory=sequence)
+                for sequence, path in zip(chunk.members, seq_files("previews", chunk, ".mp4"))
+            ],
+            png=[
+                report(path, caption="../report/contact_sheet.rst", category="Previews", subcategory=sequence)
+                for sequence, path in zip(chunk.members, seq_files("previews", chunk, ".png"))
+            ],
+        log:
+            chunk=chunk_log("render_preview", chunk),
+            sequences=seq_logs("render_preview", chunk),
+        benchmark:
+            chunk_benchmark("render_preview", chunk)
+        conda:
+            CONDA_ENV
+        threads: 1
+        resources:
+            mem_mb=3000,
+            runtime=runtime_of(chunk, 20),
+        params:
+            grip_version=GRIP_VERSION,
+            jobs=batch_jobs(chunk, render_job),
+        shell:
+            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"

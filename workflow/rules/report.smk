@@ -4,11 +4,25 @@
 # the others (common.smk: sequences, unfinished_sequences).
 
 
+rule failures:
+    input:
+        # every sequence's default-target outputs: written, or failure markers of the stage that failed
+        outputs=lambda wildcards: [path for stage, suffix in SEQUENCE_OUTPUTS for path in results(stage, suffix)],
+    output:
+        "results/{dataset}/report/failures.json",
+    log:
+        "logs/failures/{dataset}.log",
+    localrule: True
+    run:
+        write_failures_file(output[0], log[0])
+
+
 rule report:
     input:
         metrics=lambda wildcards: results("metrics", ".json"),
         physics=lambda wildcards: results("physics", ".json"),
         previews=lambda wildcards: results("previews", ".mp4"),
+        failures="results/{dataset}/report/failures.json",
         synth=synth_folder,
     output:
         html=report(
@@ -50,8 +64,25 @@ rule report:
         body=BODY_OPTIONS,
         results=lambda wildcards: f"results/{wildcards.dataset}",
         outdir=subpath(output.html, parent=True),
-        failures=lambda wildcards, input: ["--failures", f"{input.synth}/card.json"] if input.synth else [],
+        failures=lambda wildcards, input: [
+            *("--failures", input.failures),
+            *(["--failures", f"{input.synth}/card.json"] if input.synth else []),
+        ],
         unfinished=unfinished_sequences,  # for the caption of `snakemake --report`: the sequences it lacks
     shell:
         "grip report --results {params.results:q} --dataset {wildcards.dataset:q} --out {params.outdir:q}"
         " {params.failures:q} {params.body:q} > {log:q} 2>&1"
+
+
+rule verify:
+    # the run fails (after the report) while a sequence has failed: the error names them, failures.json says why
+    input:
+        failures="results/{dataset}/report/failures.json",
+        report="results/{dataset}/report/summary.html",
+    output:
+        "results/{dataset}/report/upgraded.json",
+    log:
+        "logs/verify/{dataset}.log",
+    localrule: True
+    run:
+        verify_upgrade(input.failures, output[0], log[0])

@@ -168,10 +168,23 @@ properties:
     default: {}
   preview:
     type: object
-    description: size of the rendered previews (pixels)
+    description: which sequences get rendered previews, and their size (pixels)
     properties:
       width: {type: integer, minimum: 64, default: 480}
       height: {type: integer, minimum: 64, default: 360}
+      sample:
+        oneOf:
+          - {type: integer, minimum: 0}
+          - {const: all}
+        default: 2
+        description: >-
+          previews for this many sequences per object (the first in table order), or `all`; the report links
+          the previews that exist
+      sequences:
+        type: array
+        items: {type: string}
+        default: []
+        description: sequence ids previewed as well as the sample (e.g. the ones a first report named worst)
     additionalProperties: false
     default: {}
   export:
@@ -247,5 +260,13 @@ properties:
     type: integer
     default: 0
     description: the seed of training and evaluation
+  chunk:
+    type: integer
+    minimum: 1
+    default: 32
+    description: >-
+      sequences per job of each per-sequence stage (one process runs a chunk: imports, body model, networks and
+      the object's structures load once); a chunk holds one object's sequences, about this many
+      (grip.workflow.chunks); one failed sequence fails alone
 required: [dataset]
 additionalProperties: false

@@ -22,20 +22,9 @@ keep-going: true                    # one failed sequence does not stop the othe
 rerun-incomplete: true
 printshellcmds: true
 rerun-triggers: [mtime, params, input, code]
-# Many short sequences: one SLURM job runs the six post-sensor stages of 4 sequences (each a chain
-# predict_hands -> refine_hands -> check_physics, compute_metrics, render_preview -> export), instead
-# of 6 jobs per sequence. A group job asks for what its widest level needs at once (the 4 sequences'
-# predict_hands side by side: 4 CPUs, 4 x 4000 MB) and for the sum of its levels' runtimes. Raise
-# group-components for datasets of many short sequences (and lower it for long ones).
-groups:
-  predict_hands: hands
-  refine_hands: hands
-  check_physics: hands
-  compute_metrics: hands
-  render_preview: hands
-  export: hands
-group-components:
-  hands: 4
+# Each per-sequence stage runs one SLURM job per chunk of sequences (config key `chunk`, default 32: one
+# process loads torch, the body model and the object's structures once for the chunk); a chunk job asks for
+# its rule's runtime per sequence times its sequences. Lower `chunk` for long sequences, raise it for short ones.
 # Training (snakemake train) on a GPU node: set train.device: cuda in the config, then
 # set-resources:
 #   train_cnet: {slurm_partition: gpu, slurm_extra: "'--gres=gpu:1'", mem_mb: 32000, runtime: 240}

@@ -1,11 +1,11 @@
 """Workflow scale: wall time and peak memory of a dry run (``snakemake -n``) over a generated 10,000-sequence table.
 
-The table comes from a synthetic config with ``sequences: N`` (config/synth/train.yaml's objects): the
-workflow reads its plan, so no data file exists or is read while the DAG is built. Each per-sequence stage
-(ingest, sensors, predict_hands, refine_hands, check_physics, compute_metrics, render_preview, export) is one
-job per chunk of sequences (config ``chunk``), plus one clean_mesh per object, synth, failures, report, verify
-and all. ``--quick``: the 10,000-sequence run only. Reported: ``dry_run_10k_s`` (the wall time of ``snakemake
--n``, job descriptions printed), its peak memory, the jobs planned (a second dry run, ``--quiet rules``, prints
+The table is a GRAB-layout folder of N empty files over 50 objects and 10 subjects (the GRAB adapter lists
+sequences from their names, so nothing is read while the DAG is built; a synth config would plan its
+checkpoint only before it ran). Each per-sequence stage (convert, ingest, sensors, predict_hands,
+refine_hands, check_physics, compute_metrics, render_preview, export) is one job per chunk of sequences
+(config ``chunk``), plus one clean_mesh per object, failures, report, verify and all. ``--quick``: the 10,000-sequence run only. Reported: ``dry_run_10k_s`` (the wall time of ``snakemake
+-n -q``; printing the job descriptions adds about as much again), its peak memory, the jobs planned (a second dry run, ``--quiet rules``, prints
 their counts) and the time per job.
 """
 
@@ -23,12 +23,23 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 
 
+OBJECTS = 50  # GRAB has 51 objects
+SUBJECTS = 10
+
+
 def _configs(folder: Path, n_sequences: int) -> Path:
-    synth = yaml.safe_load((ROOT / "config" / "synth" / "train.yaml").read_text())
-    synth["sequences"] = n_sequences
-    (folder / "synth.yaml").write_text(yaml.safe_dump(synth))
+    """A GRAB-layout dataset of ``n_sequences`` empty files (``s<k>/<object>_<action>_<n>.npz``: the GRAB adapter
+    lists sequences from the names alone, nothing is read in a dry run) and its config (SMPL-X bodies)."""
+    grab = folder / "grab"
+    for k in range(n_sequences):
+        subject, rest = k % SUBJECTS, k // SUBJECTS
+        path = grab / f"s{subject + 1}" / f"object{rest % OBJECTS:02d}_pass_{rest // OBJECTS}.npz"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.touch()
+    (folder / "smplx").mkdir()
     config = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
-    config.update(dataset="scale", source={"adapter": "synth", "config": str(folder / "synth.yaml")})
+    config.update(dataset="scale", source={"adapter": "grab", "root": str(grab)})
+    config["body_model"] = {"name": "smplx", "smplx_dir": str(folder / "smplx")}
     config["transfer"] = {"pairs": []}
     (folder / "config.yaml").write_text(yaml.safe_dump(config))
     return folder / "config.yaml"
@@ -44,7 +55,7 @@ def dry_run(n_sequences: int) -> dict:
         cmd = [sys.executable, "-m", "snakemake", "-n", "--snakefile", str(ROOT / "Snakefile")]
         cmd += ["--directory", str(folder), "--configfile", str(config)]
         start = time.perf_counter()
-        subprocess.run(cmd, capture_output=True, text=True, check=True)
+        subprocess.run([*cmd, "-q"], capture_output=True, text=True, check=True)
         seconds = time.perf_counter() - start
         peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss  # the largest child so far: this one
         out = subprocess.run([*cmd, "--quiet", "rules"], capture_output=True, text=True, check=True).stdout

@@ -64,6 +64,11 @@ def register_batch(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("jobs", nargs="*", help="jobs, one JSON object per word")
     p.add_argument("--jobs-file", type=argparse.FileType("r"), default=None, help="jobs, one JSON object per line")
+    p.add_argument(
+        "--summary",
+        default=None,
+        help="also write the summary here (JSON: each job ok or failed, seconds), once every job ran",
+    )
     p.set_defaults(func=cmd_batch)
 
 
@@ -81,7 +86,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
         print(f"grip batch: error: {exc}", file=sys.stderr)
         return 2
     result = run_batch(jobs, main)
-    print(json.dumps(result.summary()))
+    summary = result.summary()
+    if args.summary:
+        from grip.files import write_json
+
+        write_json(args.summary, summary | {"results": [vars(r) for r in result.results]})
+    print(json.dumps(summary))
     return 0
 
 

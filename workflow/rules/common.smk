@@ -131,19 +131,31 @@ def previewed(sequence):
 
 
 def raw_input(sequence):
-    """What a sequence's ingest waits for: the synth folder (a checkpoint), a canonical file, or a converted one."""
+    """What reading a sequence's canonical file waits for: the synth folder (a checkpoint), a canonical file, or
+    the manifest of its chunk's convert job."""
     if ADAPTER == "synth":
         return SYNTH_DIR
     if ADAPTER == "canonical":
         return PLANNED[sequence].source
-    return seq_file("raw", sequence, ".h5")
+    return chunk_manifest("convert", CHUNK_OF[sequence])
+
+
+def raw_manifest(chunk):
+    """What a chunk's ingest waits for: convert's manifest, the synth folder, or the canonical files."""
+    if ADAPTER == "synth":
+        return SYNTH_DIR
+    if ADAPTER == "canonical":
+        return sorted({PLANNED[s].source for s in chunk.members})
+    return chunk_manifest("convert", chunk)
 
 
 def raw_source(sequence):
     """The canonical file a sequence's ingest reads (for synth, its file in the synth folder)."""
     if ADAPTER == "synth":
         return table().get(sequence, PLANNED[sequence]).source
-    return raw_input(sequence)
+    if ADAPTER == "canonical":
+        return PLANNED[sequence].source
+    return seq_file("raw", sequence, ".h5")
 
 
 def first_of_object(wildcards):
@@ -173,6 +185,16 @@ def mesh_setting(name):
 # the stages after it do not run it (grip.workflow.batch). Rules are made per chunk at parse time, from the
 # planned table (for synth: its plan; a planned sequence synth did not write is marked failed at ingest).
 CHUNKS = plan_chunks({s: e.object_id for s, e in PLANNED.items()}, config["chunk"])
+CHUNK_OF = {sequence: chunk for chunk in CHUNKS for sequence in chunk.members}
+
+
+def manifests_of(stage, sequences):
+    """The manifests of ``stage`` for the chunks holding ``sequences``: what a target that reads those sequences'
+    files of that stage waits for. The intermediate stages (convert, ingest, denoise_arms, sensors,
+    predict_hands) declare only their manifests: ~100,000 per-sequence files less for Snakemake to plan over
+    in a 10,000-sequence dataset. Their files are at results/<dataset>/<stage>/<sequence>...; a chunk whose
+    intermediate file was deleted reruns with --forcerun <rule> (or when its manifest is deleted)."""
+    return sorted({chunk_manifest(stage, CHUNK_OF[s]) for s in sequences})
 
 
 def rule_name(stage, chunk):
@@ -200,13 +222,21 @@ def seq_log(stage, sequence):
     return f"logs/{stage}/{DATASET}/{sequence}.log"
 
 
-def seq_logs(stage, chunk):
-    return [seq_log(stage, s) for s in chunk.members]
-
-
 def chunk_log(stage, chunk):
     """The chunk job's own log: one line per sequence (ok / FAILED, seconds) and a JSON summary."""
     return f"logs/chunks/{stage}/{DATASET}/{chunk.name}.log"
+
+
+def chunk_manifest(stage, chunk):
+    """What a chunk job writes last (grip batch --summary: each sequence ok or failed): the stages after it take
+    it as their input instead of the chunk's per-sequence files (a few files for Snakemake to look up per job,
+    not one per sequence). A chunk job reruns when one of its outputs is missing."""
+    return f"results/{DATASET}/chunks/{stage}/{chunk.name}.json"
+
+
+def hands_manifest(chunk):
+    """The manifest of what the hand networks start from: the denoised arms if ANet runs, else the input."""
+    return chunk_manifest("denoise_arms" if config["arms"]["denoise"] else "ingest", chunk)
 
 
 def chunk_benchmark(stage, chunk):
@@ -267,11 +297,27 @@ FAILURES_JSON = f"results/{DATASET}/report/failures.json"
 VERIFIED_JSON = f"results/{DATASET}/report/upgraded.json"
 
 
+# The stages whose chunk manifests stand for the default target's per-sequence outputs.
+FINAL_STAGES = ("refine_hands", "check_physics", "compute_metrics", "render_preview", "export")
+
+
+def final_manifests():
+    """The chunk manifests of FINAL_STAGES (render_preview: the chunks with a previewed sequence)."""
+    return [
+        chunk_manifest(stage, chunk)
+        for stage in FINAL_STAGES
+        for chunk in CHUNKS
+        if stage != "render_preview" or any(previewed(s) for s in chunk.members)
+    ]
+
+
 def final_outputs(wildcards):
-    """The default target's input function: every sequence's outputs, the report, and the check that no
-    sequence failed (rule verify; in ``--report`` mode, only the report)."""
-    outputs = [*(path for stage, suffix in SEQUENCE_OUTPUTS for path in results(stage, suffix)), REPORT_HTML]
-    return outputs if report_mode() else [*outputs, VERIFIED_JSON]
+    """The default target's input function: every chunk's final manifests (each stands for its sequences'
+    outputs), the report, and the check that no sequence failed (rule verify). In ``--report`` mode: the
+    outputs of the sequences that finished, and the report."""
+    if report_mode():
+        return [*(path for stage, suffix in SEQUENCE_OUTPUTS for path in results(stage, suffix)), REPORT_HTML]
+    return [*final_manifests(), REPORT_HTML, VERIFIED_JSON]
 
 
 def report_mode():
@@ -648,7 +694,11 @@ def training_sensors(wildcards):
 
 
 def sensors_of(sequences):
-    return [f"results/{DATASET}/sensors/{s}" for s in sequences]
+    """The sensors manifests of the chunks holding ``sequences`` (grip train reads results/<dataset>/sensors/)."""
+    return manifests_of("sensors", sequences)
+
+
+SENSORS_FOLDER = f"results/{DATASET}/sensors"
 
 
 def trained(name):
@@ -695,7 +745,7 @@ def evaluate_inputs(wildcards):
             " (set evaluate.split, or train.split_file)"
         )
     return {
-        "sequences": [f"results/{DATASET}/input/{s}.h5" for s in tests],
+        "sequences": manifests_of("ingest", tests),
         "meshes": sorted({f"results/{DATASET}/meshes/{table()[s].object_id}.ply" for s in tests}),
         "train_sensors": sensors_of(split_sequences("train")),
         "cnet": evaluated_weights("cnet"),

@@ -33,14 +33,15 @@ rule evaluate:
         grip_version=GRIP_VERSION,
         body=BODY_OPTIONS,
         options=evaluate_options,
-        shards=folder_above("sensors", "train_sensors"),
+        sequences=lambda wildcards: [seq_file("input", s, ".h5") for s in test_sequences()],
+        shards=SENSORS_FOLDER,
         mesh_dir=folder_above("meshes", "meshes"),
         out=subpath(output.md, parent=True),
         every=config["physics"]["every"],
         max_frames=config["physics"]["max_frames"],
         seed=config["seed"],
     shell:
-        "grip evaluate --sequences {input.sequences:q} --mesh-dir {params.mesh_dir:q} --cnet {input.cnet:q}"
+        "grip evaluate --sequences {params.sequences:q} --mesh-dir {params.mesh_dir:q} --cnet {input.cnet:q}"
         " --rnet {input.rnet:q} --anet {input.anet:q} --train-shards {params.shards:q} --train-split train"
         " --out {params.out:q} --every {params.every:q} --max-frames {params.max_frames:q} --seed {params.seed:q}"
         " {params.options:q} {params.body:q} > {log:q} 2>&1"

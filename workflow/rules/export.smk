@@ -7,12 +7,12 @@ for chunk in CHUNKS:
         name:
             rule_name("export", chunk)
         input:
-            sequences=seq_files("hands", chunk, ".h5"),
+            sequences=chunk_manifest("refine_hands", chunk),
         output:
-            seq_files("export", chunk, ".h5"),
+            manifest=chunk_manifest("export", chunk),
+            sequences=seq_files("export", chunk, ".h5"),
         log:
             chunk=chunk_log("export", chunk),
-            sequences=seq_logs("export", chunk),
         benchmark:
             chunk_benchmark("export", chunk)
         conda:
@@ -25,4 +25,4 @@ for chunk in CHUNKS:
             grip_version=GRIP_VERSION,
             jobs=batch_jobs(chunk, export_job),
         shell:
-            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"
+            "grip batch --summary {output.manifest:q} {params.jobs:q} > {log.chunk:q} 2>&1"

@@ -7,14 +7,13 @@ for chunk in CHUNKS if config["arms"]["denoise"] else ():
         name:
             rule_name("denoise_arms", chunk)
         input:
-            sequences=seq_files("input", chunk, ".h5"),
+            sequences=chunk_manifest("ingest", chunk),
             mesh=chunk_mesh(chunk),
             anet=WEIGHTS["anet"],
         output:
-            seq_files("arms", chunk, ".h5"),
+            manifest=chunk_manifest("denoise_arms", chunk),
         log:
             chunk=chunk_log("denoise_arms", chunk),
-            sequences=seq_logs("denoise_arms", chunk),
         benchmark:
             chunk_benchmark("denoise_arms", chunk)
         conda:
@@ -27,7 +26,7 @@ for chunk in CHUNKS if config["arms"]["denoise"] else ():
             grip_version=GRIP_VERSION,
             jobs=batch_jobs(chunk, anet_job),
         shell:
-            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"
+            "grip batch --summary {output.manifest:q} {params.jobs:q} > {log.chunk:q} 2>&1"
 
 
 for chunk in CHUNKS:
@@ -36,14 +35,13 @@ for chunk in CHUNKS:
         name:
             rule_name("predict_hands", chunk)
         input:
-            sequences=[hands_file(s) for s in chunk.members],
-            sensors=seq_files("sensors", chunk),
+            sequences=hands_manifest(chunk),
+            sensors=chunk_manifest("sensors", chunk),
             cnet=WEIGHTS["cnet"],
         output:
-            seq_files("cnet", chunk, ".h5"),
+            manifest=chunk_manifest("predict_hands", chunk),
         log:
             chunk=chunk_log("predict_hands", chunk),
-            sequences=seq_logs("predict_hands", chunk),
         benchmark:
             chunk_benchmark("predict_hands", chunk)
         conda:
@@ -56,20 +54,20 @@ for chunk in CHUNKS:
             grip_version=GRIP_VERSION,
             jobs=batch_jobs(chunk, cnet_job),
         shell:
-            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"
+            "grip batch --summary {output.manifest:q} {params.jobs:q} > {log.chunk:q} 2>&1"
 
     rule:
         name:
             rule_name("refine_hands", chunk)
         input:
-            sequences=seq_files("cnet", chunk, ".h5"),
+            sequences=chunk_manifest("predict_hands", chunk),
             mesh=chunk_mesh(chunk),
             rnet=WEIGHTS["rnet"],
         output:
-            seq_files("hands", chunk, ".h5"),
+            manifest=chunk_manifest("refine_hands", chunk),
+            sequences=seq_files("hands", chunk, ".h5"),
         log:
             chunk=chunk_log("refine_hands", chunk),
-            sequences=seq_logs("refine_hands", chunk),
         benchmark:
             chunk_benchmark("refine_hands", chunk)
         conda:
@@ -82,4 +80,4 @@ for chunk in CHUNKS:
             grip_version=GRIP_VERSION,
             jobs=batch_jobs(chunk, rnet_job),
         shell:
-            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"
+            "grip batch --summary {output.manifest:q} {params.jobs:q} > {log.chunk:q} 2>&1"

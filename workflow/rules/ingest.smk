@@ -7,10 +7,9 @@ for chunk in CHUNKS if ADAPTER not in ("synth", "canonical") else ():
         name:
             rule_name("convert", chunk)
         output:
-            seq_files("raw", chunk, ".h5"),
+            manifest=chunk_manifest("convert", chunk),
         log:
             chunk=chunk_log("convert", chunk),
-            sequences=seq_logs("convert", chunk),
         benchmark:
             chunk_benchmark("convert", chunk)
         conda:
@@ -23,7 +22,7 @@ for chunk in CHUNKS if ADAPTER not in ("synth", "canonical") else ():
             grip_version=GRIP_VERSION,
             jobs=batch_jobs(chunk, convert_job),
         shell:
-            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"
+            "grip batch --summary {output.manifest:q} {params.jobs:q} > {log.chunk:q} 2>&1"
 
 
 for chunk in CHUNKS:
@@ -32,13 +31,12 @@ for chunk in CHUNKS:
         name:
             rule_name("ingest", chunk)
         input:
-            raw=lambda wildcards, chunk=chunk: sorted({raw_input(s) for s in chunk.members}),
+            raw=raw_manifest(chunk),
             mesh=chunk_mesh(chunk),
         output:
-            seq_files("input", chunk, ".h5"),
+            manifest=chunk_manifest("ingest", chunk),
         log:
             chunk=chunk_log("ingest", chunk),
-            sequences=seq_logs("ingest", chunk),
         benchmark:
             chunk_benchmark("ingest", chunk)
         conda:
@@ -51,4 +49,4 @@ for chunk in CHUNKS:
             grip_version=GRIP_VERSION,
             jobs=batch_jobs(chunk, ingest_job),
         shell:
-            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"
+            "grip batch --summary {output.manifest:q} {params.jobs:q} > {log.chunk:q} 2>&1"

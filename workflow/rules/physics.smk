@@ -7,15 +7,15 @@ for chunk in CHUNKS:
         name:
             rule_name("check_physics", chunk)
         input:
-            sequences=seq_files("hands", chunk, ".h5"),
-            input_hands=seq_files("input", chunk, ".h5"),
+            sequences=chunk_manifest("refine_hands", chunk),
+            input_hands=chunk_manifest("ingest", chunk),
             mesh=chunk_mesh(chunk),
         output:
+            manifest=chunk_manifest("check_physics", chunk),
             summaries=seq_files("physics", chunk, ".json"),
             frames=seq_files("physics", chunk, ".npz"),
         log:
             chunk=chunk_log("check_physics", chunk),
-            sequences=seq_logs("check_physics", chunk),
         benchmark:
             chunk_benchmark("check_physics", chunk)
         conda:
@@ -28,4 +28,4 @@ for chunk in CHUNKS:
             grip_version=GRIP_VERSION,
             jobs=batch_jobs(chunk, physics_job),
         shell:
-            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"
+            "grip batch --summary {output.manifest:q} {params.jobs:q} > {log.chunk:q} 2>&1"

@@ -7,10 +7,11 @@ for chunk in (preview_chunk(c) for c in CHUNKS if any(previewed(s) for s in c.me
         name:
             rule_name("render_preview", chunk)
         input:
-            sequences=seq_files("input", chunk, ".h5"),
-            upgraded=seq_files("hands", chunk, ".h5"),
+            sequences=chunk_manifest("ingest", chunk),
+            upgraded=chunk_manifest("refine_hands", chunk),
             mesh=chunk_mesh(chunk),
         output:
+            manifest=chunk_manifest("render_preview", chunk),
             mp4=[
                 report(path, caption="../report/preview.rst", category="Previews", subcategory=sequence)
                 for sequence, path in zip(chunk.members, seq_files("previews", chunk, ".mp4"))
@@ -21,7 +22,6 @@ for chunk in (preview_chunk(c) for c in CHUNKS if any(previewed(s) for s in c.me
             ],
         log:
             chunk=chunk_log("render_preview", chunk),
-            sequences=seq_logs("render_preview", chunk),
         benchmark:
             chunk_benchmark("render_preview", chunk)
         conda:
@@ -34,4 +34,4 @@ for chunk in (preview_chunk(c) for c in CHUNKS if any(previewed(s) for s in c.me
             grip_version=GRIP_VERSION,
             jobs=batch_jobs(chunk, render_job),
         shell:
-            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"
+            "grip batch --summary {output.manifest:q} {params.jobs:q} > {log.chunk:q} 2>&1"

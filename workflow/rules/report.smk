@@ -6,8 +6,8 @@
 
 rule failures:
     input:
-        # every sequence's default-target outputs: written, or failure markers of the stage that failed
-        outputs=lambda wildcards: [path for stage, suffix in SEQUENCE_OUTPUTS for path in results(stage, suffix)],
+        # every chunk's last manifests: each sequence's outputs are written, or failure markers of a failed stage
+        manifests=lambda wildcards: final_manifests(),
     output:
         "results/{dataset}/report/failures.json",
     log:
@@ -19,9 +19,12 @@ rule failures:
 
 rule report:
     input:
-        metrics=lambda wildcards: results("metrics", ".json"),
-        physics=lambda wildcards: results("physics", ".json"),
-        previews=lambda wildcards: results("previews", ".mp4"),
+        # the chunks' manifests (in `snakemake --report`: the finished sequences' files, common.smk: sequences)
+        outputs=lambda wildcards: (
+            [*results("metrics", ".json"), *results("physics", ".json"), *results("previews", ".mp4")]
+            if report_mode()
+            else final_manifests()
+        ),
         failures="results/{dataset}/report/failures.json",
         synth=synth_folder,
     output:

@@ -6,13 +6,12 @@ for chunk in CHUNKS:
         name:
             rule_name("sensors", chunk)
         input:
-            sequences=[hands_file(s) for s in chunk.members],
+            sequences=hands_manifest(chunk),
             mesh=chunk_mesh(chunk),
         output:
-            [directory(path) for path in seq_files("sensors", chunk)],
+            manifest=chunk_manifest("sensors", chunk),
         log:
             chunk=chunk_log("sensors", chunk),
-            sequences=seq_logs("sensors", chunk),
         benchmark:
             chunk_benchmark("sensors", chunk)
         conda:
@@ -25,4 +24,4 @@ for chunk in CHUNKS:
             grip_version=GRIP_VERSION,
             jobs=batch_jobs(chunk, sensors_job),
         shell:
-            "grip batch {params.jobs:q} > {log.chunk:q} 2>&1"
+            "grip batch --summary {output.manifest:q} {params.jobs:q} > {log.chunk:q} 2>&1"

@@ -38,7 +38,7 @@ rule train_cnet:
     params:
         grip_version=GRIP_VERSION,
         options=training_options,
-        shards=folder_above("sensors", "sensors"),
+        shards=SENSORS_FOLDER,
         out=subpath(output.model, parent=True),
     shell:
         "grip train cnet --shards {params.shards:q} --out {params.out:q}"
@@ -89,7 +89,7 @@ rule train_rnet:
     params:
         grip_version=GRIP_VERSION,
         options=training_options,
-        shards=folder_above("sensors", "sensors"),
+        shards=SENSORS_FOLDER,
         out=subpath(output.model, parent=True),
     shell:
         "grip train rnet --shards {params.shards:q} --cnet {input.cnet:q} --rnet-inputs {output.inputs:q}"
@@ -122,7 +122,7 @@ rule train_anet:
     params:
         grip_version=GRIP_VERSION,
         options=training_options,
-        shards=folder_above("sensors", "sensors"),
+        shards=SENSORS_FOLDER,
         out=subpath(output.model, parent=True),
     shell:
         "grip train anet --shards {params.shards:q} --out {params.out:q}"

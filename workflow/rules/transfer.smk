@@ -10,7 +10,7 @@ rule transfer:
 
 rule transfer_grasp:
     input:
-        sequence="results/{dataset}/input/{sequence}.h5",
+        sequence=lambda wildcards: manifests_of("ingest", [wildcards.sequence]),
         mesh=mesh_of,
         target="results/{dataset}/meshes/{object}.ply",
         cnet=WEIGHTS["cnet"],
@@ -32,10 +32,11 @@ rule transfer_grasp:
     params:
         grip_version=GRIP_VERSION,
         body=BODY_OPTIONS,
+        sequence=lambda wildcards: seq_file("input", wildcards.sequence, ".h5"),
         every=config["physics"]["every"],
         max_frames=config["physics"]["max_frames"],
     shell:
-        "grip transfer {input.sequence:q} --mesh {input.mesh:q} --object {input.target:q}"
+        "grip transfer {params.sequence:q} --mesh {input.mesh:q} --object {input.target:q}"
         " --object-id {wildcards.object:q} --out {output.sequence:q} --out-mesh {output.mesh:q}"
         " --summary {output.summary:q} --cnet {input.cnet:q} --rnet {input.rnet:q} --every {params.every:q}"
         " --max-frames {params.max_frames:q} {params.body:q} > {log:q} 2>&1"

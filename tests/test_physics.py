@@ -11,6 +11,7 @@ import numpy as np
 import pybullet as p
 import pytest
 import trimesh
+from scipy.spatial.transform import Rotation
 
 from grip.physics import PhysicsConfig, StabilityChecker, VhacdSettings, decompose, free_fall_displacement
 from grip.physics.vhacd import cache_key
@@ -177,6 +178,19 @@ def test_check_frames_matches_check_per_frame(box_checker):
         assert single.hold_displacement == readings.hold_displacement[frame]
         assert single.rule_rotation == readings.rule_rotation[frame]
     assert len(box_checker.check_frames([], np.zeros((0, 3, 3)), np.zeros((0, 3)))) == 0
+
+
+def test_static_vertices_no_face_uses_change_nothing(box_checker):
+    """The per-bone hand meshes carry only their own vertices: vertices no face uses (here 500, spread over
+    2 m) leave the simulation of a tilted box dropped onto a plate bit for bit the same."""
+    plate_v, plate_f = _plate()
+    extra = np.random.default_rng(0).uniform(-1.0, 1.0, (500, 3))
+    padded = (np.vstack([extra, plate_v]), plate_f + len(extra))
+    tilted = Rotation.from_euler("xyz", [0.3, 0.2, 0.1]).as_matrix()
+    at = np.array([0.0, 0.0, 0.04])
+    alone = box_checker.check([(plate_v, plate_f)], tilted, at)
+    assert alone.rule_displacement > 1e-3 and alone.hold_rotation > 0.1  # it falls and turns onto a face
+    assert box_checker.check([padded], tilted, at) == alone
 
 
 def test_bad_input_raises_value_error_naming_the_problem(box_checker, cache):

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from grip.body.forearms import ForearmPoser, forearm_vertices
+from grip.body.hand_meshes import HandBones, static_meshes
 from grip.geometry.rotations import axis_angle_to_matrix
 from grip.physics import PROTOCOLS, StabilityChecker, Support, protocol_config
 from grip.physics.frames import LIFT_CLEARANCE, frame_kinds, lowest_points, resting_heights
@@ -150,3 +151,16 @@ def test_a_forearm_joins_the_scene_only_within_reach_of_the_object(anny):
         meshes = physics.forearm_meshes(above)  # left 2 cm above the top face, right 5 mm above
         assert len(meshes) == 1 and meshes[0][1] is physics.forearms.faces[1]
         assert physics.forearm_meshes([np.add(v, [0.0, 0.0, 0.5]) for v in above]) == []
+
+
+def test_bone_meshes_carry_only_their_own_vertices_and_the_same_triangles(anny):
+    bones = HandBones(anny, anny.default_shape(), "right")
+    rng = np.random.default_rng(0)
+    surface = rng.normal(size=(int(bones.faces.max()) + 1, 3))
+    near = rng.random(len(surface)) < 0.002
+    full = static_meshes(surface, bones.faces, bones.parts, near)
+    compact = bones.static_meshes(surface, near)
+    assert 0 < len(compact) == len(full) < len(bones.parts)
+    for (v, f), (own, own_faces) in zip(full, compact, strict=True):
+        np.testing.assert_array_equal(own[own_faces], v[f])
+        assert len(own) == len(np.unique(f)) < len(v)

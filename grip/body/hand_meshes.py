@@ -62,7 +62,9 @@ def static_meshes(
 
 
 class HandBones:
-    """The ``side`` hand of one body shape split by bone: ``faces`` (F, 3) of the closed surface, ``parts``."""
+    """The ``side`` hand of one body shape split by bone: ``faces`` (F, 3) of the closed surface, ``parts``;
+    per bone, ``vertex_ids`` (n,) of the surface vertices its faces use and those faces renumbered into
+    them, ``bone_faces`` (f, 3)."""
 
     def __init__(self, body: BodyModel, shape: torch.Tensor | np.ndarray, side: str) -> None:
         spec = body.hands[HANDS.index(side)]
@@ -70,9 +72,21 @@ class HandBones:
         shape = torch.as_tensor(shape, dtype=body.dtype)
         finger_joints = np.asarray(spec.finger_joints).reshape(5, 3)
         self.parts = bone_parts(dominant_joints(body, shape, spec), finger_joints, self.faces)
+        compact = [np.unique(self.faces[part], return_inverse=True) for part in self.parts]
+        self.vertex_ids = [ids for ids, _ in compact]
+        self.bone_faces = [inverse.reshape(-1, 3).astype(np.int64) for _, inverse in compact]
 
     def static_meshes(
         self, vertices: np.ndarray, near: np.ndarray | None = None
     ) -> list[tuple[np.ndarray, np.ndarray]]:
-        """(V + 1, 3) closed surface -> one static mesh per bone (see ``static_meshes``)."""
-        return static_meshes(vertices, self.faces, self.parts, near)
+        """(V + 1, 3) closed surface -> one static mesh per bone: (n, 3) its own vertices, (f, 3) its faces.
+
+        The same triangles as ``static_meshes`` without the other bones' vertices (pybullet reads the same
+        world from them, and converting and copying the whole surface once per bone was most of building a
+        world). ``near``: (V + 1,) bool; bones without a near vertex are left out.
+        """
+        return [
+            (vertices[ids], faces)
+            for ids, faces in zip(self.vertex_ids, self.bone_faces, strict=True)
+            if near is None or near[ids].any()
+        ]

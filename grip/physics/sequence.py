@@ -114,7 +114,8 @@ class SequencePhysics:
         self.checker.close()
 
     def static_meshes(self, surfaces: np.ndarray, sd: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-        """One frame's (2, V + 1, 3) surfaces and (2, V + 1) signed distances -> per-bone static meshes."""
+        """One frame's (2, V + 1, 3) surfaces and (2, V + 1) signed distances -> per-bone static meshes, each
+        (n, 3) of its own vertices and (f, 3) faces (``HandBones.static_meshes``)."""
         return [
             mesh for h, hand in enumerate(self.hands) for mesh in hand.static_meshes(surfaces[h], sd[h] < PHYSICS_REACH)
         ]
@@ -157,7 +158,7 @@ class SequencePhysics:
             rotation = seq.object_rotation[t].astype(np.float64)
             transl = seq.object_transl[t].astype(np.float64)
             gravity = rotation.T @ -UP if gravity_world else -UP
-            local = [((v - transl) @ rotation, f) for v, f in self.static_meshes(hands.surfaces[t], sd[t])]
+            local = self.static_meshes(np.stack([(side - transl) @ rotation for side in hands.surfaces[t]]), sd[t])
             local += self.forearm_meshes([(side[k] - transl) @ rotation for side in arms])
             support = self.checker.resting_support(-gravity) if on_support else None
             readings.append(self.checker.check(local, np.eye(3), np.zeros(3), gravity, support=support))

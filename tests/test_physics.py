@@ -13,7 +13,8 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from grip.physics import PhysicsConfig, StabilityChecker, VhacdSettings, decompose, free_fall_displacement
+from grip.physics import PhysicsConfig, StabilityChecker, VhacdSettings, decompose, free_fall_displacement, stability
+from grip.physics.stability import mass_properties
 from grip.physics.vhacd import cache_key
 
 I3 = np.eye(3)
@@ -135,6 +136,34 @@ def test_vhacd_is_cached_per_mesh_and_settings(tmp_path, monkeypatch):
     other = dataclasses.replace(settings, resolution=50_000)
     assert cache_key(*_mesh(mesh), settings) != cache_key(*_mesh(mesh), other)
     assert decompose(*_mesh(mesh), other, tmp_path / "other").computed
+
+
+def test_the_object_shape_is_built_once_per_process(tmp_path, monkeypatch):
+    """Checkers of one mesh (the same bytes, new arrays) share its mass properties and hulls: V-HACD and the
+    inertia run once; another mass or mesh builds anew, and the cache keeps the last OBJECT_CACHE_SIZE."""
+    built = []  # (object height (m), mass) of every ObjectShape built
+
+    def counted(vertices: np.ndarray, faces: np.ndarray, mass: float):
+        built.append((round(float(np.ptp(vertices[:, 2])), 3), mass))
+        return mass_properties(vertices, faces, mass)
+
+    monkeypatch.setattr(stability, "mass_properties", counted)
+    monkeypatch.setattr(stability, "OBJECT_CACHE_SIZE", 2)
+    stability.clear_object_shapes()
+    box, other = _box((0.03, 0.05, 0.07)), _box((0.04, 0.04, 0.02))
+    with _checker(tmp_path, box) as first, StabilityChecker(*_mesh(box.copy()), cache_dir=tmp_path) as second:
+        assert built == [(0.07, 0.2)] and second.hull_points is first.hull_points
+        assert first.decomposition.computed and not second.decomposition.computed
+        assert second.check([_plate(-0.035)], I3, np.zeros(3)) == first.check([_plate(-0.035)], I3, np.zeros(3))
+    _checker(tmp_path, box, mass=1.0).close()
+    _checker(tmp_path, other).close()  # the third entry: evicts the 0.2 kg box
+    _checker(tmp_path, box, mass=1.0).close()
+    assert built == [(0.07, 0.2), (0.07, 1.0), (0.02, 0.2)]
+    _checker(tmp_path, box).close()
+    assert built[3:] == [(0.07, 0.2)]
+    with pytest.raises(ValueError, match="read-only"):
+        first.hull_points[0, 0] = 1.0
+    stability.clear_object_shapes()
 
 
 def test_centre_of_mass_is_the_volume_centroid(cache):

@@ -16,10 +16,11 @@ from scipy.spatial.transform import Rotation
 from grip.body.forearms import ForearmPoser, forearm_vertices
 from grip.body.hand_meshes import HandBones, static_meshes
 from grip.geometry.rotations import axis_angle_to_matrix
-from grip.physics import PROTOCOLS, StabilityChecker, Support, protocol_config
+from grip.physics import PROTOCOLS, StabilityChecker, Support, protocol_config, stability
 from grip.physics.frames import LIFT_CLEARANCE, frame_kinds, lowest_points, resting_heights
 from grip.physics.protocols import protocol_readings
 from grip.physics.sequence import SequencePhysics
+from grip.physics.vhacd import decompose
 
 TABLE, SHELF = 0.75, 1.0
 
@@ -164,3 +165,14 @@ def test_bone_meshes_carry_only_their_own_vertices_and_the_same_triangles(anny):
     for (v, f), (own, own_faces) in zip(full, compact, strict=True):
         np.testing.assert_array_equal(own[own_faces], v[f])
         assert len(own) == len(np.unique(f)) < len(v)
+
+
+def test_sequences_of_one_object_decompose_it_once(anny, monkeypatch):
+    """A process checking many sequences of one object (a chunked job) builds its collision shape once."""
+    decomposed = []
+    monkeypatch.setattr(stability, "decompose", lambda *a: decomposed.append(1) or decompose(*a))
+    stability.clear_object_shapes()
+    box, shape = trimesh.creation.box((0.1, 0.08, 0.06)), anny.default_shape().numpy()
+    with SequencePhysics(anny, shape, box) as first, SequencePhysics(anny, shape, box.copy()) as second:
+        assert decomposed == [1] and second.checker.hull_points is first.checker.hull_points
+    stability.clear_object_shapes()

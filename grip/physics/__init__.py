@@ -13,6 +13,7 @@ from grip.lazy import lazy_names
 
 _STABILITY = (
     "MassProperties",
+    "ObjectShape",
     "PhysicsConfig",
     "StabilityChecker",
     "StabilityReading",
@@ -20,6 +21,7 @@ _STABILITY = (
     "Support",
     "free_fall_displacement",
     "mass_properties",
+    "object_shape",
 )
 _LAZY = (
     dict.fromkeys(_STABILITY, "grip.physics.stability")
@@ -35,6 +37,7 @@ if TYPE_CHECKING:
     from grip.physics.sequence import SequencePhysics, check_sequence_physics, plan_frames
     from grip.physics.stability import (
         MassProperties,
+        ObjectShape,
         PhysicsConfig,
         StabilityChecker,
         StabilityReading,
@@ -42,6 +45,7 @@ if TYPE_CHECKING:
         Support,
         free_fall_displacement,
         mass_properties,
+        object_shape,
     )
     from grip.physics.vhacd import Decomposition, VhacdSettings, decompose
 
@@ -53,6 +57,7 @@ __all__ = [
     "Decomposition",
     "FrameKinds",
     "MassProperties",
+    "ObjectShape",
     "PhysicsConfig",
     "SequencePhysics",
     "StabilityChecker",
@@ -65,6 +70,7 @@ __all__ = [
     "frame_kinds",
     "free_fall_displacement",
     "mass_properties",
+    "object_shape",
     "plan_frames",
     "protocol_config",
     "select_frames",

@@ -4,7 +4,8 @@ The object is the only dynamic body: a compound of V-HACD convex hulls (cached, 
 ``PhysicsConfig.mass`` (default 0.2 kg; the GRIP paper used 1 kg), its centre of mass at the mesh's
 volume centroid and its inertia tensor computed from the mesh (principal axes as the inertial
 frame). The static bodies are concave triangle meshes exactly as given, mass 0. Every check builds
-a fresh world (the hands move; pybullet frees mesh shapes only on a reset). A rigid static hand does
+a fresh world (the hands move; pybullet frees mesh shapes only on a reset); what depends on the object
+alone (mass properties, hulls) is built once per process (``object_shape``). A rigid static hand does
 not squeeze: what holds an object is support, caging, wedging, or the contact forces that resolve a
 slight overlap. V-HACD hulls are a little larger than the mesh (~0.3 mm on a 4 cm box), so an object
 placed in exact contact starts in a slight overlap.
@@ -29,8 +30,10 @@ resting on a 3,000-face hand-sized mesh takes ~0.8 s per check, against ~10 ms w
 
 from __future__ import annotations
 
+import time
+from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +42,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
-from grip.physics.vhacd import Decomposition, VhacdSettings, decompose, read_hulls
+from grip.physics.vhacd import Decomposition, VhacdSettings, cache_key, decompose, default_cache_dir, read_hulls
 
 Mesh = tuple[np.ndarray, np.ndarray]  # (V,3) float vertices, (F,3) int faces
 SUPPORT_HALF_EXTENT = 1.0  # m: the support surface is a 2 m x 2 m slab centred under the object
@@ -47,6 +50,7 @@ SUPPORT_THICKNESS = 0.1  # m
 STATIC_FRICTION = 1.0  # Bullet multiplies coefficients: with 1.0 here, the object's friction is the contact's
 ROTATION_TOLERANCE = 1e-3  # max |R^T R - I| accepted for an object rotation
 BULLET_DEFAULT_DAMPING = 0.1  # N s/m: btCollisionObject's contact damping where none is set
+OBJECT_CACHE_SIZE = 8  # objects whose ``ObjectShape`` a process keeps (``object_shape``)
 
 
 @dataclass(frozen=True)
@@ -192,6 +196,55 @@ def mass_properties(vertices: np.ndarray, faces: np.ndarray, mass: float) -> Mas
     return MassProperties(np.asarray(mesh.center_mass, dtype=np.float64), axes, moments)
 
 
+@dataclass(frozen=True)
+class ObjectShape:
+    """What every check of one object needs: its mass properties, its V-HACD decomposition (the OBJ on disk)
+    and the (P, 3) corners of those hulls; the arrays are read-only (shared by the checkers of that object)."""
+
+    mass_properties: MassProperties
+    decomposition: Decomposition
+    hull_points: np.ndarray
+
+
+_OBJECT_SHAPES: OrderedDict[tuple[str, float, str], ObjectShape] = OrderedDict()
+
+
+def object_shape(
+    vertices: np.ndarray, faces: np.ndarray, config: PhysicsConfig, cache_dir: Path | None = None
+) -> ObjectShape:
+    """The ``ObjectShape`` of a (V,3)/(F,3) object mesh under ``config``'s mass and V-HACD settings.
+
+    Built once per process for the same mesh bytes, mass, settings and ``cache_dir``: a process checking many
+    sequences of one object (a chunked job) decomposes, reads the hulls and integrates the inertia once. The
+    last ``OBJECT_CACHE_SIZE`` objects are kept; a hit reports ``decomposition.computed`` False, and an entry
+    whose OBJ has left the disk cache is rebuilt.
+    """
+    start = time.perf_counter()
+    vertices, faces = _validated_mesh(vertices, faces, "object mesh")
+    settings = config.vhacd_settings()
+    folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    key = (cache_key(vertices, faces, settings), float(config.mass), str(folder))
+    shape = _OBJECT_SHAPES.get(key)
+    if shape is not None and shape.decomposition.path.is_file():
+        _OBJECT_SHAPES.move_to_end(key)
+        reused = replace(shape.decomposition, computed=False, seconds=time.perf_counter() - start)
+        return replace(shape, decomposition=reused)
+    props = mass_properties(vertices, faces, config.mass)
+    decomposition = decompose(vertices, faces, settings, folder)
+    shape = ObjectShape(props, decomposition, np.vstack(read_hulls(decomposition.path)))
+    for array in (props.center_of_mass, props.principal_axes, props.principal_inertia, shape.hull_points):
+        array.flags.writeable = False
+    _OBJECT_SHAPES[key] = shape
+    while len(_OBJECT_SHAPES) > OBJECT_CACHE_SIZE:
+        _OBJECT_SHAPES.popitem(last=False)
+    return shape
+
+
+def clear_object_shapes() -> None:
+    """Empty the process's ``object_shape`` cache (the V-HACD files on disk stay)."""
+    _OBJECT_SHAPES.clear()
+
+
 class StabilityChecker:
     """Owns one pybullet DIRECT client holding the object; ``check`` a frame, or ``check_frames`` a sequence.
 
@@ -207,10 +260,10 @@ class StabilityChecker:
     ) -> None:
         """Object mesh (V,3)/(F,3) in its own frame; its V-HACD is cached in ``cache_dir`` (``default_cache_dir()``)."""
         self.config = config if config is not None else PhysicsConfig()
-        vertices, faces = _validated_mesh(object_vertices, object_faces, "object mesh")
-        self.mass_properties = mass_properties(vertices, faces, self.config.mass)
-        self.decomposition: Decomposition = decompose(vertices, faces, self.config.vhacd_settings(), cache_dir)
-        self.hull_points = np.vstack(read_hulls(self.decomposition.path))  # (P, 3): the collision shape's corners
+        shape = object_shape(object_vertices, object_faces, self.config, cache_dir)
+        self.mass_properties = shape.mass_properties
+        self.decomposition: Decomposition = shape.decomposition
+        self.hull_points = shape.hull_points  # (P, 3): the collision shape's corners
         self.client: int | None = p.connect(p.DIRECT)
         self.object_id = -1  # the object's body in the world of the latest check
 

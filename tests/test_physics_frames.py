@@ -19,7 +19,7 @@ from grip.geometry.rotations import axis_angle_to_matrix
 from grip.physics import PROTOCOLS, StabilityChecker, Support, protocol_config, stability
 from grip.physics.frames import LIFT_CLEARANCE, frame_kinds, lowest_points, resting_heights
 from grip.physics.protocols import protocol_readings
-from grip.physics.sequence import SequencePhysics
+from grip.physics.sequence import SequencePhysics, subject_rigs
 from grip.physics.vhacd import decompose
 
 TABLE, SHELF = 0.75, 1.0
@@ -167,12 +167,17 @@ def test_bone_meshes_carry_only_their_own_vertices_and_the_same_triangles(anny):
         assert len(own) == len(np.unique(f)) < len(v)
 
 
-def test_sequences_of_one_object_decompose_it_once(anny, monkeypatch):
-    """A process checking many sequences of one object (a chunked job) builds its collision shape once."""
+def test_sequences_of_one_object_and_subject_build_them_once(anny, monkeypatch):
+    """A process checking many sequences of one object (a chunked job) builds its collision shape once, and
+    the hand and forearm rigs once per body shape."""
     decomposed = []
     monkeypatch.setattr(stability, "decompose", lambda *a: decomposed.append(1) or decompose(*a))
     stability.clear_object_shapes()
     box, shape = trimesh.creation.box((0.1, 0.08, 0.06)), anny.default_shape().numpy()
-    with SequencePhysics(anny, shape, box) as first, SequencePhysics(anny, shape, box.copy()) as second:
+    with SequencePhysics(anny, shape, box) as first, SequencePhysics(anny, shape.copy(), box.copy()) as second:
         assert decomposed == [1] and second.checker.hull_points is first.checker.hull_points
+        assert second.forearms is first.forearms and second.hands == first.hands
+        assert subject_rigs(anny, shape).forearms is first.forearms
+        other = subject_rigs(anny, shape + 0.1)
+        assert other.forearms is not first.forearms and other.hands[0] is not first.hands[0]
     stability.clear_object_shapes()

@@ -22,6 +22,7 @@ The protocol (``grip.physics.protocols``) names the simulation settings; every s
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -41,6 +42,7 @@ from grip.physics.protocols import DEFAULT_PROTOCOL, protocol_config, protocol_r
 from grip.physics.stability import PhysicsConfig, StabilityChecker, StabilityReadings
 
 PHYSICS_REACH = 0.01  # m: hand bones with no vertex this close to the object are left out of the world
+SUBJECT_CACHE_SIZE = 4  # body shapes whose ``SubjectRigs`` a process keeps (``subject_rigs``)
 MM = 1000.0
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -93,6 +95,38 @@ def plan_frames(
     return PhysicsFrames(kinds, carried, supported, every, max_frames, max_supported)
 
 
+@dataclass(frozen=True)
+class SubjectRigs:
+    """What the checks of one body shape share: its hand posing, both hands split by bone (left, right)
+    and the forearms (about 0.4 s to build on Anny)."""
+
+    posing: HandPosing
+    hands: tuple[HandBones, HandBones]
+    forearms: ForearmPoser
+
+
+_SUBJECTS: OrderedDict[tuple[int, str, tuple[int, ...], bytes], tuple[BodyModel, SubjectRigs]] = OrderedDict()
+
+
+def subject_rigs(body: BodyModel, shape: np.ndarray) -> SubjectRigs:
+    """The ``SubjectRigs`` of ``body`` with shape (S,), built once per process for the same body and shape
+    values (the hand sets of one sequence, its input hands, a subject's other sequences); the last
+    ``SUBJECT_CACHE_SIZE`` are kept."""
+    values = np.asarray(shape)
+    key = (id(body), values.dtype.str, values.shape, values.tobytes())
+    entry = _SUBJECTS.get(key)
+    if entry is not None and entry[0] is body:
+        _SUBJECTS.move_to_end(key)
+        return entry[1]
+    shape_t = torch.as_tensor(values, dtype=body.dtype)
+    hands = (HandBones(body, shape_t, HANDS[0]), HandBones(body, shape_t, HANDS[1]))
+    rigs = SubjectRigs(HandPosing(body, values), hands, ForearmPoser(body, shape_t))
+    _SUBJECTS[key] = (body, rigs)
+    while len(_SUBJECTS) > SUBJECT_CACHE_SIZE:
+        _SUBJECTS.popitem(last=False)
+    return rigs
+
+
 class SequencePhysics:
     """Stability of the object held by both (static, per-bone) hands at chosen frames of a sequence."""
 
@@ -101,10 +135,10 @@ class SequencePhysics:
     ) -> None:
         self.config = config if config is not None else protocol_config(DEFAULT_PROTOCOL)
         self.checker = StabilityChecker(np.asarray(mesh.vertices), np.asarray(mesh.faces), self.config)
-        shape_t = torch.as_tensor(np.asarray(shape), dtype=body.dtype)
+        rigs = subject_rigs(body, shape)
         self.body = body
-        self.hands = [HandBones(body, shape_t, side) for side in HANDS]
-        self.forearms = ForearmPoser(body, shape_t)
+        self.hands = list(rigs.hands)
+        self.forearms = rigs.forearms
         self.reach_box = np.asarray(mesh.bounds) + np.array([[-1.0], [1.0]]) * PHYSICS_REACH  # object frame
 
     def __enter__(self) -> SequencePhysics:
@@ -259,7 +293,7 @@ def check_sequence_physics(
     timings: the same inputs give the same bytes) and the per-frame arrays (``physics_arrays``).
     """
     config = config if config is not None else protocol_config(protocol)
-    hands = HandPosing(body, seq.shape)(seq)
+    hands = subject_rigs(body, seq.shape).posing(seq)
     sd = signed_distances(distance, seq, hands.surfaces)
     contact, source = contact_mask(seq.contact, sd[:, :, :-1])
     plan = plan_frames(seq, mesh, contact.any(axis=1), every, max_frames, max_supported)
@@ -304,7 +338,7 @@ def input_physics(
     """Readings of ``input_seq``'s hands (the input of ``seq``) on the frames ``plan`` chose for ``seq``."""
     if input_seq.n_frames != seq.n_frames:
         raise ValueError(f"input hands: {input_seq.n_frames} frames, the sequence has {seq.n_frames}")
-    hands = HandPosing(body, input_seq.shape)(input_seq)
+    hands = subject_rigs(body, input_seq.shape).posing(input_seq)
     sd = signed_distances(distance, seq, hands.surfaces)
     carried, supported = physics.check_planned(seq, hands, sd, plan, gravity_world, body_seq=input_seq)
     checked = plan.checked_supported(supported)

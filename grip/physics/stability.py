@@ -16,7 +16,9 @@ travel and the rotation angle at three steps:
 - rule (GRIP paper): stable if it moves < 1 mm after 5 steps. Unsupported, an object falls
   ``free_fall_displacement(5)`` = 2.55 mm in 5 steps (semi-implicit Euler), so the rule asks for support;
 - protocol (older common practice): the displacement after 35 steps, as a number;
-- hold (stricter): stable if it moves < 2 cm in 1 s.
+- hold (stricter): stable if it ends < 2 cm from where it started after 1 s.
+
+Each reading is the pose at its step, not the largest travel up to it.
 
 Friction: Bullet multiplies the two bodies' coefficients, so the static bodies get 1.0 and the object
 gets ``PhysicsConfig.friction``: that value IS the Coulomb coefficient of every contact. Collision
@@ -26,6 +28,12 @@ linear/angular damping are 0. Object pose convention: world point = R @ v + t fo
 Cost: building the world takes ~1 ms plus ~1 ms per 1,000 static faces; each step while in contact
 costs about 1 us per (hull, static triangle) pair whose bounding boxes overlap, so a 16 cm object
 resting on a 3,000-face hand-sized mesh takes ~0.8 s per check, against ~10 ms when nothing touches.
+
+No early stop. A reading fixed at step N is known only at step N: an object past a threshold earlier can
+swing or roll back, and a hold that passes can only pass at step 240. The 35- and 240-step travels are
+reported as numbers too. Only motion free of contact, with nothing in reach, is settled early, and such
+steps cost microseconds. Measured on ``bench physics --quick`` (198 frames), 95 % of the stepping time
+went to frames whose hold passes, 4.5 % to frames whose hold fails, and 0.3 % to steps with no contact.
 """
 
 from __future__ import annotations

@@ -13,7 +13,10 @@ evaluation setting), plus the sequences of ``sequences/test`` of a ``grip synth`
 Keys: ``gt_rule_share``, ``gt_hold_share``, ``flat_rule_share``, ``flat_hold_share``, ``model_rule_share``,
 ``model_hold_share`` (shares of checked carried frames), the same with ``_supported`` for the supported frames,
 ``carried_checked`` / ``supported_checked`` per hand set, ``seconds_per_checked_frame`` (physics time over all
-frames checked, carried and supported, of the three sets), ``protocol`` and ``sequences``.
+frames checked, carried and supported, of the three sets), ``protocol`` and ``sequences``; that time split into
+``stepping_seconds_per_checked_frame`` (inside pybullet's ``stepSimulation``: the same work for the same worlds,
+so what moves it between runs is the machine's load) and ``setup_seconds_per_checked_frame`` (the rest: posing,
+distances, building each world, the per-sequence and per-object setup), the part code changes move.
 """
 
 from __future__ import annotations
@@ -21,9 +24,12 @@ from __future__ import annotations
 import os
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+import pybullet
 from tqdm import tqdm
 
 from grip.body import load_body_model
@@ -70,13 +76,33 @@ def hand_sets(body, pipeline: Pipeline, seq: Sequence, distance) -> dict[str, Se
     return {"gt": with_input_hands(seq, body, "gt"), "flat": flat, "model": model}
 
 
+@contextmanager
+def stepping_clock() -> Iterator[list[float]]:
+    """Seconds spent in ``pybullet.stepSimulation`` during the block, in a one-element list (``grip.physics``
+    calls it through the module, so the wrapper sees every step)."""
+    step, total = pybullet.stepSimulation, [0.0]
+
+    def timed(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return step(*args, **kwargs)
+        finally:
+            total[0] += time.perf_counter() - start
+
+    pybullet.stepSimulation = timed
+    try:
+        yield total
+    finally:
+        pybullet.stepSimulation = step
+
+
 def run(quick: bool = False) -> dict:
     max_frames = 8 if quick else 12
     body = load_body_model("anny")
     pipeline = Pipeline.from_files(DEFAULT_WEIGHTS["cnet"], DEFAULT_WEIGHTS["rnet"], body=body)
     arrays_of: dict[str, list[dict[str, np.ndarray]]] = {kind: [] for kind in KINDS}
     seconds, checked = 0.0, 0
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, stepping_clock() as stepping:
         items = demo_items(Path(tmp))
         synth = os.environ.get("GRIP_BENCH_SYNTH_DIR")
         if synth and not quick:
@@ -98,5 +124,7 @@ def run(quick: bool = False) -> dict:
             out[f"{kind}_hold_share{suffix}"] = round(float(hold.mean()), 4) if len(hold) else None
             out[f"{kind}_{'supported' if prefix else 'carried'}_checked"] = len(rule)
     out["seconds_per_checked_frame"] = round(seconds / max(checked, 1), 4)
+    out["stepping_seconds_per_checked_frame"] = round(stepping[0] / max(checked, 1), 4)
+    out["setup_seconds_per_checked_frame"] = round((seconds - stepping[0]) / max(checked, 1), 4)
     out["physics_seconds"] = round(seconds, 1)
     return out

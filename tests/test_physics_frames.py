@@ -14,11 +14,13 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from grip.body.forearms import ForearmPoser, forearm_vertices
+from grip.body.hand_meshes import HandBones, static_meshes
 from grip.geometry.rotations import axis_angle_to_matrix
-from grip.physics import PROTOCOLS, StabilityChecker, Support, protocol_config
+from grip.physics import PROTOCOLS, StabilityChecker, Support, protocol_config, stability
 from grip.physics.frames import LIFT_CLEARANCE, frame_kinds, lowest_points, resting_heights
 from grip.physics.protocols import protocol_readings
-from grip.physics.sequence import SequencePhysics
+from grip.physics.sequence import SequencePhysics, subject_rigs
+from grip.physics.vhacd import decompose
 
 TABLE, SHELF = 0.75, 1.0
 
@@ -150,3 +152,32 @@ def test_a_forearm_joins_the_scene_only_within_reach_of_the_object(anny):
         meshes = physics.forearm_meshes(above)  # left 2 cm above the top face, right 5 mm above
         assert len(meshes) == 1 and meshes[0][1] is physics.forearms.faces[1]
         assert physics.forearm_meshes([np.add(v, [0.0, 0.0, 0.5]) for v in above]) == []
+
+
+def test_bone_meshes_carry_only_their_own_vertices_and_the_same_triangles(anny):
+    bones = HandBones(anny, anny.default_shape(), "right")
+    rng = np.random.default_rng(0)
+    surface = rng.normal(size=(int(bones.faces.max()) + 1, 3))
+    near = rng.random(len(surface)) < 0.002
+    full = static_meshes(surface, bones.faces, bones.parts, near)
+    compact = bones.static_meshes(surface, near)
+    assert 0 < len(compact) == len(full) < len(bones.parts)
+    for (v, f), (own, own_faces) in zip(full, compact, strict=True):
+        np.testing.assert_array_equal(own[own_faces], v[f])
+        assert len(own) == len(np.unique(f)) < len(v)
+
+
+def test_sequences_of_one_object_and_subject_build_them_once(anny, monkeypatch):
+    """A process checking many sequences of one object (a chunked job) builds its collision shape once, and
+    the hand and forearm rigs once per body shape."""
+    decomposed = []
+    monkeypatch.setattr(stability, "decompose", lambda *a: decomposed.append(1) or decompose(*a))
+    stability.clear_object_shapes()
+    box, shape = trimesh.creation.box((0.1, 0.08, 0.06)), anny.default_shape().numpy()
+    with SequencePhysics(anny, shape, box) as first, SequencePhysics(anny, shape.copy(), box.copy()) as second:
+        assert decomposed == [1] and second.checker.hull_points is first.checker.hull_points
+        assert second.forearms is first.forearms and second.hands == first.hands
+        assert subject_rigs(anny, shape).forearms is first.forearms
+        other = subject_rigs(anny, shape + 0.1)
+        assert other.forearms is not first.forearms and other.hands[0] is not first.hands[0]
+    stability.clear_object_shapes()

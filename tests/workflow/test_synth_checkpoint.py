@@ -122,7 +122,8 @@ def test_the_written_sequences_run_and_failures_json_names_the_one_synth_did_not
     synth = work / "results" / DATASET / "synth"
     card_time = (synth / "card.json").stat().st_mtime_ns
     # the cheap stages for real (`--until ingest` plans nothing across a checkpoint: snakemake issue #2824)
-    targets = [f"results/{DATASET}/input/{job.sequence_id}.h5" for job in (written, corrupt)]
+    # (the input files are undeclared outputs of their chunk's ingest job: its manifest is the target)
+    targets = [f"results/{DATASET}/chunks/ingest/{job.object_id}.0.json" for job in (written, corrupt)]
     run = snakemake(work, "--keep-going", *targets)
     assert run.returncode != 0  # the corrupt sequence's mesh cannot be cleaned
     results = work / "results" / DATASET

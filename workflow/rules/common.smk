@@ -302,18 +302,21 @@ FINAL_STAGES = ("refine_hands", "check_physics", "compute_metrics", "render_prev
 
 
 def final_manifests():
-    """The chunk manifests of FINAL_STAGES (render_preview: the chunks with a previewed sequence)."""
+    """The chunk manifests of FINAL_STAGES (render_preview: the chunks with a previewed sequence) of the chunks
+    that run: for synth, those holding a sequence synth wrote (in an input function: after its checkpoint)."""
+    written = table()
     return [
         chunk_manifest(stage, chunk)
         for stage in FINAL_STAGES
         for chunk in CHUNKS
-        if stage != "render_preview" or any(previewed(s) for s in chunk.members)
+        if any(s in written for s in chunk.members)
+        and (stage != "render_preview" or any(previewed(s) for s in chunk.members))
     ]
 
 
 def final_outputs(wildcards):
     """The default target's input function: every chunk's final manifests (each stands for its sequences'
-    outputs), the report, and the check that no sequence failed (rule verify). In ``--report`` mode: the
+    outputs), the report, and the check that no sequence failed (the verify rule); in ``--report`` mode the
     outputs of the sequences that finished, and the report."""
     if report_mode():
         return [*(path for stage, suffix in SEQUENCE_OUTPUTS for path in results(stage, suffix)), REPORT_HTML]

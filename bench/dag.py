@@ -1,12 +1,13 @@
-"""Workflow scale: wall time and peak memory of a dry run (``snakemake -n``) over a generated 10,000-sequence table.
+"""Workflow scale: wall time and peak memory of a dry run (``snakemake -n -q``) over a 10,000-sequence table.
 
 The table is a GRAB-layout folder of N empty files over 50 objects and 10 subjects (the GRAB adapter lists
 sequences from their names, so nothing is read while the DAG is built; a synth config would plan its
 checkpoint only before it ran). Each per-sequence stage (convert, ingest, sensors, predict_hands,
 refine_hands, check_physics, compute_metrics, render_preview, export) is one job per chunk of sequences
-(config ``chunk``), plus one clean_mesh per object, failures, report, verify and all. ``--quick``: the 10,000-sequence run only. Reported: ``dry_run_10k_s`` (the wall time of ``snakemake
--n -q``; printing the job descriptions adds about as much again), its peak memory, the jobs planned (a second dry run, ``--quiet rules``, prints
-their counts) and the time per job.
+(config ``chunk``), plus one clean_mesh per object, failures, report, verify and all. ``--quick``: the
+10,000-sequence run only; the full run also 1,000 and 30,000. Reported: ``dry_run_10k_s`` (the wall time of
+``snakemake -n -q``; printing the job descriptions adds about as much again), its peak memory, the jobs
+planned (a second dry run, ``--quiet rules``, prints their counts) and the time per job.
 """
 
 from __future__ import annotations

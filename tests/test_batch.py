@@ -93,6 +93,7 @@ def test_output_of_both_streams_and_file_descriptors_goes_to_the_log_and_an_exce
     assert "did not write" in (tmp_path / "silent.log").read_text() and is_failure_marker(tmp_path / "silent.out")
 
 
+@pytest.mark.slow  # two fresh processes (18 s); the workflow tests run grip batch through Snakemake
 def test_the_cli_reads_jobs_and_ends_with_a_json_summary(sequences, tmp_path):
     jobs = tmp_path / "jobs.txt"
     jobs.write_text("\n".join(export_job(sequences, tmp_path, n).to_json() for n in ("a", "b")) + "\n")

@@ -250,6 +250,12 @@ def preview_chunk(chunk):
     return dataclasses.replace(chunk, members=tuple(s for s in chunk.members if previewed(s)))
 
 
+def reported(path, **caption):
+    """``report(path, ...)`` for ``snakemake --report``, but a failure marker (a sequence whose preview failed
+    inside its chunk) as a plain output: the report packs the previews that exist, not empty files."""
+    return path if is_failure_marker(path) else report(path, **caption)
+
+
 def chunk_mesh(chunk):
     """The cleaned mesh of a chunk's object."""
     return f"results/{DATASET}/meshes/{chunk.object_id}.ply"

@@ -13,11 +13,11 @@ for chunk in (preview_chunk(c) for c in CHUNKS if any(previewed(s) for s in c.me
         output:
             manifest=chunk_manifest("render_preview", chunk),
             mp4=[
-                report(path, caption="../report/preview.rst", category="Previews", subcategory=sequence)
+                reported(path, caption="../report/preview.rst", category="Previews", subcategory=sequence)
                 for sequence, path in zip(chunk.members, seq_files("previews", chunk, ".mp4"))
             ],
             png=[
-                report(path, caption="../report/contact_sheet.rst", category="Previews", subcategory=sequence)
+                reported(path, caption="../report/contact_sheet.rst", category="Previews", subcategory=sequence)
                 for sequence, path in zip(chunk.members, seq_files("previews", chunk, ".png"))
             ],
         log:

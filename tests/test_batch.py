@@ -52,6 +52,27 @@ def test_a_failing_command_fails_alone_and_leaves_markers(sequences, tmp_path):
     assert "grip export" in (tmp_path / "logs" / "a.log").read_text()
 
 
+def test_a_rerun_replaces_what_an_earlier_run_left(tmp_path):
+    """Snakemake removes declared outputs before a job; the chunk's undeclared per-sequence outputs go here
+    (a shard folder that still holds the last run's shards is refused by grip sensors)."""
+    folder, file = tmp_path / "shards", tmp_path / "out.json"
+    folder.mkdir()
+    (folder / "index.json").write_text("old")
+    file.write_text("old")
+
+    def command(argv: list[str]) -> int:
+        if folder.exists():
+            raise RuntimeError("the old folder is still there")
+        folder.mkdir()
+        (folder / "new.json").write_text("new")
+        file.write_text("new")
+        return 0
+
+    result = run_batch([BatchJob("a", ("x",), tmp_path / "a.log", (file,), folders=(folder,))], command)
+    assert result.failed == [] and sorted(p.name for p in folder.iterdir()) == ["new.json"]
+    assert file.read_text() == "new"
+
+
 def test_a_job_whose_input_is_a_failure_marker_does_not_run(sequences, tmp_path):
     marker = tmp_path / "in" / "a.h5"
     marker.parent.mkdir()

@@ -155,6 +155,8 @@ def run_job(job: BatchJob, main: Callable[[list[str]], int]) -> JobResult:
         job.log.write_text(message + "\n")
         mark_failed(job)
         return JobResult(job.name, False, time.perf_counter() - start, message, skipped=True)
+    for path in (*job.outputs, *job.folders):  # what an earlier run left (Snakemake knows only the manifests)
+        _remove(path)
     error = ""
     with output_to(job.log):
         print("grip " + " ".join(job.argv), flush=True)

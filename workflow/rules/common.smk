@@ -320,6 +320,14 @@ def final_manifests():
     ]
 
 
+def sequence_results(wildcards):
+    """What failures and report wait for: every chunk's final manifests; in ``snakemake --report`` mode the
+    files of the sequences that finished (a failed or cancelled chunk is not planned again there)."""
+    if report_mode():
+        return [*results("metrics", ".json"), *results("physics", ".json"), *results("previews", ".mp4")]
+    return final_manifests()
+
+
 def final_outputs(wildcards):
     """The default target's input function: every chunk's final manifests (each stands for its sequences'
     outputs), the report, and the check that no sequence failed (the verify rule); in ``--report`` mode the

@@ -7,7 +7,7 @@
 rule failures:
     input:
         # every chunk's last manifests: each sequence's outputs are written, or failure markers of a failed stage
-        manifests=lambda wildcards: final_manifests(),
+        manifests=sequence_results,
     output:
         "results/{dataset}/report/failures.json",
     log:
@@ -20,11 +20,7 @@ rule failures:
 rule report:
     input:
         # the chunks' manifests (in `snakemake --report`: the finished sequences' files, common.smk: sequences)
-        outputs=lambda wildcards: (
-            [*results("metrics", ".json"), *results("physics", ".json"), *results("previews", ".mp4")]
-            if report_mode()
-            else final_manifests()
-        ),
+        outputs=sequence_results,
         failures="results/{dataset}/report/failures.json",
         synth=synth_folder,
     output:

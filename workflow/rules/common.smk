@@ -597,9 +597,10 @@ def verify_upgrade(failures_json, out, log):
     """Rule verify: ``out`` (the counts) when no sequence the run asks for failed, else an error naming them (the
     planned sequences synth did not write are reported, not asked for)."""
     import json
+    from pathlib import Path
     from grip.files import write_json
 
-    failures = json.loads(open(failures_json).read())
+    failures = json.loads(Path(failures_json).read_text())
     asked = [s for s in sequences() if s in failures]
     with open(log, "w") as text:
         for sequence in asked:

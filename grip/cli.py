@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable
 
@@ -100,10 +101,25 @@ def main(argv: list[str] | None = None) -> int:
     line on stderr and exit status 2, from every command; the commands name their own data errors."""
     args = build_parser().parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
     except OSError as exc:
         print(f"grip {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    if argv is None and args.command == "batch":
+        _exit_now(status)
+    return status
+
+
+def _exit_now(status: int) -> None:
+    """End a ``grip batch`` process as soon as its manifest is written, skipping interpreter teardown.
+
+    Tearing down torch and pybullet takes about 0.8 s, while the job's outputs already exist: a Ctrl-C
+    landing then leaves Snakemake's incomplete mark on a written manifest (and ``--report`` refuses it).
+    Only for the console script (``argv is None``): ``main([...])`` called in a process returns.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
 
 
 if __name__ == "__main__":

@@ -304,7 +304,8 @@ def good(n: int = 5) -> dict[str, np.ndarray]:
         ("i", {**good(), "ambient": np.full((5, 2, 4), 1234.567)}, "'i', feature 'ambient'.*float16"),
         ("j", {**good(), "label": np.array(["x"] * 5)}, "'j', feature 'label'.*dtype"),
         ("k", {**good(), "bad/name": np.zeros(5)}, "feature name.*'bad/name'"),
-        ("x/y", good(), "sequence id.*'x/y'"),
+        ("x//y", good(), "sequence id.*'x//y'"),
+        ("../y", good(), r"sequence id.*'\.\./y'"),
         ("", good(), "sequence id.*''"),
     ],
 )
@@ -316,6 +317,24 @@ def test_bad_input_raises_and_the_writer_goes_on(tmp_path, sid, features, messag
         assert str(tmp_path) in str(info.value)
         writer.add("z", good(2))
     assert list_sequences(tmp_path) == {"a": 5, "z": 2}
+
+
+ID_PART = st.text(alphabet="a%2F_.1", min_size=1, max_size=4).filter(lambda part: part not in (".", ".."))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.lists(ID_PART, min_size=1, max_size=3).map("/".join), min_size=1, max_size=6, unique=True))
+def test_nested_ids_round_trip_through_the_shards(tmp_path, ids):
+    """GRAB / InterCap ids nest with '/' ('s1/mug_drink_1'); each reads back under its own id, its own data,
+    even where escaping could collide ('a/b' against 'a%2Fb')."""
+    folder = Path(tempfile.mkdtemp(dir=tmp_path))
+    shutil.rmtree(folder)
+    with ShardWriter(folder, SMALL) as writer:
+        for k, sid in enumerate(ids):
+            writer.add(sid, {"ambient": np.full((3, 2, 4), k / 10, np.float32)})
+    assert list(list_sequences(folder)) == ids
+    for k, sid in enumerate(ids):
+        np.testing.assert_allclose(iter_sequence(folder, sid)["ambient"], k / 10, atol=1e-3)
 
 
 def test_reserved_attribute_refused_and_existing_folder_refused(tmp_path):

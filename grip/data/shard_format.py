@@ -20,6 +20,16 @@ HALF_TOLERANCE = 1e-3
 GROUP_RESERVED = ("n_frames", "features", "grip_version")
 
 
+def group_name(sequence_id: str) -> str:
+    """The HDF5 group of a sequence under ``/sequences``: its id with ``%`` and ``/`` percent-escaped.
+
+    Dataset ids nest (GRAB ``s1/mug_drink_1``, InterCap ``01/01/Seg_0``); an HDF5 name with ``/`` would
+    be a path of groups, so the id is escaped, reversibly and one to one; ids without ``%`` or ``/``
+    are their own group name. The index keeps the ids themselves.
+    """
+    return sequence_id.replace("%", "%25").replace("/", "%2F")
+
+
 class ShardFormatError(ValueError):
     """Shard data violates the schema; the message names the file (or folder) and the field or sequence."""
 

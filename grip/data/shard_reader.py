@@ -12,7 +12,14 @@ from typing import Any
 import h5py
 import numpy as np
 
-from grip.data.shard_format import INDEX_NAME, INDEX_SCHEMA, SHARD_SCHEMA, SHARD_SCHEMA_VERSION, ShardFormatError
+from grip.data.shard_format import (
+    INDEX_NAME,
+    INDEX_SCHEMA,
+    SHARD_SCHEMA,
+    SHARD_SCHEMA_VERSION,
+    ShardFormatError,
+    group_name,
+)
 from grip.data.untrusted_hdf5 import open_untrusted
 
 
@@ -214,9 +221,9 @@ def read_slice(node: h5py.Dataset, sequence_id: str, name: str, frames: slice) -
 
 
 def sequence_group(path: Path, f: h5py.File, sequence_id: str) -> h5py.Group:
-    """The group /sequences/<sequence_id> of an open shard; ShardFormatError naming the file if absent."""
+    """The group /sequences/<group_name(sequence_id)> of an open shard; ShardFormatError naming the file if absent."""
     try:
-        group = f["sequences"].get(sequence_id)
+        group = f["sequences"].get(group_name(sequence_id))
     except (OSError, KeyError, RuntimeError) as exc:
         raise ShardFormatError(path, f"sequence {sequence_id!r}", f"is unreadable ({exc})") from exc
     if not isinstance(group, h5py.Group):

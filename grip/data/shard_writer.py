@@ -27,6 +27,7 @@ from grip.data.shard_format import (
     SHARD_SCHEMA_VERSION,
     ShardConfig,
     ShardFormatError,
+    group_name,
 )
 from grip.files import DroppingAfterError, write_json
 
@@ -39,9 +40,18 @@ log = logging.getLogger(__name__)
 
 
 def _check_name(path: Path, what: str, name: object) -> None:
-    """Sequence ids and feature names: non-empty str, no '/', not '.', no NUL."""
+    """Feature, attribute and provenance names: non-empty str, no '/', not '.', no NUL."""
     if not isinstance(name, str) or not name or "/" in name or "\x00" in name or name in (".", ".."):
         raise ShardFormatError(path, what, f"{name!r} is not a valid name (a non-empty string without '/')")
+
+
+def _check_sequence_id(path: Path, sequence_id: object) -> None:
+    """Sequence ids: non-empty str without NUL, no empty, '.' or '..' part ('/' nests, as in GRAB's ids)."""
+    parts = sequence_id.split("/") if isinstance(sequence_id, str) else [""]
+    if "\x00" in str(sequence_id) or any(part in ("", ".", "..") for part in parts):
+        raise ShardFormatError(
+            path, "sequence id", f"{sequence_id!r} is not a valid id (non-empty '/'-separated parts, no '.' or '..')"
+        )
 
 
 def _stored_array(path: Path, where: str, value: object, half: bool) -> np.ndarray:
@@ -158,7 +168,7 @@ class ShardWriter:
         """Validate and write one sequence: ``features`` maps names to (T, ...) arrays, one T >= 1."""
         if self._paths is not None or self._aborted:
             raise RuntimeError(f"{self.folder}: ShardWriter is already closed")
-        _check_name(self.folder, "sequence id", sequence_id)
+        _check_sequence_id(self.folder, sequence_id)
         if sequence_id in self._sequences:
             raise ShardFormatError(self.folder, f"sequence {sequence_id!r}", "was already added (duplicate id)")
         attrs = self._checked_attrs(sequence_id, attrs)
@@ -267,9 +277,10 @@ class ShardWriter:
         self._file.create_group("sequences")
 
     def _write_group(self, sequence_id: str, arrays: dict[str, np.ndarray], attrs: dict[str, str]) -> None:
-        """One group /sequences/<id>: a chunked dataset per feature, provenance and attrs."""
+        """One group /sequences/<group_name(id)>: a chunked dataset per feature, provenance and attrs."""
         sequences, n_frames = self._file["sequences"], next(iter(arrays.values())).shape[0]
-        group = sequences.create_group(sequence_id)
+        name = group_name(sequence_id)
+        group = sequences.create_group(name)
         try:
             for name, arr in arrays.items():
                 chunks = (min(self.config.chunk_frames, n_frames), *arr.shape[1:])
@@ -277,7 +288,7 @@ class ShardWriter:
             group.attrs.update(_provenance_attrs(self.provenance))
             group.attrs.update({"n_frames": n_frames, "features": json.dumps(list(arrays)), **attrs})
         except BaseException:
-            del sequences[sequence_id]
+            del sequences[name]
             raise
 
     def _finish_shard(self) -> None:

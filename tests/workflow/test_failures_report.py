@@ -77,7 +77,8 @@ def test_the_report_after_a_keep_going_run_packs_what_finished_and_names_the_fai
 
 def test_a_cancelled_run_says_cancelled_and_its_report_still_packs(failed_run, anny):
     """Ctrl-C while the jobs of a new sequence c run: c is "cancelled" (its killed job's log has no error of its
-    own), d stays a failure or is cancelled too (its clean_mesh may have been killed), never "no log"."""
+    own), d stays a failure or is cancelled too (its clean_mesh may have been killed), never "no log". c joins
+    a's chunk, whose jobs rerun a too: a is cancelled at the stage that was rerunning, or untouched."""
     write_sequence_file(failed_run / "data", anny, "c", "box_small", 1.0, n_frames=20)
     ingest_log = failed_run / "logs" / "ingest" / "wt" / "c.log"
     proc = subprocess.Popen(
@@ -99,7 +100,8 @@ def test_a_cancelled_run_says_cancelled_and_its_report_still_packs(failed_run, a
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     failures = json.loads((report_folder(failed_run) / "failures.json").read_text())
-    assert sorted(failures) == ["c", "d"], failures
+    assert {"c", "d"} <= set(failures) <= {"a", "c", "d"}, failures
+    assert "a" not in failures or failures["a"]["cancelled"] is True, failures
     assert failures["c"]["cancelled"] is True and failures["c"]["error"].startswith("cancelled (SIGINT)"), failures
     assert failures["c"]["stage"] in ("ingest", "sensors", "predict_hands"), failures
     assert failures["d"].get("cancelled") or "d.h5" in failures["d"]["error"], failures

@@ -28,6 +28,7 @@ OUTPUTS = (
     *(("input", ".h5"), ("cnet", ".h5"), ("hands", ".h5"), ("physics", ".json"), ("metrics", ".json")),
     *(("previews", ".mp4"), ("previews", ".png"), ("export", ".h5")),
 )
+NESTED = "s2/b"  # the second sequence's id
 PER_SEQUENCE = (
     *("ingest", "sensors", "predict_hands", "refine_hands", "check_physics", "compute_metrics", "render_preview"),
     "export",
@@ -56,11 +57,14 @@ def write_weights(folder: Path, body, seed: int) -> dict[str, str]:
 
 
 def write_sequence_file(data: Path, body, name: str, object_id: str, scale: float, n_frames: int = 24) -> None:
+    """data/<name>.h5 (a name with '/' nests, as GRAB's ids do) and its box next to it."""
     seq, _, _ = make_demo_sequence(body, n_frames=n_frames)
     seq.sequence_id, seq.object_id = name, object_id
-    trimesh.creation.box(extents=2 * BOX_HALF * scale).export(data / f"{object_id}.ply")
+    path = data / f"{name}.h5"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    trimesh.creation.box(extents=2 * BOX_HALF * scale).export(path.parent / f"{object_id}.ply")
     seq.object_mesh = f"{object_id}.ply"
-    write_sequence(seq, data / f"{name}.h5")
+    write_sequence(seq, path)
 
 
 def write_tiny_config(work: Path, data: Path, anny) -> None:
@@ -80,7 +84,7 @@ def project(tmp_path_factory, anny):
     data = work / "data"
     data.mkdir()
     write_sequence_file(data, anny, "a", "box_small", 1.0)
-    write_sequence_file(data, anny, "b", "box_large", 1.2)
+    write_sequence_file(data, anny, NESTED, "box_large", 1.2)  # an id with '/', as in GRAB and InterCap
     write_tiny_config(work, data, anny)
     first = snakemake(work)
     assert first.returncode == 0, first.stderr[-4000:]
@@ -89,7 +93,7 @@ def project(tmp_path_factory, anny):
 
 def test_the_whole_dag_runs_and_a_second_run_has_nothing_to_do(project):
     results = project / "results" / "wt"
-    for name in ("a", "b"):
+    for name in ("a", NESTED):
         for stage, suffix in OUTPUTS:
             assert (results / stage / f"{name}{suffix}").is_file(), (stage, name)
         assert (project / "logs" / "predict_hands" / "wt" / f"{name}.log").is_file()
@@ -98,6 +102,7 @@ def test_the_whole_dag_runs_and_a_second_run_has_nothing_to_do(project):
     assert (project / "benchmarks" / "chunks" / "refine_hands" / "wt" / "box_small.0.tsv").is_file()
     assert json.loads((results / "report" / "failures.json").read_text()) == {}
     assert json.loads((results / "report" / "upgraded.json").read_text())["failed"] == 0
+    assert f"previews/{NESTED}.mp4" in (results / "report" / "summary.html").read_text()
     assert planned(project) == {}
 
 
@@ -159,7 +164,9 @@ def test_a_corrupt_input_fails_alone_and_the_report_lists_it(project):
     assert out.returncode != 0
     results = project / "results" / "wt"
     assert not (results / "hands" / "d.h5").exists()
-    for name in sorted(p.stem for p in (project / "data").glob("*.h5") if p.stem != "d"):  # a, b (+ c)
+    data = project / "data"
+    names = [p.relative_to(data).with_suffix("").as_posix() for p in sorted(data.rglob("*.h5"))]  # a, s2/b (+ c)
+    for name in (n for n in names if n != "d"):
         assert (results / "hands" / f"{name}.h5").is_file()
     failures = json.loads((results / "report" / "failures.json").read_text())
     assert list(failures) == ["d"] and failures["d"]["stage"] == "clean_mesh"

@@ -251,9 +251,13 @@ def preview_chunk(chunk):
 
 
 def reported(path, **caption):
-    """``report(path, ...)`` for ``snakemake --report``, but a failure marker (a sequence whose preview failed
-    inside its chunk) as a plain output: the report packs the previews that exist, not empty files."""
-    return path if is_failure_marker(path) else report(path, **caption)
+    """``report(path, ...)`` for ``snakemake --report``, but a missing file (a cancelled or unfinished chunk: its
+    job is in the report's DAG for the chunk's finished sequences) or a failure marker (a sequence whose preview
+    failed inside its chunk) as a plain output: the report packs the previews that exist, not empty files. Only
+    ``--report`` reads the flag, and it parses the workflow after the run."""
+    from pathlib import Path
+
+    return report(path, **caption) if Path(path).is_file() and not is_failure_marker(path) else path
 
 
 def chunk_mesh(chunk):

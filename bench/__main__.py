@@ -15,6 +15,7 @@ BENCHMARKS = {
     "inference": "bench.inference",
     "physics": "bench.physics",
     "reliability": "bench.reliability",
+    "retarget": "bench.retarget",
     "render": "bench.render",
     "sensors": "bench.sensors",
     "shards": "bench.shards",

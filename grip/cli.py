@@ -23,13 +23,17 @@ def registrars() -> list[Registrar]:
     from grip.inference.cli import register as inference  # predict, predict-stage
     from grip.physics.cli import register as physics  # check-physics
     from grip.render.cli import register as render  # render
+    from grip.retarget.cli import register as retarget  # retarget-body, retarget-hands
     from grip.sensors.cli import register as sensors  # sensors
     from grip.synth.cli import register as synth  # synth
     from grip.train.cli import register as train  # train
     from grip.transfer.cli import register as transfer  # transfer
     from grip.workflow.cli import register as workflow  # demo, clean-mesh, table, prepare
 
-    return [body, data, sensors, render, export, synth, workflow, inference, train, physics, evaluate, transfer]
+    return [
+        *(body, data, sensors, render, export, synth, workflow, inference, retarget, train, physics, evaluate),
+        transfer,
+    ]
 
 
 class _VersionAction(argparse._VersionAction):

@@ -21,7 +21,7 @@ LAYERS = {
     "grip.data": 2,
     "grip.sensors": 3, "grip.models": 3, "grip.metrics": 3,
     "grip.inference": 4, "grip.physics": 4, "grip.render": 4, "grip.export": 4,
-    "grip.evaluate": 5, "grip.train": 5, "grip.synth": 5, "grip.transfer": 5,
+    "grip.evaluate": 5, "grip.train": 5, "grip.synth": 5, "grip.transfer": 5, "grip.retarget": 5,
     "grip.workflow": 6, "grip.demo": 6, "grip.cli": 6,
 }  # fmt: skip
 # Pairs inside one layer that must stay apart (the issue that introduced them names why).

@@ -13,11 +13,12 @@ HEAVY = (
     *("matplotlib", "h5py", "snakemake", "numpy", "safetensors", "yaml", "tqdm"),
 )
 
-# In grip.cli.registrars()'s order: grip.body, data, sensors, render, export, synth, workflow, inference, train,
-# physics, evaluate, transfer.
+# In grip.cli.registrars()'s order: grip.body, data, sensors, render, export, synth, workflow, inference, retarget,
+# train, physics, evaluate, transfer.
 SUBCOMMANDS = (
     *("body-info", "body-assets", "ingest", "validate", "sensors", "render", "export", "synth", "demo"),
-    *("clean-mesh", "table", "prepare", "predict", "predict-stage", "train", "check-physics", "metrics", "report"),
+    *("clean-mesh", "table", "prepare", "predict", "predict-stage", "retarget-body", "retarget-hands", "train"),
+    *("check-physics", "metrics", "report"),
     *("evaluate", "transfer", "batch"),
 )
 NETWORKS = ("cnet", "rnet", "anet")

@@ -11,6 +11,7 @@ import torch
 import trimesh
 from torch import nn
 
+from grip.body import load_body_model
 from grip.cli import main
 from grip.data.sequence import read_sequence, write_sequence
 from grip.data.splits import resolve_splits
@@ -294,3 +295,27 @@ def test_train_cli_writes_weights_that_predict_loads(data, tmp_path, capsys):
     upgraded = read_sequence(out / "demo.h5")
     assert upgraded.provenance["predict_cnet_sha256"] == sha256_file(run / "model.safetensors")
     assert upgraded.provenance["hands_stages"] == "cnet+rnet"
+
+
+def test_weights_of_one_smplx_gender_run_on_a_subject_of_another(smplx_dir, anny, tmp_path):
+    """GRAB and InterCap name each subject's gender: a network trained on one SMPL-X variant runs on the
+    subject's own model (its template for the sensors), the spec otherwise unchanged."""
+    import shutil
+
+    folder = tmp_path / "models"
+    folder.mkdir()
+    for gender in ("NEUTRAL", "MALE"):
+        shutil.copy(smplx_dir / "SMPLX_NEUTRAL.npz", folder / f"SMPLX_{gender}.npz")
+    body = load_body_model("smplx", model_dir=folder, gender="neutral")
+    spec = InputSpec.from_body(body, SensorConfig(n_future=10))
+    pipeline = Pipeline(
+        body, CNet(CNetConfig(encoder_widths=(16,), latent=8, decoder_width=16, decoder_blocks=1), spec)
+    )
+    other = make_demo_sequence(anny, n_frames=4)[0]
+    seq = dataclasses.replace(other, body_model="smplx", gender="male", shape=np.zeros(10), pose=np.zeros((4, 54, 3)))
+    with pytest.raises(ValueError, match="male"):
+        pipeline.check_sequence(seq)
+    male = pipeline.for_sequence(seq, folder)
+    assert male.body.gender == "male" and male.cnet is pipeline.cnet and pipeline.body.gender == "neutral"
+    male.check_sequence(seq)
+    assert pipeline.for_sequence(other, folder) is pipeline  # another model: left to check_sequence to refuse

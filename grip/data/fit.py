@@ -59,6 +59,24 @@ class FreeJoint:
     axis: tuple[float, float, float] | None = None
 
 
+def anny_free_joints() -> tuple[FreeJoint, ...]:
+    """The Anny joints a skeleton fit moves besides the root (MoGaze, retargeting): spine, neck, collars, arms
+    (elbow flexion and forearm twist as hinges), wrists and legs (knee flexion a hinge)."""
+    free = [FreeJoint(j) for j in ("spine04", "spine02", "neck01")]
+    for a in (".L", ".R"):
+        free += [
+            FreeJoint(f"clavicle{a}"),
+            FreeJoint(f"upperarm01{a}"),
+            FreeJoint(f"lowerarm01{a}", (1.0, 0.0, 0.0)),  # elbow flexion (Anny: x = flexion)
+            FreeJoint(f"lowerarm02{a}", (0.0, 1.0, 0.0)),  # forearm twist (y = along the bone)
+            FreeJoint(f"wrist{a}"),
+            FreeJoint(f"upperleg01{a}"),
+            FreeJoint(f"lowerleg01{a}", (1.0, 0.0, 0.0)),  # knee flexion
+            FreeJoint(f"foot{a}"),
+        ]
+    return tuple(free)
+
+
 @dataclass(frozen=True)
 class JointMap:
     """Target points <-> body-model joints, and what the fit may move.

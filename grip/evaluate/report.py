@@ -67,6 +67,7 @@ class Results:
     physics: dict[str, dict[str, Any]] = field(default_factory=dict)
     heatmaps: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
     failed: dict[str, str] = field(default_factory=dict)  # sequence id -> the kind whose file is a failure marker
+    retarget: dict[str, dict[str, Any]] = field(default_factory=dict)  # retarget_hands' reports (SMPL-X datasets)
 
 
 def gather(results_dir: Path) -> Results:
@@ -88,7 +89,63 @@ def gather(results_dir: Path) -> Results:
                     out.heatmaps[key] = {
                         k: arrays[k] for k in ("heatmap", "heatmap_gt", "heatmap_frames") if k in arrays.files
                     }
+    for folder in sorted(d for d in Path(results_dir).rglob("retarget") if d.is_dir()):
+        for path in sorted(folder.rglob("*.json")):
+            if not is_failure_marker(path):
+                out.retarget[path.relative_to(folder).with_suffix("").as_posix()] = json.loads(path.read_text())
     return out
+
+
+RETARGET_TITLE = "Retargeting: Anny fitted to the dataset's body, the generated fingers mapped back"
+RETARGET_HEADER = [
+    "sequence",
+    "wrist position mean / max (mm)",
+    "wrist angle mean / max (deg)",
+    "worst joint (mm)",
+    "fingertip error R / L (mm)",
+    "penetration before -> after (cm^3, R / L)",
+    "depth before -> after (mm, R / L)",
+    "contact ratio before -> after (R / L)",
+]
+
+
+def _before_after(report: dict[str, Any], metric: str, spec: str) -> str:
+    """``before -> after`` of one contact metric, right hand / left hand."""
+    cells = []
+    for side in ("right", "left"):
+        before = (report.get("before") or {}).get(side, {}).get(metric)
+        after = (report.get("after") or {}).get(side, {}).get(metric)
+        cells.append(f"{_fmt(before, spec)} -> {_fmt(after, spec)}")
+    return " / ".join(cells)
+
+
+def _mean_and_max(values: list[float] | None, largest: float | None) -> str:
+    mean = None if not values or None in values else float(np.mean(values))
+    return f"{_fmt(mean, '{:.1f}')} / {_fmt(largest, '{:.1f}')}"
+
+
+def retarget_rows(reports: dict[str, dict[str, Any]]) -> list[list[str]]:
+    """One row per retargeted sequence: the body fit, the finger map's error, contact on Anny's hands ("before")
+    and on the dataset model's own hands ("after")."""
+    rows = []
+    for key, report in reports.items():
+        fit, hand_map = report.get("body_fit") or {}, report.get("hand_map") or {}
+        joints = fit.get("joint_error_mm") or {}
+        worst = max(joints, key=joints.get) if joints else None
+        tips = hand_map.get("fingertip_error_mm") or [None, None]  # (left, right), as hands are stored
+        rows.append(
+            [
+                key,
+                _mean_and_max(fit.get("wrist_position_mm"), fit.get("wrist_position_max_mm")),
+                _mean_and_max(fit.get("wrist_angle_deg"), fit.get("wrist_angle_max_deg")),
+                "" if worst is None else f"{worst} {joints[worst]:.1f}",
+                f"{_fmt(tips[1], '{:.1f}')} / {_fmt(tips[0], '{:.1f}')}",
+                _before_after(report, "penetration_exact_cm3_mean", "{:.2f}"),
+                _before_after(report, "penetration_depth_mm_max", "{:.1f}"),
+                _before_after(report, "contact_ratio", "{:.2f}"),
+            ]
+        )
+    return rows
 
 
 @dataclass(frozen=True)
@@ -360,6 +417,8 @@ def summary_tables(
         ("Sequences", header, per_sequence),
         ("Failures", ["sequence", "error"], [[k, v] for k, v in failures.items()] or [["none", ""]]),
     ]
+    if results.retarget:
+        tables.insert(4, (RETARGET_TITLE, RETARGET_HEADER, retarget_rows(results.retarget)))
     if similarity:
         rows = [[name, *[_fmt(v, "{:.3f}") for v in values]] for name, values in similarity.items()]
         tables.append(("Heatmap similarity, ground truth vs prediction (R / L)", ["measure", "right", "left"], rows))

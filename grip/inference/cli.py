@@ -54,6 +54,7 @@ def _add_predict_stage(sub: argparse._SubParsersAction) -> None:
     for kind in ("anet", "cnet", "rnet"):
         p.add_argument(f"--{kind}", type=Path, default=None, help=f"{kind.upper()} model file")
     p.add_argument("--batch", type=int, default=1024)
+    p.add_argument("--smplx-dir", type=Path, default=None, help="SMPL-X model folder (weights trained for SMPL-X only)")
     p.add_argument("--allow-unverified-weights", action="store_true", help=ALLOW_HELP)
     p.set_defaults(func=run_stage)
 
@@ -161,11 +162,11 @@ def run_stage(args: argparse.Namespace) -> int:
     try:
         _warn_unverified("grip predict-stage", verify_weights(getattr(args, args.stage), allow_unverified=allow))
         if args.stage == "cnet":
-            out = run_cnet(args.sequence, args.shards, args.cnet, args.out, args.batch, allow)
+            out = run_cnet(args.sequence, args.shards, args.cnet, args.out, args.batch, allow, args.smplx_dir)
         elif args.stage == "rnet":
-            out = run_rnet(args.sequence, args.mesh, args.rnet, args.out, args.batch, allow)
+            out = run_rnet(args.sequence, args.mesh, args.rnet, args.out, args.batch, allow, args.smplx_dir)
         else:
-            out = run_anet(args.sequence, args.mesh, args.anet, args.out, allow)
+            out = run_anet(args.sequence, args.mesh, args.anet, args.out, allow, args.smplx_dir)
     except (SequenceFormatError, ValueError, OSError, KeyError) as exc:
         print(f"grip {args.command}: error: {exc}", file=sys.stderr)
         return 2

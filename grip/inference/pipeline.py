@@ -33,6 +33,7 @@ import numpy as np
 import torch
 
 import grip
+from grip.body import load_body_model
 from grip.body.base import BodyModel
 from grip.data.sequence import Sequence
 from grip.files import portable_path, sha256_file
@@ -133,12 +134,20 @@ class Pipeline:
         return cls(body, models["cnet"], rnet, anet, sensor, device, batch_size, hashes, dtype, verified_by=verified)
 
     @classmethod
-    def for_stage(cls, kind: str, path: str | Path, batch_size: int = 1024, allow_unverified: bool = False) -> Pipeline:
+    def for_stage(
+        cls,
+        kind: str,
+        path: str | Path,
+        batch_size: int = 1024,
+        allow_unverified: bool = False,
+        smplx_dir: str | Path | None = None,
+    ) -> Pipeline:
         """The pipeline of one model file (``kind`` "anet", "cnet" or "rnet") for running its stage alone
         (``grip.inference.stages``): verified first as in ``from_files``, then the body model and sensor
-        config its header names, on the CPU in float32, per-frame work on the caller's torch threads."""
+        config its header names (SMPL-X weights: from ``smplx_dir``), on the CPU in float32, per-frame work
+        on the caller's torch threads."""
         check = verify_weights(path, allow_unverified)
-        body, sensor = body_for_weights(path), sensor_config_of(path)
+        body, sensor = body_for_weights(path, smplx_dir), sensor_config_of(path)
         model = load_model(path, body, sensor, kind=kind)
         models = {k: model if k == kind else None for k in ("cnet", "rnet", "anet")}
         return cls(
@@ -171,6 +180,23 @@ class Pipeline:
                 self._rigs.pop(next(iter(self._rigs)))
             self._rigs[key] = SensorRig(self.body, torch.as_tensor(shape, dtype=self.body.dtype), self.sensor_config)
         return self._rigs[key]
+
+    def for_sequence(self, seq: Sequence, smplx_dir: str | Path | None = None) -> Pipeline:
+        """This pipeline on ``seq``'s own variant of the weights' body model (an SMPL-X subject of another gender
+        than the weights': GRAB and InterCap name each subject's): the networks read shape and pose, not the
+        template, so the sensors and forward kinematics use the subject's model. Itself when nothing differs."""
+        gender = getattr(self.body, "gender", seq.gender)
+        if seq.body_model != self.body.name or seq.gender == gender:
+            return self
+        body = load_body_model(seq.body_model, model_dir=smplx_dir, gender=seq.gender, dtype=self.body.dtype)
+        spec = InputSpec.from_body(body, self.sensor_config)
+        mine, theirs = self.spec.to_json(), spec.to_json()
+        mine.pop("body_model")
+        theirs.pop("body_model")
+        check_equal(f"{body.name} ({seq.gender}) against the weights' ({gender})", mine, theirs)
+        other = copy.copy(self)
+        other.body, other.spec, other._rigs = body, spec, {}
+        return other
 
     def check_sequence(self, seq: Sequence) -> None:
         """ValueError unless ``seq`` is for this body model (name, joints, gender) and at the networks' 30 fps."""

@@ -54,14 +54,22 @@ def _write(
 
 
 def run_cnet(
-    sequence: Path, shards: Path, cnet_path: Path, out: Path, batch_size: int = 1024, allow_unverified: bool = False
+    sequence: Path,
+    shards: Path,
+    cnet_path: Path,
+    out: Path,
+    batch_size: int = 1024,
+    allow_unverified: bool = False,
+    smplx_dir: Path | None = None,
 ) -> Path:
-    """CNet's hands for ``sequence`` from its shard folder -> ``out`` (``allow_unverified``: see ``for_stage``)."""
-    pipeline = Pipeline.for_stage("cnet", cnet_path, batch_size, allow_unverified)
+    """CNet's hands for ``sequence`` from its shard folder -> ``out`` (``allow_unverified``, ``smplx_dir``: see
+    ``Pipeline.for_stage``)."""
+    pipeline = Pipeline.for_stage("cnet", cnet_path, batch_size, allow_unverified, smplx_dir)
     wanted, stored = pipeline.sensor_config, sensor_config_from_shards(shards)
     if wanted.digest() != stored.digest():
         raise ValueError(f"{shards}: sensors computed with {stored}, but {cnet_path} was trained on {wanted}")
     seq = read_sequence(sequence)
+    pipeline = pipeline.for_sequence(seq, smplx_dir)
     pipeline.check_sequence(seq)
     hands = sixd_to_matrix(pipeline.cnet_hands(iter_sequence(shards, seq.sequence_id)))
     prediction = Prediction(seq.sequence_id, hands, hands, None, None, pipeline.spec.arm_joints, {})
@@ -69,11 +77,19 @@ def run_cnet(
 
 
 def run_rnet(
-    sequence: Path, mesh: Path, rnet_path: Path, out: Path, batch_size: int = 1024, allow_unverified: bool = False
+    sequence: Path,
+    mesh: Path,
+    rnet_path: Path,
+    out: Path,
+    batch_size: int = 1024,
+    allow_unverified: bool = False,
+    smplx_dir: Path | None = None,
 ) -> Path:
     """RNet's refinement of the hands in ``sequence`` (CNet's), proximity recomputed on them -> ``out``."""
-    pipeline = Pipeline.for_stage("rnet", rnet_path, batch_size, allow_unverified)
-    body, seq = pipeline.body, read_sequence(sequence)
+    seq = read_sequence(sequence)
+    pipeline = Pipeline.for_stage("rnet", rnet_path, batch_size, allow_unverified, smplx_dir)
+    pipeline = pipeline.for_sequence(seq, smplx_dir)
+    body = pipeline.body
     rot = seq.joint_rotations(body.dtype)
     fingers = body.get_fingers(rot)  # (T, 2, 15, 3, 3): CNet's hands
     proximity = pipeline.proximity_of(seq, distance_for_mesh(mesh), pipeline.rig(seq.shape), fingers)
@@ -83,10 +99,19 @@ def run_rnet(
     return _write(seq, sequence, prediction, body, _provenance("rnet", pipeline, sequence), out)
 
 
-def run_anet(sequence: Path, mesh: Path, anet_path: Path, out: Path, allow_unverified: bool = False) -> Path:
+def run_anet(
+    sequence: Path,
+    mesh: Path,
+    anet_path: Path,
+    out: Path,
+    allow_unverified: bool = False,
+    smplx_dir: Path | None = None,
+) -> Path:
     """ANet's denoised arms for ``sequence`` (fingers untouched) -> ``out``."""
-    pipeline = Pipeline.for_stage("anet", anet_path, allow_unverified=allow_unverified)
-    body, seq = pipeline.body, read_sequence(sequence)
+    seq = read_sequence(sequence)
+    pipeline = Pipeline.for_stage("anet", anet_path, allow_unverified=allow_unverified, smplx_dir=smplx_dir)
+    pipeline = pipeline.for_sequence(seq, smplx_dir)
+    body = pipeline.body
     denoised = pipeline.denoise(seq, distance_for_mesh(mesh), pipeline.rig(seq.shape))
     fingers = body.get_fingers(seq.joint_rotations(body.dtype)).float()
     prediction = Prediction(seq.sequence_id, fingers, fingers, denoised, None, pipeline.spec.arm_joints, {})

@@ -31,6 +31,7 @@ from grip.data.input_hands import with_input_hands
 from grip.data.sequence import SequenceFormatError, read_sequence, write_sequence
 from grip.data.untrusted_hdf5 import open_untrusted
 from grip.files import is_failure_marker, portable_path, sha256_file
+from grip.models.checkpoint import ModelFileError, read_header
 from grip.paths import DEFAULT_WEIGHTS
 from grip.synth.config import load_config, plan
 from grip.workflow.batch import last_error
@@ -230,6 +231,19 @@ def read_split_file(path: str | Path, table: dict[str, TableEntry]) -> dict[str,
                 raise DatasetConfigError(f"train.split_file {path}: {sid!r} is in {splits[sid]!r} and {split!r}")
             splits[sid] = str(split)
     return splits
+
+
+def retargets(config: dict[str, Any], cnet: str | Path) -> bool:
+    """Whether the workflow retargets (``body_model.retarget``): on ``auto``, when the CNet file's body model
+    (its header's ``spec.body_model``, e.g. "anny-..." or "smplx-neutral-...") is not the dataset's."""
+    body = config.get("body_model", {})
+    if body.get("retarget", "auto") == "off" or not Path(cnet).is_file():
+        return False
+    try:
+        weights_model = str(read_header(cnet)["spec"]["body_model"]).split("-")[0]
+    except (ModelFileError, KeyError, TypeError):  # not a grip model file: predict_hands names the problem
+        return False
+    return weights_model != body.get("name", "anny")
 
 
 def weight_paths(weights: dict[str, str | None]) -> dict[str, str]:

@@ -48,8 +48,8 @@ def snakemake(
 
 # The per-sequence stages: one rule per chunk of sequences, named <stage>_<object>_<k> (workflow/rules/common.smk).
 CHUNK_STAGES = (
-    *("convert", "ingest", "denoise_arms", "sensors", "predict_hands", "refine_hands", "check_physics"),
-    *("compute_metrics", "render_preview", "export"),
+    *("convert", "ingest", "retarget_body", "denoise_arms", "sensors", "predict_hands", "refine_hands"),
+    *("retarget_hands", "check_physics", "compute_metrics", "render_preview", "export"),
 )
 
 

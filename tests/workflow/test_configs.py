@@ -37,6 +37,16 @@ def test_a_test_config_plans_its_targets(name, tmp_path):
     smplx_dir = (yaml.safe_load(configfile.read_text()).get("body_model") or {}).get("smplx_dir")
     if smplx_dir:  # the body-model options reach every command that loads a body (chunk jobs: each sequence's)
         commands = [words for _, words in shell_commands(text)]
-        for command in ("ingest", "prepare", "sensors", "render", "export", "train"):
+        for command in (
+            "ingest",
+            "prepare",
+            "sensors",
+            "predict-stage",
+            "check-physics",
+            "metrics",
+            "render",
+            "export",
+            "train",
+        ):
             found = [w for w in commands if w[:2] == ["grip", command]]
             assert found and all(w[w.index("--smplx-dir") + 1] == smplx_dir for w in found), command

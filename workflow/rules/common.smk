@@ -4,6 +4,7 @@ from functools import lru_cache
 from grip.files import is_failure_marker
 from grip.workflow.batch import BatchJob
 from grip.workflow.chunks import plan_chunks
+from grip.workflow.dataset import retargets
 from grip.workflow.dataset import sequence_table
 from grip.workflow.dataset import weight_paths
 from snakemake.utils import validate
@@ -35,6 +36,17 @@ WEIGHTS = weight_paths(config["weights"])
 # Options are lists, written into shell lines with {params.x:q}: each word quoted (no config value is shell code).
 BODY = config["body_model"]
 BODY_OPTIONS = ["--smplx-dir", BODY["smplx_dir"]] if BODY.get("smplx_dir") else []
+# Retargeting (body_model.retarget): the weights are for another body model than the dataset's (the shipped Anny
+# weights on SMPL-X data). Then retarget_body fits Anny to each prepared sequence (results/<ds>/anny/), ANet,
+# the sensors and the networks run on it, RNet writes results/<ds>/generated/, and retarget_hands maps the fingers
+# back onto the dataset's body: hands/ holds the dataset's model as without retargeting.
+RETARGET = retargets(config, WEIGHTS["cnet"])
+# export/<id><suffix> in the export format's own kind of file: a GRAB or generic .npz, an InterCap segment folder
+# (res_1.pkl, res_2.pkl), a canonical .h5.
+EXPORT_SUFFIX = {"grab": ".npz", "generic": ".npz", "intercap": "", "hdf5": ".h5"}[config["export"]["format"]]
+EXPORT_IS_FOLDER = config["export"]["format"] == "intercap"
+REFINED = "generated" if RETARGET else "hands"  # where RNet writes
+HANDS_STAGE = "retarget_hands" if RETARGET else "refine_hands"  # whose manifest the stages after the hands read
 
 
 def adapter_options():
@@ -234,9 +246,14 @@ def chunk_manifest(stage, chunk):
     return f"results/{DATASET}/chunks/{stage}/{chunk.name}.json"
 
 
+def body_manifest(chunk):
+    """The manifest of the body the networks run on: the retargeted one (retarget_body), else the input."""
+    return chunk_manifest("retarget_body" if RETARGET else "ingest", chunk)
+
+
 def hands_manifest(chunk):
-    """The manifest of what the hand networks start from: the denoised arms if ANet runs, else the input."""
-    return chunk_manifest("denoise_arms" if config["arms"]["denoise"] else "ingest", chunk)
+    """The manifest of what the hand networks start from: the denoised arms if ANet runs, else the body."""
+    return chunk_manifest("denoise_arms", chunk) if config["arms"]["denoise"] else body_manifest(chunk)
 
 
 def chunk_benchmark(stage, chunk):
@@ -277,9 +294,14 @@ def mesh_of(wildcards):
     return sequence_mesh(wildcards.sequence)
 
 
+def body_file(sequence):
+    """The sequence the networks run on: its Anny fit when retargeting, else the prepared input."""
+    return seq_file("anny" if RETARGET else "input", sequence, ".h5")
+
+
 def hands_file(sequence):
-    """What the hand networks start from: the denoised arms if ANet runs, else the prepared input."""
-    return seq_file("arms" if config["arms"]["denoise"] else "input", sequence, ".h5")
+    """What the hand networks start from: the denoised arms if ANet runs, else body_file."""
+    return seq_file("arms", sequence, ".h5") if config["arms"]["denoise"] else body_file(sequence)
 
 
 def batch_jobs(chunk, job):
@@ -298,7 +320,7 @@ SEQUENCE_OUTPUTS = (
     ("physics", ".json"),
     ("metrics", ".json"),
     ("previews", ".mp4"),
-    ("export", ".h5"),
+    ("export", EXPORT_SUFFIX),
 )
 
 
@@ -308,7 +330,7 @@ VERIFIED_JSON = f"results/{DATASET}/report/upgraded.json"
 
 
 # The stages whose chunk manifests stand for the default target's per-sequence outputs.
-FINAL_STAGES = ("refine_hands", "check_physics", "compute_metrics", "render_preview", "export")
+FINAL_STAGES = (HANDS_STAGE, "check_physics", "compute_metrics", "render_preview", "export")
 
 
 def final_manifests():
@@ -418,20 +440,23 @@ STAGE_OUTPUTS = {
     "convert": "results/{dataset}/raw/{sequence}.h5",
     "clean_mesh": "results/{dataset}/meshes/{object}.ply",
     "ingest": "results/{dataset}/input/{sequence}.h5",
+    "retarget_body": "results/{dataset}/anny/{sequence}.h5",
     "denoise_arms": "results/{dataset}/arms/{sequence}.h5",
     "sensors": "results/{dataset}/sensors/{sequence}",
     "predict_hands": "results/{dataset}/cnet/{sequence}.h5",
-    "refine_hands": "results/{dataset}/hands/{sequence}.h5",
+    "refine_hands": f"results/{{dataset}}/{REFINED}/{{sequence}}.h5",
+    "retarget_hands": "results/{dataset}/hands/{sequence}.h5",
     "check_physics": "results/{dataset}/physics/{sequence}.json",
     "compute_metrics": "results/{dataset}/metrics/{sequence}.json",
     "render_preview": "results/{dataset}/previews/{sequence}.mp4",
-    "export": "results/{dataset}/export/{sequence}.h5",
+    "export": f"results/{{dataset}}/export/{{sequence}}{EXPORT_SUFFIX}",
 }
 FAILURE_STAGES = tuple(
     stage
     for stage in STAGE_OUTPUTS
     if not (stage == "convert" and ADAPTER in ("synth", "canonical"))
     and not (stage == "denoise_arms" and not config["arms"]["denoise"])
+    and not (stage.startswith("retarget_") and not RETARGET)
 )
 # What Snakemake logs when a run is stopped: Ctrl-C / SIGINT, and SIGTERM (it lets running jobs finish).
 CANCEL_MESSAGES = {

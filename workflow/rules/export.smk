@@ -7,10 +7,12 @@ for chunk in CHUNKS:
         name:
             rule_name("export", chunk)
         input:
-            sequences=chunk_manifest("refine_hands", chunk),
+            sequences=chunk_manifest(HANDS_STAGE, chunk),
         output:
             manifest=chunk_manifest("export", chunk),
-            sequences=seq_files("export", chunk, ".h5"),
+            sequences=[
+                directory(path) if EXPORT_IS_FOLDER else path for path in seq_files("export", chunk, EXPORT_SUFFIX)
+            ],
         log:
             chunk=chunk_log("export", chunk),
         benchmark:

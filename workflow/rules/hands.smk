@@ -7,7 +7,7 @@ for chunk in CHUNKS if config["arms"]["denoise"] else ():
         name:
             rule_name("denoise_arms", chunk)
         input:
-            sequences=chunk_manifest("ingest", chunk),
+            sequences=body_manifest(chunk),
             mesh=chunk_mesh(chunk),
             anet=WEIGHTS["anet"],
         output:
@@ -65,7 +65,7 @@ for chunk in CHUNKS:
             rnet=WEIGHTS["rnet"],
         output:
             manifest=chunk_manifest("refine_hands", chunk),
-            sequences=seq_files("hands", chunk, ".h5"),
+            sequences=seq_files(REFINED, chunk, ".h5"),
         log:
             chunk=chunk_log("refine_hands", chunk),
         benchmark:

@@ -28,21 +28,39 @@ def sensors_job(sequence):
 
 
 def anet_job(sequence):
-    source, out = seq_file("input", sequence, ".h5"), seq_file("arms", sequence, ".h5")
+    source, out = body_file(sequence), seq_file("arms", sequence, ".h5")
     argv = ["predict-stage", "anet", source, "--mesh", sequence_mesh(sequence), "--anet", WEIGHTS["anet"]]
-    return BatchJob(sequence, [*argv, "--out", out], seq_log("denoise_arms", sequence), (out,), inputs=(source,))
+    argv += ["--out", out, *BODY_OPTIONS]
+    return BatchJob(sequence, argv, seq_log("denoise_arms", sequence), (out,), inputs=(source,))
 
 
 def cnet_job(sequence):
     source, shards, out = hands_file(sequence), seq_file("sensors", sequence), seq_file("cnet", sequence, ".h5")
-    argv = ["predict-stage", "cnet", source, "--shards", shards, "--cnet", WEIGHTS["cnet"], "--out", out]
+    argv = ["predict-stage", "cnet", source, "--shards", shards, "--cnet", WEIGHTS["cnet"], "--out", out, *BODY_OPTIONS]
     return BatchJob(sequence, argv, seq_log("predict_hands", sequence), (out,), inputs=(source, shards))
 
 
 def rnet_job(sequence):
-    source, out = seq_file("cnet", sequence, ".h5"), seq_file("hands", sequence, ".h5")
+    source, out = seq_file("cnet", sequence, ".h5"), seq_file(REFINED, sequence, ".h5")
     argv = ["predict-stage", "rnet", source, "--mesh", sequence_mesh(sequence), "--rnet", WEIGHTS["rnet"]]
-    return BatchJob(sequence, [*argv, "--out", out], seq_log("refine_hands", sequence), (out,), inputs=(source,))
+    argv += ["--out", out, *BODY_OPTIONS]
+    return BatchJob(sequence, argv, seq_log("refine_hands", sequence), (out,), inputs=(source,))
+
+
+def retarget_body_job(sequence):
+    """grip retarget-body: Anny fitted to the prepared sequence (results/<dataset>/anny/)."""
+    source, out = seq_file("input", sequence, ".h5"), seq_file("anny", sequence, ".h5")
+    argv = ["retarget-body", source, "--out", out, *BODY_OPTIONS]
+    return BatchJob(sequence, argv, seq_log("retarget_body", sequence), (out,), inputs=(source,))
+
+
+def retarget_hands_job(sequence):
+    """grip retarget-hands: RNet's fingers on Anny mapped onto the dataset's body (hands/), with its report."""
+    generated, source = seq_file("generated", sequence, ".h5"), seq_file("input", sequence, ".h5")
+    out, report = seq_file("hands", sequence, ".h5"), seq_file("retarget", sequence, ".json")
+    argv = ["retarget-hands", generated, "--source", source, "--mesh", sequence_mesh(sequence), "--out", out]
+    argv += ["--report", report, *BODY_OPTIONS]
+    return BatchJob(sequence, argv, seq_log("retarget_hands", sequence), (out, report), inputs=(generated, source))
 
 
 def physics_job(sequence):
@@ -73,6 +91,7 @@ def render_job(sequence):
 
 
 def export_job(sequence):
-    hands, out = seq_file("hands", sequence, ".h5"), seq_file("export", sequence, ".h5")
+    hands, out = seq_file("hands", sequence, ".h5"), seq_file("export", sequence, EXPORT_SUFFIX)
     argv = ["export", hands, "--format", config["export"]["format"], "--out", out, *BODY_OPTIONS]
-    return BatchJob(sequence, argv, seq_log("export", sequence), (out,), inputs=(hands,))
+    files, folders = ((), (out,)) if EXPORT_IS_FOLDER else ((out,), ())
+    return BatchJob(sequence, argv, seq_log("export", sequence), files, folders=folders, inputs=(hands,))

@@ -7,7 +7,7 @@ for chunk in CHUNKS:
         name:
             rule_name("compute_metrics", chunk)
         input:
-            sequences=chunk_manifest("refine_hands", chunk),
+            sequences=chunk_manifest(HANDS_STAGE, chunk),
             input_hands=chunk_manifest("ingest", chunk),
             mesh=chunk_mesh(chunk),
         output:

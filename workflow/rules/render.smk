@@ -8,7 +8,7 @@ for chunk in (preview_chunk(c) for c in CHUNKS if any(previewed(s) for s in c.me
             rule_name("render_preview", chunk)
         input:
             sequences=chunk_manifest("ingest", chunk),
-            upgraded=chunk_manifest("refine_hands", chunk),
+            upgraded=chunk_manifest(HANDS_STAGE, chunk),
             mesh=chunk_mesh(chunk),
         output:
             manifest=chunk_manifest("render_preview", chunk),

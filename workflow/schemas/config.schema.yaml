@@ -66,6 +66,14 @@ properties:
         enum: [neutral, male, female]
         default: neutral
         description: body-model gender (smplx)
+      retarget:
+        type: string
+        enum: [auto, "off"]
+        default: auto
+        description: >-
+          auto: when the weights are for another body model than the dataset's (the shipped Anny weights on an
+          SMPL-X dataset), fit Anny to each sequence (retarget_body) and map the generated fingers back
+          (retarget_hands); off: never (the weights must then be for the dataset's body model)
     additionalProperties: false
     default: {}
   input_hands:

@@ -81,7 +81,7 @@ from grip.data.adapters.base import (
     float_array,
     is_safe_id,
 )
-from grip.data.fit import FitConfig, FreeJoint, JointMap, fit_joints
+from grip.data.fit import FitConfig, JointMap, anny_free_joints, fit_joints
 from grip.data.resample import TARGET_FPS, frame_positions, sample_linear, sample_rotmat
 from grip.data.sequence import Sequence
 from grip.data.untrusted_hdf5 import open_untrusted, read_bounded
@@ -148,7 +148,6 @@ _RECORDING = re.compile(r"(p\d+)_\d+")
 def _anny_map() -> JointMap:
     """MoGaze skeleton joint / hand marker -> Anny joint (weights: 1 where the joints coincide anatomically)."""
     targets = [("base", "root", 1.0), ("pelvis", "spine04", 0.5), ("neck", "neck01", 1.0), ("head", "head", 0.5)]
-    free = [FreeJoint(j) for j in ("spine04", "spine02", "neck01")]
     for m, a in (("l", ".L"), ("r", ".R")):
         targets += [
             (f"{m}innerShoulder", f"clavicle{a}", 0.5),
@@ -162,19 +161,9 @@ def _anny_map() -> JointMap:
             (f"{m}Ankle", f"foot{a}", 1.0),
             (f"{m}Toe", f"toe3-1{a}", 0.5),
         ]
-        free += [
-            FreeJoint(f"clavicle{a}"),
-            FreeJoint(f"upperarm01{a}"),
-            FreeJoint(f"lowerarm01{a}", (1.0, 0.0, 0.0)),  # elbow flexion (Anny: x = flexion)
-            FreeJoint(f"lowerarm02{a}", (0.0, 1.0, 0.0)),  # forearm twist (y = along the bone)
-            FreeJoint(f"wrist{a}"),
-            FreeJoint(f"upperleg01{a}"),
-            FreeJoint(f"lowerleg01{a}", (1.0, 0.0, 0.0)),  # knee flexion
-            FreeJoint(f"foot{a}"),
-        ]
     names, joints, weights = zip(*targets, strict=True)
     trunk = ("base", "lHip", "rHip", "pelvis", "neck", "linnerShoulder", "rinnerShoulder")
-    return JointMap(names, joints, weights, tuple(free), trunk)
+    return JointMap(names, joints, weights, anny_free_joints(), trunk)
 
 
 ANNY_MAP = _anny_map()

@@ -1,0 +1,181 @@
+"""A dataset's body on Anny: fit Anny's phenotype and pose to the source body's joints (``retarget_body``).
+
+The source sequence (SMPL-X) is posed with its own model; its joints become the fit's targets
+(``grip.retarget.maps.smplx_fit_map``) and ``grip.data.fit`` solves Anny's phenotype once for the sequence
+and the pose per frame. The object and its motion are untouched; the input fingers are carried over as the
+same anatomical rotations (``map_finger_rotvecs``), so flat stays flat.
+
+What the fit is judged by is what the hand networks read: where the wrists are and how they are turned.
+``hand_frames`` builds each hand's frame from the wrist and the index, middle and pinky bases of either
+model, so the wrist orientation error compares like with like.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from grip.body.base import BodyModel
+from grip.data.fit import FitConfig, fit_joints, joint_positions
+from grip.data.sequence import Sequence
+from grip.retarget.maps import SMPLX_JOINTS, anny_fit_map, smplx_fit_map
+
+
+class RetargetError(ValueError):
+    """A sequence cannot be retargeted (the message names the sequence and why)."""
+
+
+@dataclass
+class BodyRetarget:
+    """Anny's sequence and how well it fits the source body.
+
+    Attributes:
+        sequence: the Anny sequence (phenotype, pose per frame; object, fps, labels as the source's).
+        joint_error_mm: target joint -> mean distance over frames (mm).
+        wrist_position_mm: (2,) mean wrist distance per hand (left, right), mm; ``wrist_position_max_mm`` the max.
+        wrist_angle_deg: (2,) mean angle between the hand frames per hand, degrees; ``wrist_angle_max_deg`` the max.
+        seconds: the fit's time.
+    """
+
+    sequence: Sequence
+    joint_error_mm: dict[str, float]
+    wrist_position_mm: np.ndarray
+    wrist_position_max_mm: float
+    wrist_angle_deg: np.ndarray
+    wrist_angle_max_deg: float
+    seconds: float
+
+    def summary(self) -> dict:
+        return {
+            "joint_error_mm": {k: round(v, 3) for k, v in self.joint_error_mm.items()},
+            "wrist_position_mm": [round(float(v), 3) for v in self.wrist_position_mm],
+            "wrist_position_max_mm": round(self.wrist_position_max_mm, 3),
+            "wrist_angle_deg": [round(float(v), 3) for v in self.wrist_angle_deg],
+            "wrist_angle_max_deg": round(self.wrist_angle_max_deg, 3),
+            "frames": self.sequence.n_frames,
+            "seconds": round(self.seconds, 3),
+        }
+
+
+def posed_joints(body: BodyModel, seq: Sequence) -> np.ndarray:
+    """(T, J, 3) world joint positions of ``seq`` on its own body model (float64)."""
+    rotvec = seq.joint_rotvec().astype(np.float64)
+    return joint_positions(body, seq.shape, rotvec, seq.root_transl.astype(np.float64))
+
+
+def hand_frames(body: BodyModel, joints: np.ndarray) -> np.ndarray:
+    """(T, J, 3) joint positions -> (T, 2, 4, 4) hand frames (left, right).
+
+    Origin at the wrist; x towards the middle finger's base; z the normal of the plane through the wrist and
+    the index and pinky bases (orthogonalised to x); y = z cross x. Built from joint positions alone, so two
+    models' frames of the same hand pose agree up to where each puts those joints.
+    """
+    out = np.zeros((joints.shape[0], 2, 4, 4))
+    out[..., 3, 3] = 1.0
+    for side, hand in enumerate(body.hands):
+        wrist, middle = joints[:, hand.wrist], joints[:, hand.middle_base]
+        index, pinky = joints[:, hand.finger_joints[3]], joints[:, hand.finger_joints[12]]  # thumb, index, ...
+        x = _unit(middle - wrist)
+        z = np.cross(index - wrist, pinky - wrist)
+        z = _unit(z - (z * x).sum(-1, keepdims=True) * x)
+        out[:, side, :3, :3] = np.stack([x, np.cross(z, x), z], axis=-1)
+        out[:, side, :3, 3] = wrist
+    return out
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) pairs -> (...) angle of ``a^T b`` in degrees."""
+    trace = np.einsum("...ij,...ij->...", a, b)
+    return np.degrees(np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0)))
+
+
+def map_finger_rotvecs(source: BodyModel, target: BodyModel, rotvec: np.ndarray) -> np.ndarray:
+    """(T, 2, 15, 3) finger axis-angles of ``source`` -> the same anatomical rotations on ``target``.
+
+    Both models define per-joint anatomical frames (flexion, twist, abduction; ``finger_frames``): the
+    rotation's axis is carried from one frame to the other, its angle kept.
+    """
+    src = source.finger_frames.double().numpy()
+    dst = target.finger_frames.double().numpy()
+    angles = np.einsum("hkji,thkj->thki", src, rotvec)  # frames^T @ rotvec
+    return np.einsum("hkij,thkj->thki", dst, angles)
+
+
+def _fingers(body: BodyModel, seq: Sequence) -> np.ndarray:
+    index = body.finger_joint_index().numpy() - 1  # pose holds joints 1..J-1
+    return seq.pose[:, index]
+
+
+def retarget_body(seq: Sequence, source: BodyModel, anny: BodyModel, config: FitConfig | None = None) -> BodyRetarget:
+    """Fit ``anny`` to ``seq`` (posed on ``source``, an SMPL-X model); see the module docstring."""
+    if source.name != "smplx" or len(source.joint_names) != len(SMPLX_JOINTS):
+        raise RetargetError(f"sequence {seq.sequence_id}: retargeting reads SMPL-X bodies, got {seq.body_model}")
+    if seq.n_frames < 1:
+        raise RetargetError(f"sequence {seq.sequence_id}: no frames")
+    start = time.perf_counter()
+    joints = posed_joints(source, seq)
+    joint_map = smplx_fit_map()
+    targets = joints[:, [SMPLX_JOINTS.index(n) for n in joint_map.names]]
+    fit = fit_joints(anny, targets, joint_map, config)
+    fingers = map_finger_rotvecs(source, anny, _fingers(source, seq))
+    rotvec = fit.rotvec.copy()
+    rotvec[:, anny.finger_joint_index().numpy().reshape(-1)] = fingers.reshape(seq.n_frames, 30, 3)
+    hands_gt = None if seq.hands_gt is None else map_finger_rotvecs(source, anny, seq.hands_gt)
+    note = {"retarget_source_body": f"{seq.body_model}-{seq.gender}"}
+    moved = dataclasses.replace(
+        seq,
+        body_model="anny",
+        gender="neutral",
+        shape=fit.shape.astype(np.float32),
+        root_orient=rotvec[:, 0].astype(np.float32),
+        pose=rotvec[:, 1:].astype(np.float32),
+        root_transl=fit.translation.astype(np.float32),
+        hands_gt=None if hands_gt is None else hands_gt.astype(np.float32),
+        provenance={k: v for k, v in seq.provenance.items() if k != "created_utc"} | note,
+    )
+    fitted = joint_positions(anny, moved.shape, moved.joint_rotvec().astype(np.float64), moved.root_transl)
+    theirs, ours = hand_frames(source, joints), hand_frames(anny, fitted)
+    position = np.linalg.norm(theirs[..., :3, 3] - ours[..., :3, 3], axis=-1) * 1000.0  # (T, 2) mm
+    angle = rotation_angle_deg(theirs[..., :3, :3], ours[..., :3, :3])  # (T, 2)
+    result = BodyRetarget(
+        sequence=moved,
+        joint_error_mm=fit.joint_error_mm,
+        wrist_position_mm=position.mean(0),
+        wrist_position_max_mm=float(position.max()),
+        wrist_angle_deg=angle.mean(0),
+        wrist_angle_max_deg=float(angle.max()),
+        seconds=time.perf_counter() - start,
+    )
+    moved.provenance["retarget_body"] = json.dumps(result.summary(), sort_keys=True)
+    return result
+
+
+def smplx_like(seq: Sequence, anny: BodyModel, smplx: BodyModel, config: FitConfig | None = None) -> Sequence:
+    """An SMPL-X sequence posed like the Anny sequence ``seq`` (``anny_fit_map``; betas fitted once), fingers
+    carried over as anatomical rotations: Anny's own sequences as a dataset in SMPL-X (benchmarks, tests)."""
+    joints = posed_joints(anny, seq)
+    joint_map = anny_fit_map()
+    targets = joints[:, [anny.joint_names.index(n) for n in joint_map.names]]
+    fit = fit_joints(smplx, targets, joint_map, config)
+    rotvec = fit.rotvec.copy()
+    fingers = map_finger_rotvecs(anny, smplx, _fingers(anny, seq))
+    rotvec[:, smplx.finger_joint_index().numpy().reshape(-1)] = fingers.reshape(seq.n_frames, 30, 3)
+    hands_gt = None if seq.hands_gt is None else map_finger_rotvecs(anny, smplx, seq.hands_gt)
+    return dataclasses.replace(
+        seq,
+        body_model="smplx",
+        gender=getattr(smplx, "gender", "neutral"),
+        shape=fit.shape.astype(np.float32),
+        root_orient=rotvec[:, 0].astype(np.float32),
+        pose=rotvec[:, 1:].astype(np.float32),
+        root_transl=fit.translation.astype(np.float32),
+        hands_gt=None if hands_gt is None else hands_gt.astype(np.float32),
+    )

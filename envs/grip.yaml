@@ -28,6 +28,7 @@ dependencies:
       - tqdm==4.70.1
       - matplotlib==3.11.2
       - PyYAML==6.0.4
+      - bvhio==1.5.4
       - snakemake==9.27.1
       - snakemake-executor-plugin-slurm==2.8.0
       - snakemake-executor-plugin-slurm-jobstep==0.6.1

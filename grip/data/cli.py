@@ -10,7 +10,7 @@ import sys
 def register(sub: argparse._SubParsersAction) -> None:
     """Register ``grip ingest`` and ``grip validate``."""
     p = sub.add_parser("ingest", help="convert a dataset (generic, GRAB, InterCap, MoGaze, BEHAVE) to canonical files")
-    p.add_argument("--adapter", required=True, choices=["generic", "grab", "intercap", "mogaze", "behave"])
+    p.add_argument("--adapter", required=True, choices=["generic", "grab", "intercap", "mogaze", "behave", "skeleton"])
     p.add_argument(
         "--option",
         action="append",

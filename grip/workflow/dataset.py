@@ -37,7 +37,7 @@ from grip.synth.config import load_config, plan
 from grip.workflow.batch import last_error
 
 NETWORKS = ("cnet", "rnet", "anet")
-ADAPTERS = ("synth", "canonical", "generic", "grab", "intercap", "mogaze", "behave")
+ADAPTERS = ("synth", "canonical", "generic", "grab", "intercap", "mogaze", "behave", "skeleton")
 
 
 class DatasetConfigError(ValueError):
@@ -82,6 +82,7 @@ WHERE_TO_GET = {
     "mogaze": "MoGaze from https://humans-to-robots-motion.github.io/mogaze (p<n>_<k>_human_data.hdf5, objects)",
     "behave": "BEHAVE from https://virtualhumans.mpi-inf.mpg.de/behave (the sequences with smpl_fit_all.npz)",
     "generic": "your files in the generic layout (docs/generic_format.md)",
+    "skeleton": "your joint-position files in the generic layout (grip.data.adapters.skeleton)",
     "canonical": "canonical sequence files (docs/sequence_format.md)",
 }
 

@@ -11,7 +11,7 @@ properties:
     properties:
       adapter:
         type: string
-        enum: [synth, canonical, generic, grab, intercap, mogaze, behave]
+        enum: [synth, canonical, generic, grab, intercap, mogaze, behave, skeleton]
         default: synth
         description: how the dataset is read (synth generates it; canonical is a folder of canonical .h5 files)
       config:

@@ -1,7 +1,7 @@
 """Dataset adapters: dataset files -> canonical sequences (docs/sequence_format.md).
 
 ``get_adapter(name, **options)`` builds one by name (``generic``, ``grab``,
-``intercap``, ``mogaze``, ``behave``); see ``grip.data.adapters.base`` for the interface.
+``intercap``, ``mogaze``, ``behave``, ``skeleton``); see ``grip.data.adapters.base`` for the interface.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from grip.data.adapters.generic import GenericAdapter
 from grip.data.adapters.grab import GrabAdapter
 from grip.data.adapters.intercap import InterCapAdapter
 from grip.data.adapters.mogaze import MogazeAdapter
+from grip.data.adapters.skeleton import SkeletonAdapter
 
 ADAPTERS: dict[str, type[Adapter]] = {
     GenericAdapter.name: GenericAdapter,
@@ -21,6 +22,7 @@ ADAPTERS: dict[str, type[Adapter]] = {
     InterCapAdapter.name: InterCapAdapter,
     MogazeAdapter.name: MogazeAdapter,
     BehaveAdapter.name: BehaveAdapter,
+    SkeletonAdapter.name: SkeletonAdapter,
 }
 
 
@@ -41,6 +43,7 @@ __all__ = [
     "InterCapAdapter",
     "MogazeAdapter",
     "SequenceEntry",
+    "SkeletonAdapter",
     "SmplhModelError",
     "check_sequence_id",
     "get_adapter",

@@ -128,7 +128,7 @@ class GenericAdapter(Adapter):
         return path.stem
 
     def _read(self, path: Path, sequence_id: str) -> Sequence:
-        fields = _read_fields(path)
+        fields = read_fields(path)
         return sequence_from_fields(fields, path, sequence_id)
 
 
@@ -226,18 +226,18 @@ def _same_content(a: Path, b: Path) -> bool:
         return False
 
 
-def _read_fields(path: Path) -> dict[str, Any]:
-    """The known fields present in an ``.npz`` or HDF5 file."""
+def read_fields(path: Path, known: tuple[str, ...] = FIELDS) -> dict[str, Any]:
+    """The ``known`` fields present in an ``.npz`` or HDF5 file."""
     if path.suffix == ".npz":
         try:
             data = load_npz_arrays(path)
         except PickleDataError as exc:
             raise pickle_error(exc) from exc
-        return {key: value for key, value in data.items() if key in FIELDS}
+        return {key: value for key, value in data.items() if key in known}
     try:
         with open_untrusted(path, AdapterError) as f:
             out = {}
-            for key in FIELDS:
+            for key in known:
                 if key in f:
                     out[key] = read_bounded(f[key], path, key, AdapterError, MAX_DATASET_BYTES)
                 elif key in f.attrs:
@@ -270,8 +270,33 @@ def sequence_from_fields(fields: dict[str, Any], path: Path, sequence_id: str) -
         "root_orient": per_frame("root_orient", (3,)),
         "root_transl": per_frame("root_transl", (3,)),
         "pose": per_frame("pose", (MODEL_JOINTS[body_model] - 1, 3)),
-        "object_transl": per_frame("object_transl", (3,)),
     }
+    if "hands_gt" in fields:
+        arrays["hands_gt"] = per_frame("hands_gt", (2, 15, 3))
+    scene, scene_arrays = scene_from_fields(fields, path)
+    same_frames({**arrays, **scene_arrays}, path)
+    return Sequence(
+        sequence_id=sequence_id,
+        body_model=body_model,
+        gender=gender,
+        shape=shape,
+        root_orient=arrays["root_orient"],
+        root_transl=arrays["root_transl"],
+        pose=arrays["pose"],
+        fps=fps,
+        hands_gt=arrays.get("hands_gt"),
+        **scene,
+    )
+
+
+def scene_from_fields(fields: dict[str, Any], path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The object, its motion, the labels and the split of a generic file: (``Sequence`` keyword arguments, the
+    per-frame arrays to check for one frame count); ``AdapterError`` naming the field."""
+
+    def per_frame(key: str, trailing: tuple[int | None, ...]) -> np.ndarray:
+        return float_array(require(fields, key, path, key), path, key, trailing)
+
+    arrays = {"object_transl": per_frame("object_transl", (3,))}
     if ("object_rotation" in fields) == ("object_rotvec" in fields):
         raise AdapterError(path, "object_rotation", "give exactly one of object_rotation (T,3,3) / object_rotvec (T,3)")
     if "object_rotation" in fields:
@@ -282,41 +307,30 @@ def sequence_from_fields(fields: dict[str, Any], path: Path, sequence_id: str) -
         rotvec = per_frame("object_rotvec", (3,))
         arrays["object_rotvec"] = rotvec
         rotation = roma.rotvec_to_rotmat(torch.as_tensor(rotvec)).numpy()
-    if "hands_gt" in fields:
-        arrays["hands_gt"] = per_frame("hands_gt", (2, 15, 3))
     contact = _contact(fields["contact"], path) if "contact" in fields else None
     phase = _phase(fields["phase"], path) if "phase" in fields else None
-    same_frames(
-        {**arrays, **({} if contact is None else {"contact": contact}), **({} if phase is None else {"phase": phase})},
-        path,
-    )
+    arrays |= {} if contact is None else {"contact": contact}
+    arrays |= {} if phase is None else {"phase": phase}
     object_id = text_value(require(fields, "object_id", path, "object_id"), path, "object_id")
     if not is_safe_id(object_id) or "/" in object_id:
         raise AdapterError(path, "object_id", f"{object_id!r} is not a plain name (letters, digits, '_.+-')")
     mesh_field = text_value(require(fields, "object_mesh", path, "object_mesh"), path, "object_mesh")
     mesh, digest = existing_mesh(path.parent / Path(mesh_field), path, "object_mesh")
+    fps = positive_number(require(fields, "fps", path, "fps"), path, "fps")
     provenance = {"source_fps": f"{fps:g}"}
     if "split" in fields:
         provenance["split"] = _split(fields["split"], path)
-    return Sequence(
-        sequence_id=sequence_id,
-        body_model=body_model,
-        gender=gender,
-        shape=shape,
-        root_orient=arrays["root_orient"],
-        root_transl=arrays["root_transl"],
-        pose=arrays["pose"],
-        fps=fps,
-        object_id=object_id,
-        object_mesh=mesh,
-        object_mesh_sha256=digest,
-        object_rotation=rotation,
-        object_transl=arrays["object_transl"],
-        hands_gt=arrays.get("hands_gt"),
-        contact=contact,
-        phase=phase,
-        provenance=provenance,
-    )
+    scene = {
+        "object_id": object_id,
+        "object_mesh": mesh,
+        "object_mesh_sha256": digest,
+        "object_rotation": rotation,
+        "object_transl": arrays["object_transl"],
+        "contact": contact,
+        "phase": phase,
+        "provenance": provenance,
+    }
+    return scene, arrays
 
 
 def _contact(value: Any, path: Path) -> np.ndarray:

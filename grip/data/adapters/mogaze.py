@@ -81,7 +81,8 @@ from grip.data.adapters.base import (
     float_array,
     is_safe_id,
 )
-from grip.data.fit import FitConfig, JointMap, anny_free_joints, fit_joints
+from grip.data.fit import FitConfig, fit_joints
+from grip.data.joint_maps import load_joint_map
 from grip.data.resample import TARGET_FPS, frame_positions, sample_linear, sample_rotmat
 from grip.data.sequence import Sequence
 from grip.data.untrusted_hdf5 import open_untrusted, read_bounded
@@ -145,28 +146,7 @@ MESH_SUFFIXES = (".ply", ".obj", ".stl", ".off")
 _RECORDING = re.compile(r"(p\d+)_\d+")
 
 
-def _anny_map() -> JointMap:
-    """MoGaze skeleton joint / hand marker -> Anny joint (weights: 1 where the joints coincide anatomically)."""
-    targets = [("base", "root", 1.0), ("pelvis", "spine04", 0.5), ("neck", "neck01", 1.0), ("head", "head", 0.5)]
-    for m, a in (("l", ".L"), ("r", ".R")):
-        targets += [
-            (f"{m}innerShoulder", f"clavicle{a}", 0.5),
-            (f"{m}Shoulder", f"upperarm01{a}", 1.0),
-            (f"{m}Elbow", f"lowerarm01{a}", 1.0),
-            (f"{m}Wrist", f"wrist{a}", 1.0),
-            (f"{m}IndexMCP", f"finger2-1{a}", 0.5),
-            (f"{m}PinkyMCP", f"finger5-1{a}", 0.5),
-            (f"{m}Hip", f"upperleg01{a}", 1.0),
-            (f"{m}Knee", f"lowerleg01{a}", 1.0),
-            (f"{m}Ankle", f"foot{a}", 1.0),
-            (f"{m}Toe", f"toe3-1{a}", 0.5),
-        ]
-    names, joints, weights = zip(*targets, strict=True)
-    trunk = ("base", "lHip", "rHip", "pelvis", "neck", "linnerShoulder", "rinnerShoulder")
-    return JointMap(names, joints, weights, anny_free_joints(), trunk)
-
-
-ANNY_MAP = _anny_map()
+ANNY_MAP = load_joint_map("mogaze").fit  # grip/data/joint_maps/mogaze.yaml
 BODY_MAPS = {"anny": ANNY_MAP}
 
 

@@ -9,7 +9,10 @@ the generated fingers, so the contact it should have is known). Measured:
 
 - ``body_fit_frames_per_s``, ``hand_map_frames_per_s``: frames over the seconds of each step, all sequences;
 - ``wrist_position_mm``, ``wrist_angle_deg``: mean over hands and frames (hand frames of ``hand_frames``);
-- ``fingertip_error_mm``: the mapped tips' distance to their targets, mean (and ``_max``);
+- ``fingertip_error_mm``: the mapped tips' distance to their targets, mean (and ``_max``), after the
+  contact-aware last solve (``map_hands(distance=...)``); ``tip_contact_error_before_mm`` / ``_after_mm``: over
+  the fingertips touching on Anny (or inside the object once mapped), the mean error of their distance to the
+  surface against Anny's, before and after that solve; ``tip_moved_by_contact_solve_mm``: how far it moved them;
 - ``penetration_before_cm3`` (Anny's hands on the fitted Anny body), ``penetration_after_cm3`` (the mapped
   hands on the SMPL-X body): exact penetration volume, mean over contact frames and hands; ``depth_*_mm``
   the maximum depth, ``contact_ratio_*`` the share of grasp frames touching.
@@ -71,8 +74,9 @@ def run(quick: bool = False) -> dict:
             body_seconds = time.perf_counter() - start
             on_anny = with_input_hands(fitted.sequence, anny, "gt")  # the generated hands' stand-in
             start = time.perf_counter()
-            mapped = map_hands(on_anny, anny, dataset, smplx)
+            mapped = map_hands(on_anny, anny, dataset, smplx, distance=distance_for_mesh(mesh))
             hand_seconds = time.perf_counter() - start
+            correction = mapped.contact_correction or {}
             rows.append(
                 {
                     "frames": truth.n_frames,
@@ -82,15 +86,19 @@ def run(quick: bool = False) -> dict:
                     "wrist_angle_deg": float(fitted.wrist_angle_deg.mean()),
                     "fingertip_error_mm": float(mapped.fingertip_error_mm.mean()),
                     "fingertip_error_max_mm": mapped.fingertip_error_max_mm,
+                    "tip_contact_error_before_mm": correction.get("tip_distance_error_mm_before"),
+                    "tip_contact_error_after_mm": correction.get("tip_distance_error_mm_after"),
+                    "tip_moved_mm": correction.get("tip_moved_mm_mean"),
                     "before": _contact(anny, on_anny, mesh),
                     "after": _contact(smplx, mapped.sequence, mesh),
                 }
             )
     frames_total = sum(r["frames"] for r in rows)
 
-    def mean(key: str, side: str | None = None) -> float:
+    def mean(key: str, side: str | None = None) -> float | None:
         values = [r[side][key] if side else r[key] for r in rows]
-        return round(float(np.nanmean(values)), 4)
+        values = np.array([np.nan if v is None else v for v in values], dtype=float)
+        return None if np.isnan(values).all() else round(float(np.nanmean(values)), 4)
 
     return {
         "sequences": len(rows),
@@ -101,6 +109,9 @@ def run(quick: bool = False) -> dict:
         "wrist_angle_deg": mean("wrist_angle_deg"),
         "fingertip_error_mm": mean("fingertip_error_mm"),
         "fingertip_error_max_mm": round(max(r["fingertip_error_max_mm"] for r in rows), 3),
+        "tip_contact_error_before_mm": mean("tip_contact_error_before_mm"),
+        "tip_contact_error_after_mm": mean("tip_contact_error_after_mm"),
+        "tip_moved_by_contact_solve_mm": mean("tip_moved_mm"),
         "penetration_before_cm3": mean("penetration_cm3", "before"),
         "penetration_after_cm3": mean("penetration_cm3", "after"),
         "depth_before_mm": mean("depth_mm", "before"),

@@ -139,3 +139,30 @@ def test_the_cli_retargets_a_file_and_maps_the_hands_back_with_a_report(smplx_se
     assert set(summary) == {"sequence", "body_fit", "hand_map", "before", "after"}
     assert set(summary["after"]["right"]) >= {"penetration_exact_cm3_mean", "contact_ratio"}
     assert summary["body_fit"]["wrist_position_max_mm"] < 5.0
+
+
+def test_the_contact_aware_solve_keeps_touching_fingertips_on_the_surface(
+    fitted, smplx_sequence, smplx_body, anny, tmp_path
+):
+    """The demo's grasp (its ground-truth fingers on the fitted Anny body): with the box's distance, the tips that
+    touch on Anny end nearer their distance to the surface than the position-only mapping left them."""
+    from grip.data.input_hands import with_input_hands
+    from grip.mesh.cleaned import distance_for_mesh
+
+    trimesh.creation.box(extents=2 * BOX_HALF).export(tmp_path / "box.ply")
+    clean_mesh(tmp_path / "box.ply", tmp_path / "clean.ply")
+    generated = with_input_hands(
+        dataclasses.replace(fitted.sequence, hands_gt=smplx_hands_on_anny(fitted, anny)), anny, "gt"
+    )
+    plain = map_hands(generated, anny, smplx_sequence, smplx_body)
+    held = map_hands(generated, anny, smplx_sequence, smplx_body, distance=distance_for_mesh(tmp_path / "clean.ply"))
+    correction = held.contact_correction
+    assert plain.contact_correction is None and correction["active_tips_share"] > 0
+    assert correction["tip_distance_error_mm_after"] <= correction["tip_distance_error_mm_before"]
+    assert correction["tip_moved_mm_max"] < 20.0  # a short correction, not a new grasp
+
+
+def smplx_hands_on_anny(fitted, anny):
+    """The demo's ground-truth fingers (Anny's own: the SMPL-X sequence carries them mapped)."""
+    seq, _, _ = make_demo_sequence(anny, n_frames=FRAMES)
+    return seq.hands_gt

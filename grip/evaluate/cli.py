@@ -139,7 +139,7 @@ def cmd_metrics(args: argparse.Namespace) -> int:
     import time
 
     from grip.data.sequence import read_sequence
-    from grip.evaluate.sequence import HandEvaluator
+    from grip.evaluate.sequence import HandEvaluator, body_fit_summary
     from grip.files import portable_path, write_json, write_npz
 
     start = time.perf_counter()
@@ -151,6 +151,7 @@ def cmd_metrics(args: argparse.Namespace) -> int:
         evaluator = HandEvaluator(body, seq, mesh, distance, reference)
         result = evaluator.evaluate()
         summary = result.summary | {"reference": portable_path(args.reference) if args.reference else None}
+        summary["body_fit"] = body_fit_summary(seq)
         if args.input_hands:
             summary["input_hands"] = input_hand_metrics(evaluator, read_sequence(args.input_hands), args.input_hands)
     except (ValueError, OSError) as exc:

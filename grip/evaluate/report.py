@@ -96,6 +96,28 @@ def gather(results_dir: Path) -> Results:
     return out
 
 
+BODY_FIT_TITLE = "Body fit at ingestion (skeleton input): Anny fitted to the captured joints"
+BODY_FIT_HEADER = ["sequence", "joint map", "mean error (mm)", "max error (mm)", "worst joints (mm)"]
+
+
+def body_fit_rows(fits: dict[str, dict[str, Any]]) -> list[list[str]]:
+    """One row per fitted sequence: the joint map, the fit's mean and max error, its three worst joints."""
+    rows = []
+    for key, fit in fits.items():
+        joints = fit.get("joint_error_mm") or {}
+        worst = sorted(joints, key=joints.get, reverse=True)[:3]
+        rows.append(
+            [
+                key,
+                str(fit.get("joint_map") or ""),
+                _fmt(fit.get("mean_error_mm"), "{:.1f}"),
+                _fmt(fit.get("max_error_mm"), "{:.1f}"),
+                ", ".join(f"{name} {joints[name]:.1f}" for name in worst),
+            ]
+        )
+    return rows
+
+
 RETARGET_TITLE = "Retargeting: Anny fitted to the dataset's body, the generated fingers mapped back"
 RETARGET_HEADER = [
     "sequence",
@@ -419,6 +441,9 @@ def summary_tables(
     ]
     if results.retarget:
         tables.insert(4, (RETARGET_TITLE, RETARGET_HEADER, retarget_rows(results.retarget)))
+    fits = {k: m["body_fit"] for k, m in results.metrics.items() if m.get("body_fit")}
+    if fits:
+        tables.insert(4, (BODY_FIT_TITLE, BODY_FIT_HEADER, body_fit_rows(fits)))
     if similarity:
         rows = [[name, *[_fmt(v, "{:.3f}") for v in values]] for name, values in similarity.items()]
         tables.append(("Heatmap similarity, ground truth vs prediction (R / L)", ["measure", "right", "left"], rows))

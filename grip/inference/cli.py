@@ -129,7 +129,13 @@ def run(args: argparse.Namespace) -> int:
     if rnet is None and not args.no_rnet:
         print(f"grip predict: no RNet weights ({DEFAULT_WEIGHTS['rnet']} absent): CNet's hands only", file=sys.stderr)
     report = predict_many(
-        pipeline, args.sequences, args.out, args.mesh, stream=args.stream, progress=not args.no_progress
+        pipeline,
+        args.sequences,
+        args.out,
+        args.mesh,
+        stream=args.stream,
+        progress=not args.no_progress,
+        smplx_dir=args.smplx_dir,
     )
     for path, error in report.failed.items():
         print(f"FAIL  {path}: {error}", file=sys.stderr)

@@ -51,18 +51,21 @@ def predict_many(
     mesh: str | Path | None = None,
     stream: bool = False,
     progress: bool = True,
+    smplx_dir: str | Path | None = None,
 ) -> PredictReport:
     """Upgrade sequence files into ``out_dir/<input file name>``; a failing file is recorded and skipped.
 
     ``mesh``: one cleaned mesh for every sequence (default: each file's ``object/mesh``);
-    ``stream``: run each sequence frame by frame through ``StreamingPredictor`` (same outputs).
+    ``stream``: run each sequence frame by frame through ``StreamingPredictor`` (same outputs);
+    ``smplx_dir``: the SMPL-X model folder, for subjects of another gender than the weights'
+    (``Pipeline.for_sequence``).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     report, distances = PredictReport(), {}
     for path in tqdm([Path(p) for p in paths], desc="predict", unit="seq", disable=not progress):
         try:
-            prediction = _upgrade_file(pipeline, path, out / path.name, mesh, distances, stream, report)
+            prediction = _upgrade_file(pipeline, path, out / path.name, mesh, distances, stream, report, smplx_dir)
         except Exception as exc:  # one sequence's failure of any kind is recorded; the others go on
             report.failed[str(path)] = f"{type(exc).__name__}: {exc}"
             log.error("predict: %s: %s", path, exc)
@@ -82,12 +85,14 @@ def _upgrade_file(
     distances: dict[Path, MeshDistance],
     stream: bool,
     report: PredictReport,
+    smplx_dir: str | Path | None = None,
 ) -> Prediction:
     if str(target) in report.written.values():
         raise ValueError(f"another input has the file name {path.name}: its output {target} was written already")
     if target.resolve() == path.resolve():
         raise ValueError(f"the output {target} would overwrite the input: choose another --out")
     seq = read_sequence(path)
+    pipeline = pipeline.for_sequence(seq, smplx_dir)
     mesh_path = resolve_mesh(seq, path, Path(mesh) if mesh is not None else None)
     if mesh_path not in distances:
         distances[mesh_path] = distance_for_mesh(mesh_path)

@@ -28,6 +28,7 @@ import torch
 from grip.body.base import BodyModel
 from grip.data.input_hands import with_fingers
 from grip.data.sequence import Sequence
+from grip.geometry.distance import MeshDistance
 from grip.retarget.body import RetargetError, hand_frames
 
 
@@ -35,11 +36,16 @@ from grip.retarget.body import RetargetError, hand_frames
 class HandMapConfig:
     """The solver: ``iterations`` Levenberg-Marquardt steps per finger, from ``damping`` (relative to the mean
     diagonal, multiplied by 10 on a rejected step and divided by 3 on an accepted one); the pose correctives of
-    the tips are recomputed ``corrective_updates`` times and held during each solve."""
+    the tips are recomputed ``corrective_updates`` times and held during each solve. With the object's distance
+    (``map_hands(distance=...)``), a last solve keeps each fingertip that touches on Anny (within
+    ``contact_threshold``) at Anny's distance to the surface, and pushes out a mapped tip that went inside,
+    weighted ``contact_weight``."""
 
     iterations: int = 12
     damping: float = 1e-3
     corrective_updates: int = 2
+    contact_threshold: float = 0.005  # m: an Anny fingertip this close to the object is in contact
+    contact_weight: float = 3.0  # of a tip's distance to the surface against a point's position (both metres)
 
 
 class HandChains:
@@ -118,6 +124,9 @@ class HandMap:
         fingertip_error_max_mm: over frames, hands and fingers.
         outside_limits_share: (2,) share of Anny's finger joint angles outside the target's anatomical limits
             (the mapped fingers stay inside: those fingers cannot reach their targets).
+        contact_correction: with the object's distance, what the contact-aware last solve did: the share of
+            fingertips it held to the surface, their mean distance error before and after (mm, over those
+            tips), and how far it moved the tips (mm); None without.
         seconds: the solve's time.
     """
 
@@ -127,6 +136,7 @@ class HandMap:
     fingertip_error_max_mm: float
     outside_limits_share: np.ndarray
     seconds: float
+    contact_correction: dict | None = None
 
     def summary(self) -> dict:
         return {
@@ -134,6 +144,7 @@ class HandMap:
             "joint_error_mm": [round(float(v), 3) for v in self.joint_error_mm],
             "fingertip_error_max_mm": round(self.fingertip_error_max_mm, 3),
             "outside_limits_share": [round(float(v), 4) for v in self.outside_limits_share],
+            "contact_correction": self.contact_correction,
             "frames": self.sequence.n_frames,
             "seconds": round(self.seconds, 3),
         }
@@ -179,6 +190,30 @@ def _finger_jacobian(points: torch.Tensor, rotations: torch.Tensor) -> torch.Ten
     return block.permute(0, 1, 2, 3, 5, 4, 6).reshape(*points.shape[:3], 9, 9)
 
 
+@dataclass
+class _TipContact:
+    """The contact term of the last solve: per frame, hand and finger, the fingertip's target distance to the
+    object (m) where ``active``; the object's pose (T, 3, 3), (T, 3) and its distance structure."""
+
+    distance: MeshDistance
+    rotation: torch.Tensor
+    transl: torch.Tensor
+    target: torch.Tensor  # (T, 2, 5)
+    active: torch.Tensor  # (T, 2, 5) bool
+    weight: float
+
+    def signed(self, tips: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(T, 2, 5, 3) world tips -> (T, 2, 5) signed distances and (T, 2, 5, 3) world gradients (central
+        differences of 1 mm on the distance grid)."""
+        local = torch.einsum("tji,thfj->thfi", self.rotation, tips - self.transl[:, None, None])
+        step = 1e-3
+        offsets = torch.cat([torch.zeros(1, 3), step * torch.eye(3), -step * torch.eye(3)]).double()
+        probes = local[..., None, :] + offsets  # (T, 2, 5, 7, 3)
+        values = self.distance.signed_distance(probes.float()).double()
+        gradient = (values[..., 1:4] - values[..., 4:7]) / (2 * step)
+        return values[..., 0], torch.einsum("tij,thfj->thfi", self.rotation, gradient)
+
+
 def _solve_fingers(
     body: BodyModel,
     chains: HandChains,
@@ -187,9 +222,10 @@ def _solve_fingers(
     targets: torch.Tensor,
     corrective: torch.Tensor | None,
     config: HandMapConfig,
+    contact: _TipContact | None = None,
 ) -> torch.Tensor:
     """LM on every finger of every frame at once; each step is clamped into the model's anatomical limits.
-    (B, 2, 15, 3, 3) -> (B, 2, 15, 3, 3)."""
+    (B, 2, 15, 3, 3) -> (B, 2, 15, 3, 3). ``contact`` adds each active fingertip's distance to the object."""
     limits = body.finger_limits.double()
 
     def clamped(rotations: torch.Tensor) -> torch.Tensor:
@@ -197,8 +233,15 @@ def _solve_fingers(
         angles = torch.maximum(torch.minimum(torch.as_tensor(angles), limits[..., 1]), limits[..., 0])
         return body.fingers_from_angles(angles).double()
 
+    def contact_residual(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, 2, 5) weighted distance residual of the tips, (B, 2, 5, 3) its world gradient (zero if off)."""
+        signed, gradient = contact.signed(points[..., 3, :])
+        on = contact.active.double() * contact.weight
+        return on * (signed - contact.target), on[..., None] * gradient
+
     def cost(points: torch.Tensor) -> torch.Tensor:
-        return ((points[..., 1:, :] - targets[..., 1:, :]) ** 2).sum((-1, -2))  # (B, 2, 5)
+        position = ((points[..., 1:, :] - targets[..., 1:, :]) ** 2).sum((-1, -2))  # (B, 2, 5)
+        return position if contact is None else position + contact_residual(points)[0] ** 2
 
     fingers = fingers.double()
     points, frames = chains.points(fixed, fingers, corrective)
@@ -208,11 +251,14 @@ def _solve_fingers(
     for _ in range(config.iterations):
         jac = _finger_jacobian(points, frames)
         residual = (points[..., 1:, :] - targets[..., 1:, :]).reshape(*current.shape, 9)
+        if contact is not None:  # one more row: the tip's distance, through the tip's rows of the Jacobian
+            value, direction = contact_residual(points)
+            row = direction[..., None, :] @ jac[..., 6:9, :]  # (B, 2, 5, 1, 9)
+            jac, residual = torch.cat([jac, row], dim=-2), torch.cat([residual, value[..., None]], dim=-1)
+        gradient = jac.transpose(-1, -2) @ residual[..., None]
         normal = jac.transpose(-1, -2) @ jac
         scale = normal.diagonal(dim1=-2, dim2=-1).mean(-1).clamp_min(1e-12)
-        step = torch.linalg.solve(
-            normal + (damping * scale)[..., None, None] * eye, -(jac.transpose(-1, -2) @ residual[..., None])
-        )
+        step = torch.linalg.solve(normal + (damping * scale)[..., None, None] * eye, -gradient)
         delta = step[..., 0].reshape(*current.shape, 3, 3)  # (B, 2, 5, joint, 3)
         turned = fingers.reshape(*current.shape, 3, 3, 3) @ roma.rotvec_to_rotmat(delta)
         trial = clamped(turned.reshape(fingers.shape))
@@ -226,6 +272,30 @@ def _solve_fingers(
         current = torch.where(better, trial_cost, current)
         damping = torch.where(better, damping / 3.0, damping * 10.0)
     return fingers
+
+
+def _tip_contact(
+    distance: MeshDistance, source: Sequence, anny_points: torch.Tensor, mapped: torch.Tensor, config: HandMapConfig
+) -> _TipContact:
+    """The contact term: tips touching on Anny keep Anny's distance; mapped tips inside the object go to the
+    surface (or Anny's distance, if that is larger)."""
+    rotation = torch.as_tensor(source.object_rotation, dtype=torch.float64)
+    transl = torch.as_tensor(source.object_transl, dtype=torch.float64)
+    contact = _TipContact(distance, rotation, transl, torch.zeros(0), torch.zeros(0, dtype=torch.bool), 0.0)
+    theirs, _ = contact.signed(anny_points[..., 3, :])
+    ours, _ = contact.signed(mapped[..., 3, :])
+    contact.target = theirs.clamp_min(0.0)
+    contact.active = (theirs < config.contact_threshold) | (ours < 0.0)
+    contact.weight = config.contact_weight
+    return contact
+
+
+def _contact_error(contact: _TipContact, points: torch.Tensor) -> float | None:
+    """Mean |tip distance - target| over the active tips, mm (None when no tip is active)."""
+    if not bool(contact.active.any()):
+        return None
+    signed, _ = contact.signed(points[..., 3, :])
+    return round(float((signed - contact.target).abs()[contact.active].mean()) * 1000.0, 3)
 
 
 def _frame_change(anny: BodyModel, anny_fixed: torch.Tensor, body: BodyModel, fixed: torch.Tensor) -> torch.Tensor:
@@ -247,10 +317,12 @@ def map_hands(
     source: Sequence,
     body: BodyModel,
     config: HandMapConfig | None = None,
+    distance: MeshDistance | None = None,
 ) -> HandMap:
     """``source`` (on ``body``) with the fingers of ``generated`` (its retargeted Anny sequence, hands generated).
 
-    The arms, wrists and everything else stay the source's; only the 30 finger joints change.
+    The arms, wrists and everything else stay the source's; only the 30 finger joints change. ``distance``:
+    the object's (``grip.mesh.cleaned.distance_for_mesh``), for the contact-aware last solve.
     """
     config = config or HandMapConfig()
     if generated.n_frames != source.n_frames:
@@ -279,16 +351,33 @@ def map_hands(
         corrective = chains.corrective(body.pose_feature(body.set_fingers(source_rot, fingers)))
         fingers = _solve_fingers(body, chains, fixed, fingers, targets, corrective, config)
     corrective = chains.corrective(body.pose_feature(body.set_fingers(source_rot, fingers)))
-    distance = (chains.points(fixed, fingers, corrective)[0] - targets).norm(dim=-1) * 1000.0  # (T, 2, 5, 4) mm
+    mapped_points = chains.points(fixed, fingers, corrective)[0]
+    correction = None
+    if distance is not None:
+        contact = _tip_contact(distance, source, anny_points, mapped_points, config)
+        before = _contact_error(contact, mapped_points)
+        fingers = _solve_fingers(body, chains, fixed, fingers, targets, corrective, config, contact)
+        corrected = chains.points(fixed, fingers, corrective)[0]
+        moved = (corrected[..., 3, :] - mapped_points[..., 3, :]).norm(dim=-1) * 1000.0
+        correction = {
+            "active_tips_share": round(float(contact.active.double().mean()), 4),
+            "tip_distance_error_mm_before": before,
+            "tip_distance_error_mm_after": _contact_error(contact, corrected),
+            "tip_moved_mm_mean": round(float(moved.mean()), 3),
+            "tip_moved_mm_max": round(float(moved.max()), 3),
+        }
+        mapped_points = corrected
+    distance_mm = (mapped_points - targets).norm(dim=-1) * 1000.0  # (T, 2, 5, 4) mm
     rotvec = roma.rotmat_to_rotvec(fingers).numpy()
     mapped = with_fingers(source, body, rotvec.astype(np.float32), {})
     mapped.provenance = {k: v for k, v in generated.provenance.items() if k.startswith("stage_") or k == "hands"}
     mapped.provenance = {k: v for k, v in source.provenance.items() if k != "created_utc"} | mapped.provenance
     return HandMap(
         sequence=mapped,
-        fingertip_error_mm=distance[..., 3].mean(dim=(0, 2)).numpy(),
-        joint_error_mm=distance[..., 1:3].mean(dim=(0, 2, 3)).numpy(),
-        fingertip_error_max_mm=float(distance[..., 3].max()),
+        fingertip_error_mm=distance_mm[..., 3].mean(dim=(0, 2)).numpy(),
+        joint_error_mm=distance_mm[..., 1:3].mean(dim=(0, 2, 3)).numpy(),
+        fingertip_error_max_mm=float(distance_mm[..., 3].max()),
+        contact_correction=correction,
         outside_limits_share=outside.double().mean(dim=(0, 2, 3)).numpy(),
         seconds=time.perf_counter() - start,
     )

@@ -61,10 +61,10 @@ def retarget_hands_file(
     anny_seq, seq = read_sequence(generated), read_sequence(source)
     anny = load_body_model("anny")
     body = load_body_model(seq.body_model, model_dir=smplx_dir, gender=seq.gender)
-    mapped = map_hands(anny_seq, anny, seq, body)
+    clean, distance = load_clean_mesh(mesh), distance_for_mesh(mesh)
+    mapped = map_hands(anny_seq, anny, seq, body, distance=distance)
     result = _with_mesh_from(mapped.sequence, source, out)
     result.provenance["retarget_hands_source"] = portable_path(generated)
-    clean, distance = load_clean_mesh(mesh), distance_for_mesh(mesh)
     summary = {
         "sequence": seq.sequence_id,
         "body_fit": json.loads(anny_seq.provenance.get("retarget_body", "{}")),

@@ -61,3 +61,6 @@ def test_a_skeleton_capture_is_fitted_and_upgraded_through_every_stage(upgraded)
     assert errors["left_wrist"] < 5.0 and errors["right_wrist"] < 5.0, errors
     for stage, suffix in (("hands", ".h5"), ("physics", ".json"), ("metrics", ".json"), ("export", ".h5")):
         assert (results / stage / "p1" / f"take_1{suffix}").stat().st_size > 0, stage
+    metrics = json.loads((results / "metrics" / "p1" / "take_1.json").read_text())
+    assert metrics["body_fit"]["joint_map"] == "smplh52" and metrics["body_fit"]["joint_error_mm"] == errors
+    assert "## Body fit at ingestion" in (results / "report" / "summary.md").read_text()

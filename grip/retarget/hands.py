@@ -126,7 +126,8 @@ class HandMap:
             (the mapped fingers stay inside: those fingers cannot reach their targets).
         contact_correction: with the object's distance, what the contact-aware last solve did: the share of
             fingertips it held to the surface, their mean distance error before and after (mm, over those
-            tips), and how far it moved the tips (mm); None without.
+            tips), and how far it moved the tips (mm; it also lets the position terms converge further); None
+            without.
         seconds: the solve's time.
     """
 
@@ -356,7 +357,8 @@ def map_hands(
     if distance is not None:
         contact = _tip_contact(distance, source, anny_points, mapped_points, config)
         before = _contact_error(contact, mapped_points)
-        fingers = _solve_fingers(body, chains, fixed, fingers, targets, corrective, config, contact)
+        if bool(contact.active.any()):  # else nothing to hold: the mapping stays as it is
+            fingers = _solve_fingers(body, chains, fixed, fingers, targets, corrective, config, contact)
         corrected = chains.points(fixed, fingers, corrective)[0]
         moved = (corrected[..., 3, :] - mapped_points[..., 3, :]).norm(dim=-1) * 1000.0
         correction = {

@@ -153,23 +153,26 @@ def test_the_export_reads_back_with_the_datasets_adapter(upgraded, models):
         np.testing.assert_allclose(back.pose[:, 24:54], hands.pose[:, 24:54], atol=1e-5)  # the upgraded fingers
 
 
-@pytest.fixture(scope="module")
-def retargeted(models, tmp_path_factory, monkeypatch_module):
-    """A GRAB-format dataset upgraded with the shipped Anny weights: retarget_body and retarget_hands run."""
-    work = tmp_path_factory.mktemp("grab_retarget")
-    ids = write_grab(work / "data", models)
-    write_config(work, "grab", work / "data", models, "grab", {}, shipped=True)
+@pytest.fixture(scope="module", params=["grab", "intercap"])
+def retargeted(request, models, tmp_path_factory, monkeypatch_module):
+    """A GRAB- or InterCap-format dataset upgraded with the shipped Anny weights: retarget_body and
+    retarget_hands run. (work folder, adapter, ids, the dry run's jobs per stage)."""
+    adapter = request.param
+    writer, export, options = DATASETS[adapter]
+    work = tmp_path_factory.mktemp(f"{adapter}_retarget")
+    ids = writer(work / "data", models)
+    write_config(work, adapter, work / "data", models, export, options, shipped=True)
     plan = snakemake(work, "--dry-run")
     assert plan.returncode == 0, plan.stderr[-3000:]
     out = snakemake(work)
     assert out.returncode == 0, out.stderr[-4000:]
-    return work, ids, job_stats(plan.stdout + plan.stderr)
+    return work, adapter, ids, job_stats(plan.stdout + plan.stderr)
 
 
 def test_the_shipped_anny_weights_upgrade_an_smplx_dataset_through_retargeting(retargeted, models):
-    work, ids, planned = retargeted
+    work, adapter, ids, planned = retargeted
     assert planned.get("retarget_body") == 1 and planned.get("retarget_hands") == 1, planned
-    results = work / "results" / "grab"
+    results = work / "results" / adapter
     assert json.loads((results / "report" / "failures.json").read_text()) == {}
     summary = (results / "report" / "summary.md").read_text()
     assert "## Retargeting" in summary and all(f"| {sequence} |" in summary for sequence in ids)
@@ -184,7 +187,11 @@ def test_the_shipped_anny_weights_upgrade_an_smplx_dataset_through_retargeting(r
         assert report["body_fit"]["wrist_position_max_mm"] < 5.0 and report["hand_map"]["fingertip_error_mm"]
         for stage, suffix in FINAL:
             assert (results / stage / f"{sequence}{suffix}").stat().st_size > 0, (stage, sequence)
-        placed = work / "data" / "grab" / f"{sequence}_grip.npz"
-        shutil.copy(results / "export" / f"{sequence}.npz", placed)
-        back = get_adapter("grab", smplx_dir=models, input_hands="keep").read(placed)
+        if adapter == "grab":
+            placed = work / "data" / "grab" / f"{sequence}_grip.npz"
+            shutil.copy(results / "export" / f"{sequence}.npz", placed)
+        else:
+            placed = work / "data" / "Res_grip" / sequence
+            shutil.copytree(results / "export" / sequence, placed)
+        back = get_adapter(adapter, smplx_dir=models, input_hands="keep").read(placed)
         np.testing.assert_allclose(back.pose[:, 24:54], hands.pose[:, 24:54], atol=1e-5)

@@ -202,3 +202,23 @@ def test_a_bvh_capture_with_its_object_file_becomes_an_anny_sequence(captured, t
     seq = SkeletonAdapter(joint_map="smpl22", fit_config=FAST).read(tmp_path / "walk.npz", units="cm", up_axis="y")
     assert seq.provenance["source_fps"] == "60" and seq.n_frames == FRAMES // 2  # 0.0166667 s: 60 fps, decimated
     assert float(seq.provenance["fit_mean_error_mm"]) < 30.0
+
+
+@pytest.mark.parametrize("name", ["smpl22", "smplh52", "mogaze", "mixamo"])
+def test_every_shipped_map_names_real_anny_joints(anny, name):
+    named = load_joint_map(name, anny_joints=anny.joint_names)
+    assert {"wrist.L", "wrist.R"} <= set(named.fit.joints) and len(named.fit.trunk) >= 3
+
+
+def test_mixamo_names_with_their_prefix(captured, tmp_path):
+    """A Mixamo-named export ("mixamorig:LeftHand" ...): the prefix is dropped, each joint found by its Anny joint."""
+    mixamo = load_joint_map("mixamo")
+    by_anny = {joint: name for name, joint in zip(SMPLH52.fit.names, SMPLH52.fit.joints, strict=True)}
+    ours = [name for name, joint in zip(mixamo.fit.names, mixamo.fit.joints, strict=True) if joint in by_anny]
+    joints = captured[
+        :, [SMPLH52.order.index(by_anny[j]) for j in (mixamo.fit.joints[mixamo.fit.names.index(n)] for n in ours)]
+    ]
+    path = write_capture(tmp_path / "mx.npz", joints, [f"mixamorig:{n}" for n in ours])
+    seq = SkeletonAdapter(joint_map="mixamo", fit_config=FAST).read(path)
+    errors = json.loads(seq.provenance["fit_joint_error_mm"])
+    assert set(errors) == set(ours) and errors["LeftHand"] < 10.0 and errors["RightHand"] < 10.0, errors

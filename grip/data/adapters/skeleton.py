@@ -17,8 +17,8 @@ Or a BVH file: ``<name>.bvh`` next to ``<name>.npz`` (or ``.h5``) holding the ob
 joints, their names and (unless the object file gives ``fps``) the frame rate come from the BVH
 (``grip.data.adapters.bvh``; BVH files are often centimetres, y up: set ``units`` / ``up_axis``).
 
-The joint map (adapter option ``joint_map``: a shipped map ``smpl22``, ``smplh52``, ``mogaze``, or a YAML file;
-``grip.data.joint_maps``) says which of the user's joints stands for which Anny joint, with weights; the
+The joint map (adapter option ``joint_map``: a shipped map ``smpl22``, ``smplh52``, ``mogaze``, ``mixamo``, or a
+YAML file; ``grip.data.joint_maps``) says which of the user's joints stands for which Anny joint, with weights; the
 targets a file lacks are left out of its fit (the trunk and both wrists must be there). Anny is fitted with
 ``grip.data.fit`` (phenotype once per sequence, pose per frame); the fit's error per joint goes into the
 provenance (``fit_joint_error_mm``, ``fit_mean_error_mm``, ``fit_max_error_mm``). The input fingers are flat:
@@ -46,7 +46,7 @@ from grip.data.joint_maps import JointMapError, load_joint_map
 from grip.data.sequence import Sequence
 
 SKELETON_FIELDS = (*FIELDS, "joints", "joint_names")
-REQUIRED = ("left_wrist", "right_wrist")  # the hands are placed from them (names of the shipped maps)
+WRISTS = ("wrist.L", "wrist.R")  # the targets on Anny's wrists must be there: the hands are placed from them
 
 
 @dataclass
@@ -86,7 +86,7 @@ class SkeletonAdapter(GenericAdapter):
             named = load_joint_map(self.joint_map)
         except JointMapError as exc:
             raise AdapterError(path, "joint_map", str(exc)) from exc
-        fit_map, targets = _present(named.fit, names, joints, path)
+        fit_map, targets = _present(named.fit, tuple(named.data_name(n) for n in names), joints, path)
         rotation, scale = up_axis_rotation(joint_up_axis), unit_factor(joint_units)
         targets = np.einsum("ij,tkj->tki", rotation, targets) * scale
         anny = load_body_model("anny")
@@ -142,7 +142,8 @@ def _present(joint_map: JointMap, names: tuple[str, ...], joints: np.ndarray, pa
     """The map restricted to the targets ``names`` holds, and their positions (T, K', 3)."""
     kept = [k for k, name in enumerate(joint_map.names) if name in names]
     missing_trunk = [t for t in joint_map.trunk if t not in names]
-    missing_hands = [t for t in REQUIRED if t in joint_map.names and t not in names]
+    wrists = [t for t, joint in zip(joint_map.names, joint_map.joints, strict=True) if joint in WRISTS]
+    missing_hands = [t for t in wrists if t not in names]
     if len(joint_map.trunk) - len(missing_trunk) < 3 or missing_hands:
         raise AdapterError(
             path, "joint_names", f"lacks joints the fit needs: {missing_hands + missing_trunk} (joint map targets)"

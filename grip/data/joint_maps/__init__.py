@@ -2,8 +2,10 @@
 
 A map is a YAML file: ``targets`` (the user's joint name -> ``[Anny joint, weight]``), ``trunk`` (the targets
 aligned rigidly to start the root) and optionally ``order`` (the joint names of data that come without
-names: SMPL's 22, SMPL-H's 52). Shipped: ``smpl22``, ``smplh52`` (also the map that fits Anny to SMPL-X bodies
-when retargeting) and ``mogaze``. Every map fits Anny with ``grip.data.fit.anny_free_joints``.
+names: SMPL's 22, SMPL-H's 52) and ``strip_prefix`` (dropped from the data's joint names, e.g. ``mixamorig:``).
+Shipped: ``smpl22``, ``smplh52`` (also the map that fits Anny to SMPL-X bodies when retargeting), ``mogaze`` and
+``mixamo`` (Mixamo / Unity-humanoid names, common in BVH exports). Every map fits Anny with
+``grip.data.fit.anny_free_joints``.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import yaml
 
 from grip.data.fit import JointMap, anny_free_joints
 
-SHIPPED = ("smpl22", "smplh52", "mogaze")
+SHIPPED = ("smpl22", "smplh52", "mogaze", "mixamo")
 FOLDER = Path(__file__).resolve().parent
 
 
@@ -25,11 +27,17 @@ class JointMapError(ValueError):
 
 @dataclass(frozen=True)
 class NamedJointMap:
-    """A loaded map: the fit's ``JointMap`` and the joint order of unnamed data (None without one)."""
+    """A loaded map: the fit's ``JointMap``, the joint order of unnamed data (None without one), and the prefix
+    dropped from the data's joint names (empty: none)."""
 
     name: str
     fit: JointMap
     order: tuple[str, ...] | None
+    strip_prefix: str = ""
+
+    def data_name(self, name: str) -> str:
+        """A joint name of the data as the map's targets spell it."""
+        return name.removeprefix(self.strip_prefix) if self.strip_prefix else name
 
 
 def joint_map_path(name_or_path: str | Path) -> Path:
@@ -68,4 +76,8 @@ def load_joint_map(name_or_path: str | Path, anny_joints: list[str] | None = Non
     if order is not None and (not isinstance(order, list) or len(set(order)) != len(order)):
         raise JointMapError(f"{path}: order: expected a list of distinct joint names")
     fit = JointMap(tuple(names), tuple(joints), tuple(weights), anny_free_joints(), trunk)
-    return NamedJointMap(str(data.get("name", path.stem)), fit, None if order is None else tuple(map(str, order)))
+    prefix = data.get("strip_prefix") or ""
+    if not isinstance(prefix, str):
+        raise JointMapError(f"{path}: strip_prefix: expected a string, got {prefix!r}")
+    order = None if order is None else tuple(map(str, order))
+    return NamedJointMap(str(data.get("name", path.stem)), fit, order, prefix)

@@ -21,13 +21,13 @@ from grip.cli import main
 from grip.data.input_hands import with_fingers
 from grip.data.sequence import read_sequence, write_sequence
 from grip.demo import BOX_HALF, make_demo_sequence
+from grip.geometry.rotations import geodesic_angle
 from grip.mesh.clean import clean_mesh
 from grip.retarget.body import (
     RetargetError,
     hand_frames,
     map_finger_rotvecs,
     retarget_body,
-    rotation_angle_deg,
     smplx_like,
 )
 from grip.retarget.hands import finger_angles, map_hands
@@ -62,7 +62,9 @@ def test_anny_fitted_to_an_smplx_body_has_its_wrists_where_and_as_the_smplx_wris
     _, ours = forward(anny, fitted.sequence)
     source, target = hand_frames(smplx_body, theirs), hand_frames(anny, ours)
     position = np.linalg.norm(source[..., :3, 3] - target[..., :3, 3], axis=-1) * 1000
-    angle = rotation_angle_deg(source[..., :3, :3], target[..., :3, :3])
+    angle = np.degrees(
+        geodesic_angle(torch.as_tensor(source[..., :3, :3]), torch.as_tensor(target[..., :3, :3])).numpy()
+    )
     assert position.max() < 5.0 and angle.max() < 5.0, (position.max(), angle.max())  # the goal
     assert np.allclose(fitted.wrist_position_mm, position.mean(0), atol=0.05)  # what the report says is true
     assert fitted.sequence.body_model == "anny" and fitted.sequence.n_frames == FRAMES

@@ -72,3 +72,11 @@ def test_batched_shapes_and_geodesic_angle():
     assert R.matrix_to_6d(m).shape == (4, 2, 15, 6)
     angle = R.geodesic_angle(m, torch.eye(3, dtype=torch.float64).expand_as(m))
     assert torch.allclose(angle, v.norm(dim=-1), atol=1e-7)
+
+
+def test_skew_is_the_cross_product():
+    from grip.geometry.rotations import skew
+
+    v, w = torch.randn(5, 3, dtype=torch.float64), torch.randn(5, 3, dtype=torch.float64)
+    assert torch.allclose((skew(v) @ w[..., None])[..., 0], torch.linalg.cross(v, w))
+    assert torch.allclose(skew(v).transpose(-1, -2), -skew(v))

@@ -48,7 +48,7 @@ import torch
 
 from grip.body.base import BodyModel
 from grip.body.kinematics import Rig
-from grip.geometry.rotations import axis_angle_to_matrix
+from grip.geometry.rotations import axis_angle_to_matrix, skew
 
 
 @dataclass(frozen=True)
@@ -251,19 +251,12 @@ def _initial_pose(problem: _Problem, targets: np.ndarray, joints: torch.Tensor |
 
 
 # -- Gauss-Newton pieces -----------------------------------------------------------------------------------------------
-def _skew(v: torch.Tensor) -> torch.Tensor:
-    """(..., 3) -> (..., 3, 3) cross-product matrices."""
-    zero = torch.zeros_like(v[..., 0])
-    x, y, z = v.unbind(-1)
-    return torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], dim=-1).reshape(*v.shape, 3)
-
-
 def _pose_jacobian(problem: _Problem, frames: torch.Tensor) -> torch.Tensor:
     """(T, J, 4, 4) world frames -> (T, K, 3, D) derivatives of the target positions by the frame's parameters."""
     rot, pos = frames[..., :3, :3], frames[..., :3, 3]
     x = pos[:, problem.targets]  # (T, K, 3)
     moved = torch.cat([torch.zeros(1, dtype=torch.long), problem.free])  # root, then the free joints
-    block = -_skew(x[:, :, None] - pos[:, None, moved]) @ rot[:, None, moved]  # (T, K, M, 3, 3)
+    block = -skew(x[:, :, None] - pos[:, None, moved]) @ rot[:, None, moved]  # (T, K, M, 3, 3)
     block = block * problem.above[:, moved][None, :, :, None, None]
     columns = [block[:, :, 0], torch.eye(3, dtype=torch.float64).expand_as(block[:, :, 0])]
     for f, hinge in enumerate(problem.is_hinge.tolist()):

@@ -46,6 +46,13 @@ def sixd_to_axis_angle(r6: torch.Tensor) -> torch.Tensor:
     return matrix_to_axis_angle(sixd_to_matrix(r6))
 
 
+def skew(v: torch.Tensor) -> torch.Tensor:
+    """(..., 3) -> (..., 3, 3) cross-product matrices ``[v]_x`` (``[v]_x w = v x w``)."""
+    zero = torch.zeros_like(v[..., 0])
+    x, y, z = v.unbind(-1)
+    return torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], dim=-1).reshape(*v.shape, 3)
+
+
 def geodesic_angle(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """(..., 3, 3) x (..., 3, 3) -> (...,) angle of a^T b in radians."""
     return roma.rotmat_geodesic_distance(a, b)

@@ -18,10 +18,12 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from grip.body.base import BodyModel
-from grip.data.fit import FitConfig, fit_joints, joint_positions
+from grip.data.fit import FitConfig, JointFit, fit_joints, joint_positions
 from grip.data.sequence import Sequence
+from grip.geometry.rotations import geodesic_angle
 from grip.retarget.maps import SMPLX_JOINTS, anny_fit_map, smplx_fit_map
 
 
@@ -91,27 +93,38 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
-def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) pairs -> (...) angle of ``a^T b`` in degrees."""
-    trace = np.einsum("...ij,...ij->...", a, b)
-    return np.degrees(np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0)))
-
-
 def map_finger_rotvecs(source: BodyModel, target: BodyModel, rotvec: np.ndarray) -> np.ndarray:
     """(T, 2, 15, 3) finger axis-angles of ``source`` -> the same anatomical rotations on ``target``.
 
     Both models define per-joint anatomical frames (flexion, twist, abduction; ``finger_frames``): the
     rotation's axis is carried from one frame to the other, its angle kept.
     """
-    src = source.finger_frames.double().numpy()
-    dst = target.finger_frames.double().numpy()
-    angles = np.einsum("hkji,thkj->thki", src, rotvec)  # frames^T @ rotvec
-    return np.einsum("hkij,thkj->thki", dst, angles)
+    return np.einsum("hkij,thkj->thki", target.finger_frames.double().numpy(), finger_angles(source, rotvec))
 
 
-def _fingers(body: BodyModel, seq: Sequence) -> np.ndarray:
-    index = body.finger_joint_index().numpy() - 1  # pose holds joints 1..J-1
-    return seq.pose[:, index]
+def finger_angles(body: BodyModel, rotvec: np.ndarray) -> np.ndarray:
+    """(T, 2, 15, 3) finger axis-angles -> anatomical angles (flexion, twist, abduction) of ``body``
+    (``finger_frames^T @ rotvec``: the inverse of ``BodyModel.fingers_from_angles``)."""
+    return np.einsum("hkji,thkj->thki", body.finger_frames.double().numpy(), rotvec)
+
+
+def _on_fitted_body(seq: Sequence, source: BodyModel, target: BodyModel, fit: JointFit) -> Sequence:
+    """``seq`` (on ``source``) with ``target``'s fitted body and the same fingers as anatomical rotations (the
+    input fingers and any ground truth), float32 as sequence files store them."""
+    rotvec = fit.rotvec.copy()
+    fingers = map_finger_rotvecs(source, target, seq.pose[:, source.finger_joint_index().numpy() - 1])
+    rotvec[:, target.finger_joint_index().numpy().reshape(-1)] = fingers.reshape(seq.n_frames, 30, 3)
+    hands_gt = None if seq.hands_gt is None else map_finger_rotvecs(source, target, seq.hands_gt).astype(np.float32)
+    return dataclasses.replace(
+        seq,
+        body_model=target.name,
+        gender=getattr(target, "gender", "neutral"),
+        shape=fit.shape.astype(np.float32),
+        root_orient=rotvec[:, 0].astype(np.float32),
+        pose=rotvec[:, 1:].astype(np.float32),
+        root_transl=fit.translation.astype(np.float32),
+        hands_gt=hands_gt,
+    )
 
 
 def retarget_body(seq: Sequence, source: BodyModel, anny: BodyModel, config: FitConfig | None = None) -> BodyRetarget:
@@ -125,26 +138,13 @@ def retarget_body(seq: Sequence, source: BodyModel, anny: BodyModel, config: Fit
     joint_map = smplx_fit_map()
     targets = joints[:, [SMPLX_JOINTS.index(n) for n in joint_map.names]]
     fit = fit_joints(anny, targets, joint_map, config)
-    fingers = map_finger_rotvecs(source, anny, _fingers(source, seq))
-    rotvec = fit.rotvec.copy()
-    rotvec[:, anny.finger_joint_index().numpy().reshape(-1)] = fingers.reshape(seq.n_frames, 30, 3)
-    hands_gt = None if seq.hands_gt is None else map_finger_rotvecs(source, anny, seq.hands_gt)
+    moved = _on_fitted_body(seq, source, anny, fit)
     note = {"retarget_source_body": f"{seq.body_model}-{seq.gender}"}
-    moved = dataclasses.replace(
-        seq,
-        body_model="anny",
-        gender="neutral",
-        shape=fit.shape.astype(np.float32),
-        root_orient=rotvec[:, 0].astype(np.float32),
-        pose=rotvec[:, 1:].astype(np.float32),
-        root_transl=fit.translation.astype(np.float32),
-        hands_gt=None if hands_gt is None else hands_gt.astype(np.float32),
-        provenance={k: v for k, v in seq.provenance.items() if k != "created_utc"} | note,
-    )
+    moved.provenance = {k: v for k, v in seq.provenance.items() if k != "created_utc"} | note
     fitted = joint_positions(anny, moved.shape, moved.joint_rotvec().astype(np.float64), moved.root_transl)
     theirs, ours = hand_frames(source, joints), hand_frames(anny, fitted)
     position = np.linalg.norm(theirs[..., :3, 3] - ours[..., :3, 3], axis=-1) * 1000.0  # (T, 2) mm
-    angle = rotation_angle_deg(theirs[..., :3, :3], ours[..., :3, :3])  # (T, 2)
+    angle = np.degrees(geodesic_angle(torch.as_tensor(theirs[..., :3, :3]), torch.as_tensor(ours[..., :3, :3])).numpy())
     result = BodyRetarget(
         sequence=moved,
         joint_error_mm=fit.joint_error_mm,
@@ -164,18 +164,4 @@ def smplx_like(seq: Sequence, anny: BodyModel, smplx: BodyModel, config: FitConf
     joints = posed_joints(anny, seq)
     joint_map = anny_fit_map()
     targets = joints[:, [anny.joint_names.index(n) for n in joint_map.names]]
-    fit = fit_joints(smplx, targets, joint_map, config)
-    rotvec = fit.rotvec.copy()
-    fingers = map_finger_rotvecs(anny, smplx, _fingers(anny, seq))
-    rotvec[:, smplx.finger_joint_index().numpy().reshape(-1)] = fingers.reshape(seq.n_frames, 30, 3)
-    hands_gt = None if seq.hands_gt is None else map_finger_rotvecs(anny, smplx, seq.hands_gt)
-    return dataclasses.replace(
-        seq,
-        body_model="smplx",
-        gender=getattr(smplx, "gender", "neutral"),
-        shape=fit.shape.astype(np.float32),
-        root_orient=rotvec[:, 0].astype(np.float32),
-        pose=rotvec[:, 1:].astype(np.float32),
-        root_transl=fit.translation.astype(np.float32),
-        hands_gt=None if hands_gt is None else hands_gt.astype(np.float32),
-    )
+    return _on_fitted_body(seq, anny, smplx, fit_joints(smplx, targets, joint_map, config))

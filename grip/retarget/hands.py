@@ -29,7 +29,8 @@ from grip.body.base import BodyModel
 from grip.data.input_hands import with_fingers
 from grip.data.sequence import Sequence
 from grip.geometry.distance import MeshDistance
-from grip.retarget.body import RetargetError, hand_frames
+from grip.geometry.rotations import skew
+from grip.retarget.body import RetargetError, finger_angles, hand_frames
 
 
 @dataclass(frozen=True)
@@ -165,13 +166,6 @@ def _finger_length(points: torch.Tensor) -> torch.Tensor:
     return (points[..., 1:, :] - points[..., :-1, :]).norm(dim=-1).sum(-1)[..., None, None]
 
 
-def _skew(v: torch.Tensor) -> torch.Tensor:
-    """(..., 3) -> (..., 3, 3) the cross-product matrix ``[v]_x``."""
-    zero = torch.zeros_like(v[..., 0])
-    x, y, z = v.unbind(-1)
-    return torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], dim=-1).reshape(*v.shape, 3)
-
-
 # which of a finger's joints (base, middle, end) move each fitted point (middle joint, end joint, tip)
 _BELOW = torch.tensor([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [1.0, 1.0, 1.0]], dtype=torch.float64)
 
@@ -186,7 +180,7 @@ def _finger_jacobian(points: torch.Tensor, rotations: torch.Tensor) -> torch.Ten
     joints = points[..., :3, :]  # (B, 2, 5, 3, 3): base, middle, end
     moved = points[..., 1:, :]  # (B, 2, 5, 3, 3): middle, end, tip
     lever = moved[..., :, None, :] - joints[..., None, :, :]  # (B, 2, 5, 3 points, 3 joints, 3)
-    block = -_skew(lever) @ rotations[..., None, :, :, :]  # (B, 2, 5, 3, 3, 3, 3)
+    block = -skew(lever) @ rotations[..., None, :, :, :]  # (B, 2, 5, 3, 3, 3, 3)
     block = block * _BELOW[:, :, None, None]
     return block.permute(0, 1, 2, 3, 5, 4, 6).reshape(*points.shape[:3], 9, 9)
 
@@ -204,15 +198,20 @@ class _TipContact:
     weight: float
 
     def signed(self, tips: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(T, 2, 5, 3) world tips -> (T, 2, 5) signed distances and (T, 2, 5, 3) world gradients (central
-        differences of 1 mm on the distance grid)."""
-        local = torch.einsum("tji,thfj->thfi", self.rotation, tips - self.transl[:, None, None])
-        step = 1e-3
-        offsets = torch.cat([torch.zeros(1, 3), step * torch.eye(3), -step * torch.eye(3)]).double()
-        probes = local[..., None, :] + offsets  # (T, 2, 5, 7, 3)
-        values = self.distance.signed_distance(probes.float()).double()
-        gradient = (values[..., 1:4] - values[..., 4:7]) / (2 * step)
-        return values[..., 0], torch.einsum("tij,thfj->thfi", self.rotation, gradient)
+        return _tip_distances(self.distance, self.rotation, self.transl, tips)
+
+
+def _tip_distances(
+    distance: MeshDistance, rotation: torch.Tensor, transl: torch.Tensor, tips: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(T, 2, 5, 3) world tips -> (T, 2, 5) signed distances to the object posed by (T, 3, 3), (T, 3), and
+    (T, 2, 5, 3) world gradients (central differences of 1 mm on the distance grid)."""
+    local = torch.einsum("tji,thfj->thfi", rotation, tips - transl[:, None, None])
+    step = 1e-3
+    offsets = torch.cat([torch.zeros(1, 3), step * torch.eye(3), -step * torch.eye(3)]).double()
+    values = distance.signed_distance((local[..., None, :] + offsets).float()).double()  # (T, 2, 5, 7)
+    gradient = (values[..., 1:4] - values[..., 4:7]) / (2 * step)
+    return values[..., 0], torch.einsum("tij,thfj->thfi", rotation, gradient)
 
 
 def _solve_fingers(
@@ -227,12 +226,10 @@ def _solve_fingers(
 ) -> torch.Tensor:
     """LM on every finger of every frame at once; each step is clamped into the model's anatomical limits.
     (B, 2, 15, 3, 3) -> (B, 2, 15, 3, 3). ``contact`` adds each active fingertip's distance to the object."""
-    limits = body.finger_limits.double()
 
     def clamped(rotations: torch.Tensor) -> torch.Tensor:
-        angles = finger_angles(body, roma.rotmat_to_rotvec(rotations).numpy())
-        angles = torch.maximum(torch.minimum(torch.as_tensor(angles), limits[..., 1]), limits[..., 0])
-        return body.fingers_from_angles(angles).double()
+        angles = torch.as_tensor(finger_angles(body, roma.rotmat_to_rotvec(rotations).numpy()))
+        return body.fingers_from_angles(body.clamp_finger_angles(angles)).double()
 
     def contact_residual(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(B, 2, 5) weighted distance residual of the tips, (B, 2, 5, 3) its world gradient (zero if off)."""
@@ -282,13 +279,10 @@ def _tip_contact(
     surface (or Anny's distance, if that is larger)."""
     rotation = torch.as_tensor(source.object_rotation, dtype=torch.float64)
     transl = torch.as_tensor(source.object_transl, dtype=torch.float64)
-    contact = _TipContact(distance, rotation, transl, torch.zeros(0), torch.zeros(0, dtype=torch.bool), 0.0)
-    theirs, _ = contact.signed(anny_points[..., 3, :])
-    ours, _ = contact.signed(mapped[..., 3, :])
-    contact.target = theirs.clamp_min(0.0)
-    contact.active = (theirs < config.contact_threshold) | (ours < 0.0)
-    contact.weight = config.contact_weight
-    return contact
+    theirs, _ = _tip_distances(distance, rotation, transl, anny_points[..., 3, :])
+    ours, _ = _tip_distances(distance, rotation, transl, mapped[..., 3, :])
+    active = (theirs < config.contact_threshold) | (ours < 0.0)
+    return _TipContact(distance, rotation, transl, theirs.clamp_min(0.0), active, config.contact_weight)
 
 
 def _contact_error(contact: _TipContact, points: torch.Tensor) -> float | None:
@@ -304,12 +298,6 @@ def _frame_change(anny: BodyModel, anny_fixed: torch.Tensor, body: BodyModel, fi
     theirs = hand_frames(anny, anny_fixed[..., :3, 3].numpy())[..., :3, :3]
     ours = hand_frames(body, fixed[..., :3, 3].numpy())[..., :3, :3]
     return torch.as_tensor(ours @ np.swapaxes(theirs, -1, -2), dtype=torch.float64)
-
-
-def finger_angles(body: BodyModel, rotvec: np.ndarray) -> np.ndarray:
-    """(T, 2, 15, 3) finger axis-angles -> anatomical angles (flexion, twist, abduction) of ``body``."""
-    frames = body.finger_frames.double().numpy()
-    return np.einsum("hkji,thkj->thki", frames, rotvec)
 
 
 def map_hands(
@@ -346,8 +334,7 @@ def map_hands(
     limits = body.finger_limits.to(dtype)
     start_angles = torch.as_tensor(anny_angles, dtype=dtype)
     outside = (start_angles < limits[..., 0] - 1e-3) | (start_angles > limits[..., 1] + 1e-3)  # (T, 2, 15, 3)
-    angles = torch.maximum(torch.minimum(start_angles, limits[..., 1]), limits[..., 0])
-    fingers = body.fingers_from_angles(angles)
+    fingers = body.fingers_from_angles(body.clamp_finger_angles(start_angles))
     for _ in range(config.corrective_updates):
         corrective = chains.corrective(body.pose_feature(body.set_fingers(source_rot, fingers)))
         fingers = _solve_fingers(body, chains, fixed, fingers, targets, corrective, config)
@@ -372,8 +359,8 @@ def map_hands(
     distance_mm = (mapped_points - targets).norm(dim=-1) * 1000.0  # (T, 2, 5, 4) mm
     rotvec = roma.rotmat_to_rotvec(fingers).numpy()
     mapped = with_fingers(source, body, rotvec.astype(np.float32), {})
-    mapped.provenance = {k: v for k, v in generated.provenance.items() if k.startswith("stage_") or k == "hands"}
-    mapped.provenance = {k: v for k, v in source.provenance.items() if k != "created_utc"} | mapped.provenance
+    kept = {k: v for k, v in source.provenance.items() if k != "created_utc"}
+    mapped.provenance = kept | {k: v for k, v in generated.provenance.items() if k.startswith("stage_") or k == "hands"}
     return HandMap(
         sequence=mapped,
         fingertip_error_mm=distance_mm[..., 3].mean(dim=(0, 2)).numpy(),

@@ -20,15 +20,14 @@ from grip.files import portable_path, write_json
 from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
 from grip.retarget.body import retarget_body
 from grip.retarget.hands import map_hands
+from grip.sensors.precompute import resolve_mesh
 
 CONTACT_KEYS = ("penetration_exact_cm3_mean", "penetration_depth_mm_max", "contact_ratio", "contact_frames")
 
 
 def _with_mesh_from(seq: Sequence, source: Path, out: Path) -> Sequence:
     """``seq`` with its object mesh path made valid from ``out``'s folder (it was relative to ``source``'s)."""
-    mesh = Path(seq.object_mesh)
-    mesh = mesh if mesh.is_absolute() else source.parent / mesh
-    return dataclasses.replace(seq, object_mesh=portable_path(mesh, out.parent))
+    return dataclasses.replace(seq, object_mesh=portable_path(resolve_mesh(seq, source), out.parent))
 
 
 def retarget_body_file(source: str | Path, out: str | Path, smplx_dir: str | Path | None = None) -> dict[str, Any]:

@@ -44,7 +44,7 @@ RETARGET = retargets(config, WEIGHTS["cnet"])
 # export/<id><suffix> in the export format's own kind of file: a GRAB or generic .npz, an InterCap segment folder
 # (res_1.pkl, res_2.pkl), a canonical .h5.
 EXPORT_SUFFIX = {"grab": ".npz", "generic": ".npz", "intercap": "", "hdf5": ".h5"}[config["export"]["format"]]
-EXPORT_IS_FOLDER = config["export"]["format"] == "intercap"
+EXPORT_IS_FOLDER = EXPORT_SUFFIX == ""
 REFINED = "generated" if RETARGET else "hands"  # where RNet writes
 HANDS_STAGE = "retarget_hands" if RETARGET else "refine_hands"  # whose manifest the stages after the hands read
 

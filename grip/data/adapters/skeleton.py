@@ -42,7 +42,7 @@ from grip.data.adapters.bvh import read_bvh
 from grip.data.adapters.generic import FIELDS, GenericAdapter, read_fields, scene_from_fields
 from grip.data.adapters.units import to_metres_z_up, unit_factor, up_axis_rotation
 from grip.data.fit import FitConfig, JointMap, fit_joints
-from grip.data.joint_maps import JointMapError, load_joint_map
+from grip.data.joint_maps import JointMapError, NamedJointMap, load_joint_map
 from grip.data.sequence import Sequence
 
 SKELETON_FIELDS = (*FIELDS, "joints", "joint_names")
@@ -73,19 +73,19 @@ class SkeletonAdapter(GenericAdapter):
 
     def _read(self, path: Path, sequence_id: str, joint_units: str = "m", joint_up_axis: str = "z") -> Sequence:
         fields = read_fields(path, SKELETON_FIELDS)
+        try:
+            named = load_joint_map(self.joint_map)
+        except JointMapError as exc:
+            raise AdapterError(path, "joint_map", str(exc)) from exc
         motion = path.with_suffix(".bvh")
         if "joints" not in fields and motion.is_file():  # the body from <name>.bvh, the object from this file
             names, joints, bvh_fps = read_bvh(motion)
             fields.setdefault("fps", bvh_fps)
         else:
             joints = float_array(require(fields, "joints", path, "joints"), path, "joints", (None, 3))
-            names = self._joint_names(fields, path, joints.shape[1])
+            names = _joint_names(fields, path, joints.shape[1], named)
         scene, arrays = scene_from_fields(fields, path)
         same_frames({"joints": joints, **arrays}, path)
-        try:
-            named = load_joint_map(self.joint_map)
-        except JointMapError as exc:
-            raise AdapterError(path, "joint_map", str(exc)) from exc
         fit_map, targets = _present(named.fit, tuple(named.data_name(n) for n in names), joints, path)
         rotation, scale = up_axis_rotation(joint_up_axis), unit_factor(joint_units)
         targets = np.einsum("ij,tkj->tki", rotation, targets) * scale
@@ -118,24 +118,22 @@ class SkeletonAdapter(GenericAdapter):
             provenance=provenance,
         )
 
-    def _joint_names(self, fields: dict[str, Any], path: Path, count: int) -> tuple[str, ...]:
-        if "joint_names" in fields:
-            raw = np.asarray(fields["joint_names"])
-            if raw.dtype.kind not in "US" or raw.shape != (count,):
-                raise AdapterError(path, "joint_names", f"expected ({count},) strings, got {raw.dtype} {raw.shape}")
-            names = tuple(text_value(v, path, "joint_names") for v in raw.tolist())
-        else:
-            try:
-                order = load_joint_map(self.joint_map).order
-            except JointMapError as exc:
-                raise AdapterError(path, "joint_map", str(exc)) from exc
-            if order is None or len(order) != count:
-                have = "no order" if order is None else f"an order of {len(order)} joints"
-                raise AdapterError(path, "joint_names", f"missing, and joint map {self.joint_map!r} has {have}")
-            names = order
-        if len(set(names)) != len(names):
-            raise AdapterError(path, "joint_names", "has repeated names")
-        return names
+
+def _joint_names(fields: dict[str, Any], path: Path, count: int, named: NamedJointMap) -> tuple[str, ...]:
+    """The file's ``joint_names`` (K,), else the joint map's ``order``; AdapterError naming the field."""
+    if "joint_names" in fields:
+        raw = np.asarray(fields["joint_names"])
+        if raw.dtype.kind not in "US" or raw.shape != (count,):
+            raise AdapterError(path, "joint_names", f"expected ({count},) strings, got {raw.dtype} {raw.shape}")
+        names = tuple(text_value(v, path, "joint_names") for v in raw.tolist())
+    else:
+        if named.order is None or len(named.order) != count:
+            have = "no order" if named.order is None else f"an order of {len(named.order)} joints"
+            raise AdapterError(path, "joint_names", f"missing, and joint map {named.name!r} has {have}")
+        names = named.order
+    if len(set(names)) != len(names):
+        raise AdapterError(path, "joint_names", "has repeated names")
+    return names
 
 
 def _present(joint_map: JointMap, names: tuple[str, ...], joints: np.ndarray, path: Path):

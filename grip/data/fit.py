@@ -35,7 +35,16 @@ search for all of them) took 500 iterations (2.6 s) for 0.47 mm mean / 3.8 mm ma
 LM takes 20 iterations (0.4 s) for 0.0 mm without the regularisers and 0.1 / 0.8 mm with
 the defaults (their bias on a fast synthetic motion).
 
-``fit_joints`` runs both and reports the error per target (mean over frames, mm).
+**Joints the two skeletons place differently** (``JointMap.offsets``): another model's hip, spine,
+neck or head joint sits some centimetres from Anny's, the same amount in every frame. Matching such a target's
+position bends the trunk to chase it and pulls the arms. A listed target is instead matched by a point at a
+constant offset ``o_k`` in its joint's frame, ``x_k = p_j + W_j o_k``; the offsets are fitted once per sequence
+with the shape (pulled to zero by ``offset_prior_weight``) and held in the pose stage. Measured on Anny's
+own motion with 40-60 mm offsets put on the trunk and head targets (``tests/test_fit.py``): without offsets the
+trunk targets stay tens of mm off; with them every target is within a few mm and the offsets are recovered.
+
+``fit_joints`` runs both and reports the error per target (mean over frames, mm; to the offset point where
+the target has one) and the fitted offsets.
 """
 
 from __future__ import annotations
@@ -88,6 +97,7 @@ class JointMap:
         free: the joints optimised besides the root.
         trunk: target names aligned rigidly to initialise the root.
         shape_bounds: (low, high) of every shape value.
+        offsets: target names matched up to a constant offset in their joint's frame (fitted with the shape).
     """
 
     names: tuple[str, ...]
@@ -96,6 +106,7 @@ class JointMap:
     free: tuple[FreeJoint, ...]
     trunk: tuple[str, ...]
     shape_bounds: tuple[float, float] = (0.0, 1.0)
+    offsets: tuple[str, ...] = ()
 
     def index(self, name: str) -> int:
         return self.names.index(name)
@@ -110,7 +121,8 @@ class FitConfig:
     ``shape_frames``: frames the shape is fitted on; ``shape_iterations``,
     ``shape_tolerance``: the shape stage stops after that many steps or when a step lowers
     the energy by less than that fraction; ``shape_prior_weight``: pull towards the
-    default body; ``chunk_frames``: frames solved together.
+    default body; ``offset_prior_weight``: pull of the map's joint offsets towards zero (per m^2);
+    ``chunk_frames``: frames solved together.
     """
 
     iterations: int = 30
@@ -121,6 +133,7 @@ class FitConfig:
     shape_iterations: int = 30
     shape_tolerance: float = 1e-6
     shape_prior_weight: float = 1e-6
+    offset_prior_weight: float = 1e-3
     chunk_frames: int = 1024
 
 
@@ -132,8 +145,10 @@ class JointFit:
         shape: (S,) shape values.
         rotvec: (T, J, 3) axis-angle of every joint (root at 0; unmoved joints zero).
         translation: (T, 3) root translation.
-        joint_error_mm: target name -> mean distance over frames (mm).
+        joint_error_mm: target name -> mean distance over frames (mm) to the target's fitted point.
         mean_error_mm, max_error_mm: over all targets and frames.
+        offsets: (K, 3) each target's fitted offset in its joint's frame (m; zero unless in ``JointMap.offsets``).
+        offset_mm: offset target name -> length of its offset (mm).
     """
 
     shape: np.ndarray
@@ -142,6 +157,8 @@ class JointFit:
     joint_error_mm: dict[str, float]
     mean_error_mm: float
     max_error_mm: float
+    offsets: np.ndarray
+    offset_mm: dict[str, float]
 
 
 # -- the problem -------------------------------------------------------------------------------------------------------
@@ -163,13 +180,15 @@ class _Problem:
     weights: torch.Tensor  # (K,) summing to 1
     trunk: list[int]
     kept: list[int]  # subset position -> body joint index
+    offsets: torch.Tensor  # (K, 3) each target's offset in its joint's frame (zero: the joint itself)
+    with_offset: list[int]  # targets whose offset the shape stage fits
 
     @property
     def n_params(self) -> int:
         return 6 + int(3 * (~self.is_hinge).sum() + self.is_hinge.sum())
 
 
-def _problem(body: BodyModel, shape: np.ndarray, joint_map: JointMap) -> _Problem:
+def _problem(body: BodyModel, shape: np.ndarray, joint_map: JointMap, offsets: np.ndarray | None = None) -> _Problem:
     target_joints = [body.joint_names.index(j) for j in joint_map.joints]
     free_joints = [body.joint_names.index(f.joint) for f in joint_map.free]
     full = body.rig(torch.as_tensor(shape, dtype=body.dtype))
@@ -195,7 +214,15 @@ def _problem(body: BodyModel, shape: np.ndarray, joint_map: JointMap) -> _Proble
         weights=weights / weights.sum(),
         trunk=[joint_map.index(name) for name in joint_map.trunk],
         kept=kept,
+        offsets=torch.zeros(len(targets), 3, dtype=torch.float64) if offsets is None else torch.as_tensor(offsets),
+        with_offset=[joint_map.index(name) for name in joint_map.offsets],
     )
+
+
+def _points(problem: _Problem, frames: torch.Tensor) -> torch.Tensor:
+    """(T, J, 4, 4) world frames -> (T, K, 3) the points matched to the targets (joint + its offset)."""
+    at = frames[:, problem.targets]
+    return at[..., :3, 3] + (at[..., :3, :3] @ problem.offsets[..., None])[..., 0]
 
 
 @dataclass
@@ -225,9 +252,9 @@ class _Pose:
 
 
 def _rest_targets(problem: _Problem) -> np.ndarray:
-    """(K, 3) target-joint positions at the rest pose, root at the origin."""
+    """(K, 3) target points at the rest pose, root at the origin."""
     identity = torch.eye(3, dtype=torch.float64).expand(1, problem.rig.n_joints, 3, 3)
-    return problem.rig.forward(identity, torch.zeros(1, 3, dtype=torch.float64))[0, problem.targets, :3, 3].numpy()
+    return _points(problem, problem.rig.forward(identity, torch.zeros(1, 3, dtype=torch.float64)))[0].numpy()
 
 
 def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -254,7 +281,7 @@ def _initial_pose(problem: _Problem, targets: np.ndarray, joints: torch.Tensor |
 def _pose_jacobian(problem: _Problem, frames: torch.Tensor) -> torch.Tensor:
     """(T, J, 4, 4) world frames -> (T, K, 3, D) derivatives of the target positions by the frame's parameters."""
     rot, pos = frames[..., :3, :3], frames[..., :3, 3]
-    x = pos[:, problem.targets]  # (T, K, 3)
+    x = _points(problem, frames)  # (T, K, 3)
     moved = torch.cat([torch.zeros(1, dtype=torch.long), problem.free])  # root, then the free joints
     block = -skew(x[:, :, None] - pos[:, None, moved]) @ rot[:, None, moved]  # (T, K, M, 3, 3)
     block = block * problem.above[:, moved][None, :, :, None, None]
@@ -311,7 +338,7 @@ def _frame_cost(
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The energy terms of each frame (neighbours held) (T,), the world frames (T, J, 4, 4), the coordinates (T, C)."""
     frames = problem.rig.forward(pose.rotations(problem), pose.translation)
-    error = ((frames[:, problem.targets, :3, 3] - targets) ** 2).sum(-1)
+    error = ((_points(problem, frames) - targets) ** 2).sum(-1)
     coords = pose.coordinates(problem)
     free = coords[:, :-3]
     cost = 0.5 * (error * problem.weights).sum(-1) + 0.5 * config.prior_weight * (free**2).sum(-1)
@@ -337,7 +364,7 @@ def _normal(problem: _Problem, pose: _Pose, targets: torch.Tensor, near: _Neighb
     slots = _coordinate_slots(problem)
     cost, frames, coords = _frame_cost(problem, pose, targets, near, config)
     jac = _pose_jacobian(problem, frames).flatten(1, 2)  # (T, 3K, D)
-    residual = (frames[:, problem.targets, :3, 3] - targets).flatten(1)
+    residual = (_points(problem, frames) - targets).flatten(1)
     weight = problem.weights.repeat_interleave(3)
     hessian = jac.transpose(1, 2) @ (weight[:, None] * jac)
     gradient = (jac.transpose(1, 2) @ (weight * residual)[..., None])[..., 0]
@@ -412,65 +439,93 @@ def _shape_jacobian(problem: _Problem, frames: torch.Tensor, basis: torch.Tensor
     return torch.einsum("kj,tjas->tkas", problem.above, per_joint).flatten(1, 2)
 
 
-def _shape_cost(pose_cost: torch.Tensor, shape: np.ndarray, start: np.ndarray, config: FitConfig) -> float:
-    return float(pose_cost.sum()) + 0.5 * config.shape_prior_weight * float(np.sum((shape - start) ** 2))
+def _offset_jacobian(problem: _Problem, frames: torch.Tensor) -> torch.Tensor:
+    """(T, J, 4, 4) frames -> (T, 3K, 3O): target points by the fitted offsets (each turns with its joint)."""
+    rot = frames[:, problem.targets, :3, :3]  # (T, K, 3, 3)
+    out = torch.zeros(len(frames), len(problem.targets), 3, 3 * len(problem.with_offset), dtype=torch.float64)
+    for i, k in enumerate(problem.with_offset):
+        out[:, k, :, 3 * i : 3 * i + 3] = rot[:, k]
+    return out.flatten(1, 2)
 
 
-def fit_shape(body: BodyModel, targets: np.ndarray, joint_map: JointMap, config: FitConfig) -> np.ndarray:
-    """(T, K, 3) targets -> (S,) shape within ``joint_map.shape_bounds``.
+def _shape_cost(pose_cost: torch.Tensor, values: np.ndarray, start: np.ndarray, prior: np.ndarray) -> float:
+    return float(pose_cost.sum()) + 0.5 * float(np.sum(prior * (values - start) ** 2))
 
-    Joint Levenberg-Marquardt over the shape and the poses of ``shape_frames`` frames: the
-    shape block is solved through the Schur complement of the per-frame pose blocks.
+
+def _with_offsets(problem: _Problem, values: np.ndarray) -> np.ndarray:
+    """(S + 3O,) shape then fitted offsets -> (K, 3) every target's offset."""
+    offsets = np.zeros((len(problem.targets), 3))
+    n = len(problem.with_offset)
+    if n:
+        offsets[problem.with_offset] = values[len(values) - 3 * n :].reshape(n, 3)
+    return offsets
+
+
+def fit_shape(
+    body: BodyModel, targets: np.ndarray, joint_map: JointMap, config: FitConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """(T, K, 3) targets -> (S,) shape within ``joint_map.shape_bounds`` and (K, 3) target offsets (m).
+
+    Joint Levenberg-Marquardt over the shape, the offsets of ``joint_map.offsets`` and the
+    poses of ``shape_frames`` frames: the shape-and-offset block is solved through the Schur
+    complement of the per-frame pose blocks.
     """
     frames = np.unique(np.linspace(0, len(targets) - 1, min(len(targets), config.shape_frames)).round().astype(int))
     keys = torch.as_tensor(targets[frames])
-    start = body.default_shape().double().numpy()
-    shape = start.copy()
-    problem = _problem(body, shape, joint_map)
+    n_shape, n_offset = len(body.default_shape()), 3 * len(joint_map.offsets)
+    start = np.concatenate([body.default_shape().double().numpy(), np.zeros(n_offset)])
+    prior = np.concatenate([np.full(n_shape, config.shape_prior_weight), np.full(n_offset, config.offset_prior_weight)])
+    low = np.concatenate([np.full(n_shape, joint_map.shape_bounds[0]), np.full(n_offset, -np.inf)])
+    high = np.concatenate([np.full(n_shape, joint_map.shape_bounds[1]), np.full(n_offset, np.inf)])
+    values = start.copy()
+    problem = _problem(body, values[:n_shape], joint_map)
     pose = _solve(problem, _initial_pose(problem, targets[frames]), keys, config, smooth=False)
     near = _neighbours(pose.coordinates(problem), None, smooth=False)
     weight = problem.weights.repeat_interleave(3)[:, None]
     damping = torch.tensor(config.damping, dtype=torch.float64)
-    basis = _offset_basis(body, shape, problem.kept, joint_map.shape_bounds)
+    basis = _offset_basis(body, values[:n_shape], problem.kept, joint_map.shape_bounds)
     for _ in range(config.shape_iterations):
         normal = _normal(problem, pose, keys, near, config)
-        j_s = _shape_jacobian(problem, normal.frames, basis)
-        residual = (normal.frames[:, problem.targets, :3, 3] - keys).flatten(1)[..., None]
+        j_s = torch.cat([_shape_jacobian(problem, normal.frames, basis), _offset_jacobian(problem, normal.frames)], -1)
+        residual = (_points(problem, normal.frames) - keys).flatten(1)[..., None]
         h_pp = _damped(normal.hessian, damping.expand(len(frames)))
-        h_ps = normal.jacobian.transpose(1, 2) @ (weight * j_s)  # (T, D, S)
-        h_ss = (j_s.transpose(1, 2) @ (weight * j_s)).sum(0) + config.shape_prior_weight * torch.eye(len(shape))
-        g_s = (j_s.transpose(1, 2) @ (weight * residual)).sum(0)[:, 0]
-        g_s = g_s + config.shape_prior_weight * torch.as_tensor(shape - start)
+        h_ps = normal.jacobian.transpose(1, 2) @ (weight * j_s)  # (T, D, S + 3O)
+        h_ss = (j_s.transpose(1, 2) @ (weight * j_s)).sum(0) + torch.diag(torch.as_tensor(prior))
+        g_s = (j_s.transpose(1, 2) @ (weight * residual)).sum(0)[:, 0] + torch.as_tensor(prior * (values - start))
         solved = torch.linalg.solve(h_pp, torch.cat([h_ps, normal.gradient[..., None]], dim=-1))  # H_pp^-1 [H_ps g_p]
         reduced = _damped(h_ss - (h_ps.transpose(1, 2) @ solved[..., :-1]).sum(0), damping)
         d_shape = -torch.linalg.solve(reduced, g_s - (h_ps.transpose(1, 2) @ solved[..., -1:]).sum(0)[:, 0])
         d_pose = -(solved[..., -1] + (solved[..., :-1] @ d_shape[:, None])[..., 0])
-        new_shape = np.clip(shape + d_shape.numpy(), *joint_map.shape_bounds)
-        new_problem = _problem(body, new_shape, joint_map)
+        new_values = np.clip(values + d_shape.numpy(), low, high)
+        new_problem = _problem(body, new_values[:n_shape], joint_map, _with_offsets(problem, new_values))
         trial = _step(problem, pose, d_pose)
         trial_cost = _frame_cost(new_problem, trial, keys, near, config)[0]
-        before, after = (
-            _shape_cost(normal.cost, shape, start, config),
-            _shape_cost(trial_cost, new_shape, start, config),
-        )
+        before = _shape_cost(normal.cost, values, start, prior)
+        after = _shape_cost(trial_cost, new_values, start, prior)
         if after < before:
-            shape, problem, pose, damping = new_shape, new_problem, trial, (damping / 3.0).clamp(min=1e-9)
+            values, problem, pose, damping = new_values, new_problem, trial, (damping / 3.0).clamp(min=1e-9)
             if before - after < config.shape_tolerance * before:
                 break
-            basis = _offset_basis(body, shape, problem.kept, joint_map.shape_bounds)
+            basis = _offset_basis(body, values[:n_shape], problem.kept, joint_map.shape_bounds)
         elif damping > 1e8:
             break
         else:
             damping = damping * 4.0
-    return shape
+    return values[:n_shape], _with_offsets(problem, values)
 
 
 # -- pose --------------------------------------------------------------------------------------------------------------
 def fit_pose(
-    body: BodyModel, shape: np.ndarray, targets: np.ndarray, joint_map: JointMap, config: FitConfig
+    body: BodyModel,
+    shape: np.ndarray,
+    targets: np.ndarray,
+    joint_map: JointMap,
+    config: FitConfig,
+    offsets: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(T, K, 3) targets -> (T, J, 3) axis-angles of every joint and (T, 3) root translations."""
-    problem = _problem(body, shape, joint_map)
+    """(T, K, 3) targets, (K, 3) target offsets (None: zero) -> (T, J, 3) axis-angles of every joint and (T, 3)
+    root translations."""
+    problem = _problem(body, shape, joint_map, offsets)
     poses: list[_Pose] = []
     for start in range(0, len(targets), config.chunk_frames):
         chunk = targets[start : start + config.chunk_frames]
@@ -487,11 +542,16 @@ def fit_pose(
 
 
 # -- both --------------------------------------------------------------------------------------------------------------
-def joint_positions(body: BodyModel, shape: np.ndarray, rotvec: np.ndarray, translation: np.ndarray) -> np.ndarray:
-    """(S,), (T, J, 3), (T, 3) -> (T, J, 3) world joint positions (the body's own rig)."""
+def _world_frames(body: BodyModel, shape: np.ndarray, rotvec: np.ndarray, translation: np.ndarray) -> torch.Tensor:
+    """(S,), (T, J, 3), (T, 3) -> (T, J, 4, 4) world joint frames (the body's own rig, float64)."""
     rig = body.rig(torch.as_tensor(shape, dtype=body.dtype))
     rotations = axis_angle_to_matrix(torch.as_tensor(rotvec, dtype=torch.float64))
-    return rig.forward(rotations, torch.as_tensor(translation, dtype=torch.float64))[..., :3, 3].double().numpy()
+    return rig.forward(rotations, torch.as_tensor(translation, dtype=torch.float64)).double()
+
+
+def joint_positions(body: BodyModel, shape: np.ndarray, rotvec: np.ndarray, translation: np.ndarray) -> np.ndarray:
+    """(S,), (T, J, 3), (T, 3) -> (T, J, 3) world joint positions (the body's own rig)."""
+    return _world_frames(body, shape, rotvec, translation)[..., :3, 3].numpy()
 
 
 def fit_joints(
@@ -500,17 +560,20 @@ def fit_joints(
     joint_map: JointMap,
     config: FitConfig | None = None,
     shape: np.ndarray | None = None,
+    offsets: np.ndarray | None = None,
 ) -> JointFit:
-    """Fit ``body`` to (T, K, 3) ``targets`` (metres): shape (unless given), then pose; errors per target in mm."""
+    """Fit ``body`` to (T, K, 3) ``targets`` (metres): shape and the map's offsets (unless ``shape`` is given;
+    ``offsets`` (K, 3) go with it, None: zero), then pose; errors per target in mm."""
     config = config or FitConfig()
     targets = np.asarray(targets, dtype=np.float64)
     if targets.ndim != 3 or targets.shape[1:] != (len(joint_map.names), 3) or targets.shape[0] < 1:
         raise ValueError(f"targets must be (T >= 1, {len(joint_map.names)}, 3), got {targets.shape}")
     if shape is None:
-        shape = fit_shape(body, targets, joint_map, config)
-    rotvec, translation = fit_pose(body, shape, targets, joint_map, config)
-    joints = [body.joint_names.index(j) for j in joint_map.joints]
-    fitted = joint_positions(body, shape, rotvec, translation)[:, joints]
+        shape, offsets = fit_shape(body, targets, joint_map, config)
+    offsets = np.zeros((len(joint_map.names), 3)) if offsets is None else np.asarray(offsets, dtype=np.float64)
+    rotvec, translation = fit_pose(body, shape, targets, joint_map, config, offsets)
+    frames = _world_frames(body, shape, rotvec, translation)[:, [body.joint_names.index(j) for j in joint_map.joints]]
+    fitted = frames[..., :3, 3].numpy() + np.einsum("tkab,kb->tka", frames[..., :3, :3].numpy(), offsets)
     error = np.linalg.norm(fitted - targets, axis=-1) * 1000.0  # (T, K) mm
     return JointFit(
         shape=np.asarray(shape, dtype=np.float64),
@@ -519,4 +582,6 @@ def fit_joints(
         joint_error_mm={name: float(e) for name, e in zip(joint_map.names, error.mean(0), strict=True)},
         mean_error_mm=float(error.mean()),
         max_error_mm=float(error.max()),
+        offsets=offsets,
+        offset_mm={name: float(np.linalg.norm(offsets[joint_map.index(name)]) * 1000.0) for name in joint_map.offsets},
     )

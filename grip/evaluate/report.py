@@ -97,22 +97,33 @@ def gather(results_dir: Path) -> Results:
 
 
 BODY_FIT_TITLE = "Body fit at ingestion (skeleton input): Anny fitted to the captured joints"
-BODY_FIT_HEADER = ["sequence", "joint map", "mean error (mm)", "max error (mm)", "worst joints (mm)"]
+BODY_FIT_HEADER = [
+    "sequence",
+    "joint map",
+    "mean error (mm)",
+    "max error (mm)",
+    "worst joints (mm)",
+    "largest fitted offsets (mm)",
+]
+
+
+def _largest(values: dict[str, float], n: int) -> str:
+    """The ``n`` largest entries of a name -> mm mapping, as ``name 12.3, ...``."""
+    return ", ".join(f"{name} {values[name]:.1f}" for name in sorted(values, key=values.get, reverse=True)[:n])
 
 
 def body_fit_rows(fits: dict[str, dict[str, Any]]) -> list[list[str]]:
     """One row per fitted sequence: the joint map, the fit's mean and max error, its three worst joints."""
     rows = []
     for key, fit in fits.items():
-        joints = fit.get("joint_error_mm") or {}
-        worst = sorted(joints, key=joints.get, reverse=True)[:3]
         rows.append(
             [
                 key,
                 str(fit.get("joint_map") or ""),
                 _fmt(fit.get("mean_error_mm"), "{:.1f}"),
                 _fmt(fit.get("max_error_mm"), "{:.1f}"),
-                ", ".join(f"{name} {joints[name]:.1f}" for name in worst),
+                _largest(fit.get("joint_error_mm") or {}, 3),
+                _largest(fit.get("joint_offset_mm") or {}, 3),
             ]
         )
     return rows
@@ -124,6 +135,7 @@ RETARGET_HEADER = [
     "wrist position mean / max (mm)",
     "wrist angle mean / max (deg)",
     "worst joint (mm)",
+    "largest fitted offset (mm)",
     "fingertip error R / L (mm)",
     "penetration before -> after (cm^3, R / L)",
     "depth before -> after (mm, R / L)",
@@ -152,15 +164,14 @@ def retarget_rows(reports: dict[str, dict[str, Any]]) -> list[list[str]]:
     rows = []
     for key, report in reports.items():
         fit, hand_map = report.get("body_fit") or {}, report.get("hand_map") or {}
-        joints = fit.get("joint_error_mm") or {}
-        worst = max(joints, key=joints.get) if joints else None
         tips = hand_map.get("fingertip_error_mm") or [None, None]  # (left, right), as hands are stored
         rows.append(
             [
                 key,
                 _mean_and_max(fit.get("wrist_position_mm"), fit.get("wrist_position_max_mm")),
                 _mean_and_max(fit.get("wrist_angle_deg"), fit.get("wrist_angle_max_deg")),
-                "" if worst is None else f"{worst} {joints[worst]:.1f}",
+                _largest(fit.get("joint_error_mm") or {}, 1),
+                _largest(fit.get("joint_offset_mm") or {}, 1),
                 f"{_fmt(tips[1], '{:.1f}')} / {_fmt(tips[0], '{:.1f}')}",
                 _before_after(report, "penetration_exact_cm3_mean", "{:.2f}"),
                 _before_after(report, "penetration_depth_mm_max", "{:.1f}"),

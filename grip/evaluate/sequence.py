@@ -67,12 +67,13 @@ __all__ = ["HandEvaluator", "SequenceMetrics", "grasp_mask"]
 
 def body_fit_summary(seq: Sequence) -> dict[str, Any] | None:
     """How well the body was fitted at ingestion (the skeleton adapter's provenance: joint map, error per joint
-    and overall, mm); None for a sequence that came with its body model's parameters."""
+    and overall, the fitted joint offsets, mm); None for a sequence that came with its body model's parameters."""
     if "fit_joint_error_mm" not in seq.provenance:
         return None
     return {
         "joint_map": seq.provenance.get("joint_map"),
         "joint_error_mm": json.loads(seq.provenance["fit_joint_error_mm"]),
+        "joint_offset_mm": json.loads(seq.provenance.get("fit_joint_offset_mm", "{}")),
         "mean_error_mm": float(seq.provenance["fit_mean_error_mm"]) if "fit_mean_error_mm" in seq.provenance else None,
         "max_error_mm": float(seq.provenance["fit_max_error_mm"]) if "fit_max_error_mm" in seq.provenance else None,
     }

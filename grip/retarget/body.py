@@ -37,7 +37,9 @@ class BodyRetarget:
 
     Attributes:
         sequence: the Anny sequence (phenotype, pose per frame; object, fps, labels as the source's).
-        joint_error_mm: target joint -> mean distance over frames (mm).
+        joint_error_mm: target joint -> mean distance over frames (mm), to the fitted point of the joints the
+            map fits up to an offset.
+        joint_offset_mm: those joints -> length of the fitted offset (mm): where the two models place them apart.
         wrist_position_mm: (2,) mean wrist distance per hand (left, right), mm; ``wrist_position_max_mm`` the max.
         wrist_angle_deg: (2,) mean angle between the hand frames per hand, degrees; ``wrist_angle_max_deg`` the max.
         seconds: the fit's time.
@@ -45,6 +47,7 @@ class BodyRetarget:
 
     sequence: Sequence
     joint_error_mm: dict[str, float]
+    joint_offset_mm: dict[str, float]
     wrist_position_mm: np.ndarray
     wrist_position_max_mm: float
     wrist_angle_deg: np.ndarray
@@ -54,6 +57,7 @@ class BodyRetarget:
     def summary(self) -> dict:
         return {
             "joint_error_mm": {k: round(v, 3) for k, v in self.joint_error_mm.items()},
+            "joint_offset_mm": {k: round(v, 3) for k, v in self.joint_offset_mm.items()},
             "wrist_position_mm": [round(float(v), 3) for v in self.wrist_position_mm],
             "wrist_position_max_mm": round(self.wrist_position_max_mm, 3),
             "wrist_angle_deg": [round(float(v), 3) for v in self.wrist_angle_deg],
@@ -148,6 +152,7 @@ def retarget_body(seq: Sequence, source: BodyModel, anny: BodyModel, config: Fit
     result = BodyRetarget(
         sequence=moved,
         joint_error_mm=fit.joint_error_mm,
+        joint_offset_mm=fit.offset_mm,
         wrist_position_mm=position.mean(0),
         wrist_position_max_mm=float(position.max()),
         wrist_angle_deg=angle.mean(0),

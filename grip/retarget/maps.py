@@ -4,8 +4,9 @@
 finger order index, middle, pinky, ring, thumb). The body fit uses the shipped ``smplh52`` joint map
 (``grip/data/joint_maps/smplh52.yaml``: SMPL-X's joints minus the jaw and eyes are SMPL-H's 52), whose
 weights favour the arms and hands: the hands are placed from the wrists, and the index, middle and pinky
-bases fix the wrist's orientation; the trunk, head and legs weigh a quarter to a half, because the two models
-place those joints differently and fitting them hard would pull the arms.
+bases fix the wrist's orientation; the trunk, head and legs weigh a quarter to a half, and the hips, spine,
+neck, collars and head are matched up to a constant offset fitted per sequence (the map's ``offsets``), because
+the two models place those joints differently and fitting their positions would pull the arms.
 """
 
 from __future__ import annotations
@@ -38,4 +39,5 @@ def anny_fit_map() -> JointMap:
     anny = dict(zip(forward.names, forward.joints, strict=True))
     free = tuple(FreeJoint(f"joint{k}") for k in range(1, 22))  # hips .. wrists (not the jaw, eyes and fingers)
     trunk = tuple(anny[name] for name in forward.trunk)
-    return JointMap(forward.joints, joints, forward.weights, free, trunk, shape_bounds=(-3.0, 3.0))
+    offsets = tuple(anny[name] for name in forward.offsets)
+    return JointMap(forward.joints, joints, forward.weights, free, trunk, shape_bounds=(-3.0, 3.0), offsets=offsets)

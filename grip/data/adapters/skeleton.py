@@ -108,6 +108,7 @@ class SkeletonAdapter(GenericAdapter):
             "fit_joint_error_mm": json.dumps({k: round(v, 3) for k, v in fit.joint_error_mm.items()}),
             "fit_mean_error_mm": f"{fit.mean_error_mm:.3f}",
             "fit_max_error_mm": f"{fit.max_error_mm:.3f}",
+            "fit_joint_offset_mm": json.dumps({k: round(v, 3) for k, v in fit.offset_mm.items()}),
         }
         return dataclasses.replace(
             scene_seq,

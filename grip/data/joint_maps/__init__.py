@@ -1,8 +1,10 @@
 """Joint maps: a skeleton's joint names -> the body model's joints, with the fit's weights (``load_joint_map``).
 
 A map is a YAML file: ``targets`` (the user's joint name -> ``[Anny joint, weight]``), ``trunk`` (the targets
-aligned rigidly to start the root) and optionally ``order`` (the joint names of data that come without
-names: SMPL's 22, SMPL-H's 52) and ``strip_prefix`` (dropped from the data's joint names, e.g. ``mixamorig:``).
+aligned rigidly to start the root), optionally ``offsets`` (targets the data's skeleton places at a constant
+offset from Anny's joint: matched up to an offset fitted once per sequence, ``grip.data.fit``), ``order`` (the
+joint names of data that come without names: SMPL's 22, SMPL-H's 52) and ``strip_prefix`` (dropped from the
+data's joint names, e.g. ``mixamorig:``).
 Shipped: ``smpl22``, ``smplh52`` (also the map that fits Anny to SMPL-X bodies when retargeting), ``mogaze`` and
 ``mixamo`` (Mixamo / Unity-humanoid names, common in BVH exports). Every map fits Anny with
 ``grip.data.fit.anny_free_joints``.
@@ -72,10 +74,13 @@ def load_joint_map(name_or_path: str | Path, anny_joints: list[str] | None = Non
     unknown = [t for t in trunk if t not in names]
     if len(trunk) < 3 or unknown:
         raise JointMapError(f"{path}: trunk: needs at least 3 of the targets (unknown: {unknown})")
+    offsets = tuple(str(t) for t in data.get("offsets") or ())
+    if unknown := [t for t in offsets if t not in names]:
+        raise JointMapError(f"{path}: offsets: not targets of the map: {unknown}")
     order = data.get("order")
     if order is not None and (not isinstance(order, list) or len(set(order)) != len(order)):
         raise JointMapError(f"{path}: order: expected a list of distinct joint names")
-    fit = JointMap(tuple(names), tuple(joints), tuple(weights), anny_free_joints(), trunk)
+    fit = JointMap(tuple(names), tuple(joints), tuple(weights), anny_free_joints(), trunk, offsets=offsets)
     prefix = data.get("strip_prefix") or ""
     if not isinstance(prefix, str):
         raise JointMapError(f"{path}: strip_prefix: expected a string, got {prefix!r}")

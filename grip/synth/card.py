@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from grip.synth.config import SynthConfig, splits
+from grip.synth.config import SynthConfig, object_entries, splits
 from grip.synth.worker import SequenceResult
 
 
@@ -73,6 +73,7 @@ def dataset_card(
             for s in ("train", "validation", "test")
         },
         "objects_used": objects_used,
+        "per_object": per_object(config, results, stats),
         "hands": dict(Counter("+".join(r.sides) for r in ok)),
         "gates": {
             **gates,
@@ -94,6 +95,25 @@ def dataset_card(
         "moved_without_contact_frames": sum(r.moved_without_contact for r in ok),
         "sequences_list": [asdict(r) for r in results],
     }
+
+
+def per_object(config: SynthConfig, results: list[SequenceResult], stats: dict[str, dict]) -> dict[str, dict]:
+    """object id -> planned and written sequences, grasp candidates and accepted ones, and for an own mesh its
+    label and whether it is carried with both hands."""
+    entries = object_entries(config)
+    out = {}
+    for object_id in sorted({r.object_id for r in results}):
+        entry, gate = entries.get(object_id), stats.get(object_id, {})
+        row = {
+            "planned": sum(r.object_id == object_id for r in results),
+            "written": sum(r.ok and r.object_id == object_id for r in results),
+            "candidates": gate.get("candidates", 0),
+            "accepted": gate.get("passed_hold", 0),
+        }
+        if entry is not None and entry.label:
+            row |= {"own": True, "label": entry.label, "large": entry.large}
+        out[object_id] = row
+    return out
 
 
 def written_gates(config: SynthConfig, results: list[SequenceResult]) -> dict:
@@ -192,4 +212,12 @@ def card_markdown(card: dict) -> str:
     ]
     for name, s in card["per_split"].items():
         lines.append(f"- {name}: {', '.join(s['objects'])}")
+    own = {k: v for k, v in card.get("per_object", {}).items() if v.get("own")}
+    if own:
+        lines += ["", "## Own objects", "| object | class | hands | planned | written | candidates | accepted |"]
+        lines.append("|---|---|---|---|---|---|---|")
+        for key, v in own.items():
+            hands = "both" if v["large"] else "one or both"
+            row = (key, v["label"], hands, v["planned"], v["written"], v["candidates"], v["accepted"])
+            lines.append("| " + " | ".join(map(str, row)) + " |")
     return "\n".join(lines) + "\n"

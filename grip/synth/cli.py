@@ -13,14 +13,23 @@ def register(sub: argparse._SubParsersAction) -> None:
         "synth",
         help="generate synthetic sequences with ground-truth hands (Anny + pybullet_data objects) and a dataset card",
         description="Generate GRAB-like sequences: an Anny subject at a table grasps, moves and releases real "
-        "pybullet_data objects with one or both hands. Writes sequences/<split>/<id>.h5, meshes/, grasp_library/ "
-        "and card.json / card.md into --out.",
+        "pybullet_data objects (or your own meshes) with one or both hands. Writes sequences/<split>/<id>.h5, "
+        "meshes/, grasp_library/ and card.json / card.md into --out.",
     )
     p.add_argument("config", type=Path, help="YAML synth config (keys of grip.synth.config.SynthConfig)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--workers", type=int, default=None, help="processes (default: the config's, 2)")
     p.add_argument("--sequences", type=int, default=None, help="override the number of sequences")
     p.add_argument("--seed", type=int, default=None, help="override the seed")
+    p.add_argument(
+        "--meshes",
+        type=Path,
+        default=None,
+        help="a folder of your own object meshes (.obj .ply .stl .off .glb; ids: the file stems), used as the "
+        "config's own_object_folder: cleaned as the workflow cleans meshes; alone (no objects in the config) "
+        "only these are used",
+    )
+    p.add_argument("--mesh-units", choices=("m", "cm", "mm"), default=None, help="units of --meshes' files")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--fresh", action="store_true", help="ignore progress/ of an earlier run and start again")
     p.set_defaults(func=run)
@@ -31,7 +40,15 @@ def run(args: argparse.Namespace) -> int:
     from grip.synth.engine import generate
 
     try:
-        config = load_config(args.config, workers=args.workers, sequences=args.sequences, seed=args.seed)
+        folder = None if args.meshes is None else str(args.meshes.resolve())
+        config = load_config(
+            args.config,
+            workers=args.workers,
+            sequences=args.sequences,
+            seed=args.seed,
+            own_object_folder=folder,
+            own_object_units=args.mesh_units,
+        )
     except SynthConfigError as exc:
         raise SystemExit(f"grip synth: {exc}") from None
     card = generate(config, args.out, progress=not args.no_progress, resume=not args.fresh)

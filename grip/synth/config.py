@@ -17,16 +17,28 @@ from typing import Any
 import numpy as np
 import yaml
 
+from grip.files import sha256_file
 from grip.physics.stability import PhysicsConfig
 from grip.synth.gates import SYNTH_PHYSICS, SequenceGateConfig
 from grip.synth.grasp import GraspConfig
 from grip.synth.motion import MotionConfig
-from grip.synth.objects import catalogue, split_of
+from grip.synth.objects import (
+    ObjectEntry,
+    OwnObject,
+    OwnObjectError,
+    catalogue,
+    folder_objects,
+    own_entry,
+    split_of,
+)
 
 PHENOTYPE_KEYS = ("gender", "age", "muscle", "weight", "height", "proportions")
 
 
-LATER_KEYS = ("first_sequence", "volume_frames", "min_rule_share", "min_hold_share")
+LATER_KEYS = (
+    *("first_sequence", "volume_frames", "min_rule_share", "min_hold_share"),
+    *("own_objects", "own_object_folder", "own_object_units"),
+)
 
 
 class SynthConfigError(ValueError):
@@ -54,7 +66,10 @@ class SynthConfig:
     sequences: int = 12
     first_sequence: int = 0  # jobs first_sequence .. sequences - 1: a later batch extends a dataset (same splits)
     subjects: int = 10
-    objects: tuple[str, ...] = ()  # empty: the whole catalogue
+    objects: tuple[str, ...] = ()  # empty: the whole catalogue (with own objects: only those)
+    own_objects: tuple[OwnObject, ...] = ()  # the user's meshes (grip.synth.objects.OwnObject), used with objects
+    own_object_folder: str = ""  # every mesh file in this folder is an own object too, in own_object_units
+    own_object_units: str = "m"
     random_objects: int = 1000  # how many of random_urdfs/000.. the catalogue holds
     test_fraction: float = 0.1
     validation_fraction: float = 0.1
@@ -82,11 +97,16 @@ class SynthConfig:
         for key in LATER_KEYS:
             if values[key] == getattr(SynthConfig, key):
                 del values[key]
+        own = own_objects(self)
+        if own:  # the meshes' contents count: an edited file is a new object
+            values["own_object_sha256"] = {o.object_id: sha256_file(o.mesh) for o in own}
         return hashlib.sha256(json.dumps(values, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> SynthConfig:
-        """Build from a (YAML) mapping; nested sections ``phenotype``, ``grasp``, ``motion``, ``physics``."""
+    def from_dict(cls, data: dict[str, Any], base: Path | None = None) -> SynthConfig:
+        """Build from a (YAML) mapping; nested sections ``phenotype``, ``grasp``, ``motion``, ``physics``;
+        ``own_objects`` a list of mesh paths or ``OwnObject`` mappings. Relative mesh paths are ``base``'s (the
+        config file's folder; None: the working directory)."""
         nested = {"phenotype": PhenotypeRanges, "grasp": GraspConfig, "motion": MotionConfig, "physics": PhysicsConfig}
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
@@ -96,6 +116,10 @@ class SynthConfig:
         for key, value in data.items():
             if key in nested:
                 kwargs[key] = _section(nested[key], key, value)
+            elif key == "own_objects":
+                kwargs[key] = _own_objects(value, base)
+            elif key == "own_object_folder":
+                kwargs[key] = str(_resolve(str(value), base)) if value else ""
             elif isinstance(value, list):
                 kwargs[key] = tuple(value)
             else:
@@ -111,6 +135,48 @@ def _section(kind: type, name: str, value: dict[str, Any]):
     if unknown:
         raise SynthConfigError(f"unknown keys {unknown} in synth config section '{name}'")
     return kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in value.items()})
+
+
+def _resolve(path: str, base: Path | None) -> Path:
+    p = Path(path).expanduser()
+    return (p if p.is_absolute() or base is None else base / p).resolve()
+
+
+def _own_objects(value: Any, base: Path | None) -> tuple[OwnObject, ...]:
+    """The config's ``own_objects`` list -> ``OwnObject`` (paths resolved against ``base``)."""
+    if not isinstance(value, list):
+        raise SynthConfigError("own_objects: expected a list of mesh paths or mappings with a 'mesh' key")
+    known = {f.name for f in dataclasses.fields(OwnObject)}
+    out = []
+    for i, item in enumerate(value):
+        item = {"mesh": item} if isinstance(item, str) else item
+        if not isinstance(item, dict) or "mesh" not in item:
+            raise SynthConfigError(f"own_objects[{i}]: expected a mesh path or a mapping with a 'mesh' key")
+        if unknown := sorted(set(item) - known):
+            raise SynthConfigError(f"own_objects[{i}]: unknown keys {unknown}; known: {sorted(known)}")
+        out.append(OwnObject(**(item | {"mesh": str(_resolve(str(item["mesh"]), base))})))
+    return tuple(out)
+
+
+def own_objects(config: SynthConfig) -> list[OwnObject]:
+    """The config's own meshes: ``own_objects``, then the files of ``own_object_folder``."""
+    folder = folder_objects(Path(config.own_object_folder), config.own_object_units) if config.own_object_folder else []
+    return [*config.own_objects, *folder]
+
+
+def _own_entries(config: SynthConfig, catalogue_ids: set[str]) -> dict[str, ObjectEntry]:
+    """object id -> entry of every own mesh; ``SynthConfigError`` naming the field for an unusable one."""
+    out: dict[str, ObjectEntry] = {}
+    try:
+        for i, obj in enumerate(own_objects(config)):
+            field_ = f"own_objects[{i}]" if i < len(config.own_objects) else f"own_object_folder ({obj.mesh})"
+            entry = own_entry(obj, field_)
+            if entry.object_id in catalogue_ids or entry.object_id in out:
+                raise SynthConfigError(f"{field_}.id: {entry.object_id!r} is already an object's id: give another id")
+            out[entry.object_id] = entry
+    except OwnObjectError as exc:
+        raise SynthConfigError(str(exc)) from None
+    return out
 
 
 def validate(config: SynthConfig) -> None:
@@ -139,6 +205,10 @@ def validate(config: SynthConfig) -> None:
         raise SynthConfigError("volume_frames and carried_checks must be >= 1")
     if config.test_fraction + config.validation_fraction >= 1.0:
         raise SynthConfigError("test_fraction + validation_fraction must leave objects for training")
+    if config.own_object_units not in ("m", "cm", "mm"):
+        raise SynthConfigError(f"own_object_units must be m, cm or mm, got {config.own_object_units!r}")
+    if config.own_objects or config.own_object_folder:
+        object_entries(config)  # every own mesh readable, its id free
 
 
 @dataclass(frozen=True)
@@ -152,9 +222,12 @@ class Job:
 
 
 def object_entries(config: SynthConfig) -> dict:
-    """object id -> catalogue entry of every object the config uses; ``SynthConfigError`` for unknown ones."""
+    """object id -> entry of every object the config uses (``objects``, or the whole catalogue, then the own
+    meshes; with own meshes and no ``objects``, only those); ``SynthConfigError`` for unknown ones."""
     entries = {e.object_id: e for e in catalogue(config.random_objects)}
-    wanted = list(config.objects) or list(entries)
+    own = _own_entries(config, set(entries))
+    wanted = [*(config.objects or ([] if own else entries)), *own]
+    entries |= own
     missing = [o for o in (*wanted, *config.test_objects, *config.validation_objects) if o not in entries]
     if missing:
         known = ", ".join(sorted(k for k in entries if not k.startswith("random_"))) + ", random_000 .. random_999"
@@ -221,7 +294,7 @@ def load_config(path: Path, **overrides: Any) -> SynthConfig:
     if not isinstance(data, dict):
         raise SynthConfigError(f"{path}: a synth config is a mapping of keys to values")
     try:
-        config = SynthConfig.from_dict(data)
+        config = SynthConfig.from_dict(data, base=path.resolve().parent)
     except SynthConfigError as exc:
         raise SynthConfigError(f"{path}: {exc}") from None
     except (TypeError, ValueError) as exc:  # e.g. a section that is not a mapping, a value of the wrong kind

@@ -107,8 +107,7 @@ def _baseline(plan: dict, tmp: Path) -> dict:
     try:
         script = (
             "import json, sys\n"
-            "from grip.synth.config import SynthConfig\n"
-            "from grip.synth.engine import generate\n"
+            "from grip.synth.engine import SynthConfig, generate\n"  # the baseline's home of both
             "config = SynthConfig.from_dict(json.loads(sys.argv[1]))\n"
             "generate(config, sys.argv[2], progress=True)\n"
         )

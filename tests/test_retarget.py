@@ -168,3 +168,17 @@ def smplx_hands_on_anny(fitted, anny):
     """The demo's ground-truth fingers (Anny's own: the SMPL-X sequence carries them mapped)."""
     seq, _, _ = make_demo_sequence(anny, n_frames=FRAMES)
     return seq.hands_gt
+
+
+def test_every_sequence_of_a_subject_gets_the_same_anny_body(fitted, smplx_sequence, smplx_body, anny):
+    """The phenotype comes from the subject's betas (fixed calibration poses), not from the sequence's motion:
+    another motion of the same subject gets the same Anny body, another subject another one."""
+    half = FRAMES // 2
+    fields = ("root_orient", "pose", "root_transl", "object_transl", "object_rotation")
+    later = dataclasses.replace(smplx_sequence, **{k: getattr(smplx_sequence, k)[half:][::-1].copy() for k in fields})
+    later = dataclasses.replace(later, contact=None, hands_gt=None, phase=None)
+    again = retarget_body(later, smplx_body, anny)
+    assert np.array_equal(again.sequence.shape, fitted.sequence.shape)
+    assert max(again.wrist_position_mm) < 5.0
+    taller = dataclasses.replace(smplx_sequence, shape=smplx_sequence.shape + np.float32(0.8))
+    assert not np.allclose(retarget_body(taller, smplx_body, anny).sequence.shape, fitted.sequence.shape)

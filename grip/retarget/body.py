@@ -1,9 +1,11 @@
 """A dataset's body on Anny: fit Anny's phenotype and pose to the source body's joints (``retarget_body``).
 
 The source sequence (SMPL-X) is posed with its own model; its joints become the fit's targets
-(``grip.retarget.maps.smplx_fit_map``) and ``grip.data.fit`` solves Anny's phenotype once for the sequence
-and the pose per frame. The object and its motion are untouched; the input fingers are carried over as the
-same anatomical rotations (``map_finger_rotvecs``), so flat stays flat.
+(``grip.retarget.maps.smplx_fit_map``) and ``grip.data.fit`` solves the pose per frame. Anny's phenotype (and
+the map's joint offsets) is solved once per subject (``subject_phenotype``): on the source body with the
+subject's own betas in ``CALIBRATION_POSES`` fixed poses, so every sequence of a subject gets the same Anny
+body whatever its motion or the chunk it runs in. The object and its motion are untouched; the input fingers
+are carried over as the same anatomical rotations (``map_finger_rotvecs``), so flat stays flat.
 
 What the fit is judged by is what the hand networks read: where the wrists are and how they are turned.
 ``hand_frames`` builds each hand's frame from the wrist and the index, middle and pinky bases of either
@@ -21,10 +23,14 @@ import numpy as np
 import torch
 
 from grip.body.base import BodyModel
-from grip.data.fit import FitConfig, JointFit, fit_joints, joint_positions
+from grip.data.fit import FitConfig, JointFit, JointMap, fit_joints, fit_shape, joint_positions
 from grip.data.sequence import Sequence
 from grip.geometry.rotations import geodesic_angle
 from grip.retarget.maps import SMPLX_JOINTS, anny_fit_map, smplx_fit_map
+
+CALIBRATION_POSES = 16  # fixed body poses a subject's phenotype is fitted on
+CALIBRATION_SEED = 0
+_PHENOTYPES: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}  # (models, betas, gender) -> (shape, offsets)
 
 
 class RetargetError(ValueError):
@@ -131,6 +137,30 @@ def _on_fitted_body(seq: Sequence, source: BodyModel, target: BodyModel, fit: Jo
     )
 
 
+def calibration_poses(n_joints: int) -> np.ndarray:
+    """(K, J, 3) the fixed poses a subject is fitted in: every body joint (SMPL-X 1..21: hips to wrists) turned
+    by a seeded random rotation of up to about 40 degrees, root, jaw, eyes and fingers at rest."""
+    rng = np.random.default_rng(CALIBRATION_SEED)
+    rotvec = np.zeros((CALIBRATION_POSES, n_joints, 3))
+    rotvec[:, 1:22] = rng.normal(0.0, 0.3, (CALIBRATION_POSES, 21, 3)).clip(-0.7, 0.7)
+    return rotvec
+
+
+def subject_phenotype(
+    source: BodyModel, betas: np.ndarray, anny: BodyModel, joint_map: JointMap, config: FitConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """(S,) Anny phenotype and (K, 3) joint offsets of the subject whose source-body shape is ``betas``: fitted
+    to the source body's joints in ``calibration_poses`` (kept per process: a chunk fits a subject once)."""
+    key = (id(source), id(anny), getattr(source, "gender", ""), np.asarray(betas, np.float64).tobytes(), joint_map)
+    if key not in _PHENOTYPES:
+        rotvec = calibration_poses(len(source.joint_names))
+        joints = joint_positions(source, np.asarray(betas, np.float64), rotvec, np.zeros((len(rotvec), 3)))
+        targets = joints[:, [SMPLX_JOINTS.index(n) for n in joint_map.names]]
+        calibration = dataclasses.replace(config, shape_frames=CALIBRATION_POSES)
+        _PHENOTYPES[key] = fit_shape(anny, targets, joint_map, calibration)
+    return _PHENOTYPES[key]
+
+
 def retarget_body(seq: Sequence, source: BodyModel, anny: BodyModel, config: FitConfig | None = None) -> BodyRetarget:
     """Fit ``anny`` to ``seq`` (posed on ``source``, an SMPL-X model); see the module docstring."""
     if source.name != "smplx" or len(source.joint_names) != len(SMPLX_JOINTS):
@@ -141,7 +171,9 @@ def retarget_body(seq: Sequence, source: BodyModel, anny: BodyModel, config: Fit
     joints = posed_joints(source, seq)
     joint_map = smplx_fit_map()
     targets = joints[:, [SMPLX_JOINTS.index(n) for n in joint_map.names]]
-    fit = fit_joints(anny, targets, joint_map, config)
+    config = config or FitConfig()
+    shape, offsets = subject_phenotype(source, seq.shape, anny, joint_map, config)
+    fit = fit_joints(anny, targets, joint_map, config, shape=shape, offsets=offsets)
     moved = _on_fitted_body(seq, source, anny, fit)
     note = {"retarget_source_body": f"{seq.body_model}-{seq.gender}"}
     moved.provenance = {k: v for k, v in seq.provenance.items() if k != "created_utc"} | note

@@ -33,12 +33,13 @@ from grip.paths import cache_dir
 BASELINE = "a2ad0d6"
 CATALOGUE_QUICK = ("random_001", "random_004", "duck", "box_large", "random_010", "toy_cylinder")
 CATALOGUE_QUICK += ("random_020", "jenga", "random_031", "box_small")
+GATES = ("candidates", "passed_depth", "passed_volume", "passed_contact", "passed_rule", "passed_hold")
 
 
 def everyday_shapes(folder: Path) -> dict[str, Path]:
     """Ten everyday objects outside the catalogue as mesh files in ``folder`` (STL, millimetres): a can, a
-    bottle, a cereal box, a bar of soap, a dinner plate (thin), a book, a ball, an orange, a coffee mug (a cylinder and a
-    torus handle, two overlapping parts the cleaning unites) and a pan with a long handle."""
+    bottle, a cereal box, a bar of soap, a dinner plate (thin), a book, a ball, an orange, a coffee mug (a
+    cylinder and a torus handle, two overlapping parts the cleaning unites) and a pan with a long handle."""
     import trimesh
 
     def mug() -> trimesh.Trimesh:
@@ -148,6 +149,9 @@ def run(quick: bool = False) -> dict:
         "frames_per_s": card["frames_per_second_generated"],
         "baseline_commit": BASELINE,
         "baseline_frames_per_s": base["frames_per_second_generated"],
+        "baseline_sequences": base["sequences"],
+        "baseline_frames": base["frames"],
+        "baseline_seconds": base["generation_seconds"],
         "speedup": round(card["frames_per_second_generated"] / base["frames_per_second_generated"], 3)
         if base["frames_per_second_generated"]
         else None,
@@ -160,6 +164,9 @@ def run(quick: bool = False) -> dict:
         "written_share": _written_share(card),
         "written_share_new_objects": _written_share(new),
         "acceptance_rate_new_objects": new_gates["acceptance_rate"],
+        "catalogue_gates": {k: gates[k] for k in GATES},
+        "new_objects_gates": {k: new_gates[k] for k in GATES},
+        "new_objects_rejected_by": new["written_gates"]["rejected_by"],
         "frames_per_s_new_objects": new["frames_per_second_generated"],
         "unusable_new_objects": new["unusable_objects"],
         "new_objects_written_planned_accepted_candidates": {

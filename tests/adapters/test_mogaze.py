@@ -8,6 +8,7 @@ loaders quote for the dataset's skeleton; every angle is made up.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import tempfile
 from pathlib import Path
@@ -214,19 +215,24 @@ def anny_motion(anny, n_frames: int, seed: int = 0) -> tuple[np.ndarray, np.ndar
 
 
 def test_fit_recovers_a_pose_generated_by_the_body_model(anny):
+    """Positions only (the map without its offsets): the phenotype and the pose come back. With the offsets the
+    trunk no longer informs the phenotype (``tests/test_fit.py``), so only the match is checked then."""
     shape = np.array([0.3, 0.5, 0.5, 0.5, 0.7, 0.4])
     rotvec, translation = anny_motion(anny, 10)
     joints = [anny.joint_names.index(j) for j in ANNY_MAP.joints]
     targets = joint_positions(anny, shape, rotvec, translation)[:, joints]
-    fit = fit_joints(anny, targets, ANNY_MAP, FitConfig(shape_frames=10))
+    with_offsets = fit_joints(anny, targets, ANNY_MAP, FitConfig(shape_frames=10))
+    assert ANNY_MAP.offsets and with_offsets.mean_error_mm < 0.5 and with_offsets.max_error_mm < 3.0
+    plain = dataclasses.replace(ANNY_MAP, offsets=())
+    fit = fit_joints(anny, targets, plain, FitConfig(shape_frames=10))
     assert np.abs(fit.shape - shape).max() < 0.02, fit.shape
     assert fit.mean_error_mm < 0.5 and fit.max_error_mm < 2.0, (fit.mean_error_mm, fit.max_error_mm)
     assert list(fit.joint_error_mm) == list(ANNY_MAP.names) and max(fit.joint_error_mm.values()) < 1.0
     fitted = joint_positions(anny, fit.shape, fit.rotvec, fit.translation)[:, joints]
     assert np.abs(fitted - targets).max() < 2e-3
-    exact = fit_joints(anny, targets, ANNY_MAP, FitConfig(smooth_weight=0.0, prior_weight=0.0), shape=shape)
+    exact = fit_joints(anny, targets, plain, FitConfig(smooth_weight=0.0, prior_weight=0.0), shape=shape)
     assert exact.max_error_mm < 0.01  # without the regularisers the known pose is matched exactly
-    chunked = fit_joints(anny, targets, ANNY_MAP, FitConfig(chunk_frames=3), shape=shape)  # 4 chunks, tied
+    chunked = fit_joints(anny, targets, plain, FitConfig(chunk_frames=3), shape=shape)  # 4 chunks, tied
     assert chunked.max_error_mm < 2.0 and np.abs(chunked.rotvec - fit.rotvec).max() < 0.05
 
 

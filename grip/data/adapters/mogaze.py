@@ -42,10 +42,12 @@ the body id as the key's second word, ``int(key.split()[1])``, and the scene map
 **Body model**: ``ANNY_MAP`` (``_anny_map``) ties each skeleton joint or hand marker to
 an Anny joint (weight 1 where the joints coincide anatomically, 0.5 where they only
 roughly do: pelvis / spine04, head, inner shoulder / clavicle, hand markers, toes).
-The fit (``grip.data.fit``) optimises Anny's phenotype once per person (``p<n>``: the
-first sequence read fits it, later ones reuse it, ``fit_shape_from`` in the
-provenance) and per frame the rotations of ``ANNY_MAP.free`` (spine04 / spine02 for
-MoGaze's pelvis / torso, neck01, clavicles, upper arms, elbows and knees as hinges
+The fit (``grip.data.fit``) optimises Anny's phenotype and the map's joint offsets (the
+base, pelvis, neck, head, inner shoulders and hips are matched up to a constant offset:
+the two skeletons place them apart) once per person (``p<n>``: the first sequence read
+fits them, later ones reuse them, ``fit_shape_from`` in the provenance) and per frame the
+rotations of ``ANNY_MAP.free`` (spine04 / spine02 for MoGaze's pelvis / torso, neck01,
+clavicles, upper arms, elbows and knees as hinges
 about Anny's flexion axis x, the forearm twist bone about its own axis y, wrists,
 hips, ankles) plus the root; the other Anny joints keep their rest rotation. The
 torso joint has no Anny counterpart at its height (between spine02 and spine01) and
@@ -371,7 +373,7 @@ class MogazeAdapter(Adapter):
     scene_file: str | Path | None = None
     fit: FitConfig = field(default_factory=FitConfig)
     _body: BodyModel | None = field(default=None, init=False, repr=False)
-    _shapes: dict[str, tuple[str, np.ndarray]] = field(default_factory=dict, init=False, repr=False)
+    _shapes: dict[str, tuple[str, np.ndarray, np.ndarray]] = field(default_factory=dict, init=False, repr=False)
 
     name: ClassVar[str] = "mogaze"
 
@@ -414,8 +416,9 @@ class MogazeAdapter(Adapter):
         check_finite(targets, path, "data")
         person = recording_id.split("_")[0]
         known = self._shapes.get(person)
-        fit = fit_joints(self._model(), targets, joint_map, self.fit, None if known is None else known[1])
-        self._shapes.setdefault(person, (f"{recording_id}/{body}", fit.shape))
+        shape, offsets = (None, None) if known is None else known[1:]
+        fit = fit_joints(self._model(), targets, joint_map, self.fit, shape, offsets)
+        self._shapes.setdefault(person, (f"{recording_id}/{body}", fit.shape, fit.offsets))
         log.info("%s: body fit mean %.1f mm, max %.1f mm", path, fit.mean_error_mm, fit.max_error_mm)
         return Sequence(
             sequence_id=f"{recording_id}/{body}",
@@ -437,6 +440,7 @@ class MogazeAdapter(Adapter):
                 "fit_error_mm": json.dumps({k: round(v, 2) for k, v in fit.joint_error_mm.items()}),
                 "fit_mean_error_mm": f"{fit.mean_error_mm:.2f}",
                 "fit_max_error_mm": f"{fit.max_error_mm:.2f}",
+                "fit_joint_offset_mm": json.dumps({k: round(v, 2) for k, v in fit.offset_mm.items()}),
                 "fit_shape_from": self._shapes[person][0],
                 "input_hands": "flat",
             },

@@ -27,3 +27,7 @@ targets:
   rAnkle: [foot.R, 1.0]
   rToe: [toe3-1.R, 0.5]
 trunk: [base, lHip, rHip, pelvis, neck, linnerShoulder, rinnerShoulder]
+# The two skeletons put the base, pelvis, hips, neck, head and inner shoulders at different points (fitting
+# their positions left those targets 50-70 mm off on captured data and pulled the wrists 6-11 mm): matched up to
+# a constant offset in their joint's frame, fitted once per person with the phenotype.
+offsets: [base, pelvis, neck, head, linnerShoulder, rinnerShoulder, lHip, rHip]

@@ -8,6 +8,7 @@ more ``sequences`` would add.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 from dataclasses import asdict, dataclass, field
@@ -99,7 +100,7 @@ class SynthConfig:
                 del values[key]
         own = own_objects(self)
         if own:  # the meshes' contents count: an edited file is a new object
-            values["own_object_sha256"] = {o.object_id: sha256_file(o.mesh) for o in own}
+            values["own_object_sha256"] = {o.object_id: _file_sha256(o.mesh) for o in own}
         return hashlib.sha256(json.dumps(values, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     @classmethod
@@ -135,6 +136,18 @@ def _section(kind: type, name: str, value: dict[str, Any]):
     if unknown:
         raise SynthConfigError(f"unknown keys {unknown} in synth config section '{name}'")
     return kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in value.items()})
+
+
+def _file_sha256(path: str) -> str:
+    """``sha256_file`` of a mesh, kept per file version: the digest is taken at every saved object group."""
+    stat = Path(path).stat()
+    return _sha256_of_version(path, stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=1024)
+def _sha256_of_version(path: str, mtime_ns: int, size: int) -> str:
+    del mtime_ns, size  # the cache key only
+    return sha256_file(path)
 
 
 def _resolve(path: str, base: Path | None) -> Path:

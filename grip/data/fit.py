@@ -38,10 +38,12 @@ the defaults (their bias on a fast synthetic motion).
 **Joints the two skeletons place differently** (``JointMap.offsets``): another model's hip, spine,
 neck or head joint sits some centimetres from Anny's, the same amount in every frame. Matching such a target's
 position bends the trunk to chase it and pulls the arms. A listed target is instead matched by a point at a
-constant offset ``o_k`` in its joint's frame, ``x_k = p_j + W_j o_k``; the offsets are fitted once per sequence
-with the shape (pulled to zero by ``offset_prior_weight``) and held in the pose stage. Measured on Anny's
-own motion with 40-60 mm offsets put on the trunk and head targets (``tests/test_fit.py``): without offsets the
-trunk targets stay tens of mm off; with them every target is within a few mm and the offsets are recovered.
+constant offset ``o_k`` in its joint's frame, ``x_k = p_j + W_j o_k``; the offsets are fitted with the shape
+(``fit_shape``, pulled to zero by ``offset_prior_weight``) and held in the pose stage. Measured on Anny's own
+motion with 40-60 mm offsets put on the trunk and head targets (``tests/test_fit.py``): without offsets the
+trunk targets stay tens of mm off; with them every target is matched within a few mm. The offsets themselves
+are not unique (they trade with the root and the phenotype): with them the trunk no longer informs the
+phenotype.
 
 ``fit_joints`` runs both and reports the error per target (mean over frames, mm; to the offset point where
 the target has one) and the fitted offsets.
@@ -219,10 +221,14 @@ def _problem(body: BodyModel, shape: np.ndarray, joint_map: JointMap, offsets: n
     )
 
 
+def _offset_points(at: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
+    """(T, K, 4, 4) the targets' joint frames, (K, 3) offsets in them -> (T, K, 3) joint + turned offset."""
+    return at[..., :3, 3] + (at[..., :3, :3] @ offsets[..., None])[..., 0]
+
+
 def _points(problem: _Problem, frames: torch.Tensor) -> torch.Tensor:
     """(T, J, 4, 4) world frames -> (T, K, 3) the points matched to the targets (joint + its offset)."""
-    at = frames[:, problem.targets]
-    return at[..., :3, 3] + (at[..., :3, :3] @ problem.offsets[..., None])[..., 0]
+    return _offset_points(frames[:, problem.targets], problem.offsets)
 
 
 @dataclass
@@ -573,7 +579,7 @@ def fit_joints(
     offsets = np.zeros((len(joint_map.names), 3)) if offsets is None else np.asarray(offsets, dtype=np.float64)
     rotvec, translation = fit_pose(body, shape, targets, joint_map, config, offsets)
     frames = _world_frames(body, shape, rotvec, translation)[:, [body.joint_names.index(j) for j in joint_map.joints]]
-    fitted = frames[..., :3, 3].numpy() + np.einsum("tkab,kb->tka", frames[..., :3, :3].numpy(), offsets)
+    fitted = _offset_points(frames, torch.as_tensor(offsets)).numpy()
     error = np.linalg.norm(fitted - targets, axis=-1) * 1000.0  # (T, K) mm
     return JointFit(
         shape=np.asarray(shape, dtype=np.float64),

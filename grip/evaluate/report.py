@@ -113,7 +113,8 @@ def _largest(values: dict[str, float], n: int) -> str:
 
 
 def body_fit_rows(fits: dict[str, dict[str, Any]]) -> list[list[str]]:
-    """One row per fitted sequence: the joint map, the fit's mean and max error, its three worst joints."""
+    """One row per fitted sequence: the joint map, the fit's mean and max error, its three worst joints and its
+    three largest fitted offsets."""
     rows = []
     for key, fit in fits.items():
         rows.append(

@@ -5,7 +5,7 @@ finger order index, middle, pinky, ring, thumb). The body fit uses the shipped `
 (``grip/data/joint_maps/smplh52.yaml``: SMPL-X's joints minus the jaw and eyes are SMPL-H's 52), whose
 weights favour the arms and hands: the hands are placed from the wrists, and the index, middle and pinky
 bases fix the wrist's orientation; the trunk, head and legs weigh a quarter to a half, and the hips, spine,
-neck, collars and head are matched up to a constant offset fitted per sequence (the map's ``offsets``), because
+neck, collars and head are matched up to a constant offset fitted once per subject (the map's ``offsets``), because
 the two models place those joints differently and fitting their positions would pull the arms.
 """
 

@@ -112,9 +112,15 @@ class OwnObjectError(ValueError):
     """An own mesh cannot be used (the message names the field and the file)."""
 
 
+def largest_extent(path: Path) -> float:
+    """Largest side of a mesh file in its own units, 0 when empty (kept per file version: planning reads the
+    catalogue's and the own meshes' sizes often)."""
+    stat = path.stat()
+    return _extent(str(path), stat.st_mtime_ns, stat.st_size)
+
+
 @functools.lru_cache(maxsize=256)
 def _extent(path: str, mtime_ns: int, size: int) -> float:
-    """Largest side of a mesh file in its own units (cached per file version: planning reads it often)."""
     del mtime_ns, size  # the cache key only
     mesh = trimesh.load(path, force="mesh", process=False)
     return float(np.max(mesh.extents)) if len(getattr(mesh, "vertices", ())) else 0.0
@@ -131,11 +137,11 @@ def own_entry(obj: OwnObject, field: str) -> ObjectEntry:
         raise OwnObjectError(f"{field}.largest_side: {obj.largest_side} m is not a hand-held size (0.01 .. 2 m)")
     if not path.is_file():
         raise OwnObjectError(f"{field}.mesh: {path}: no such file")
-    stat = path.stat()
-    if stat.st_size > DEFAULT_MAX_BYTES:
-        raise OwnObjectError(f"{field}.mesh: {path}: {stat.st_size} bytes, over the {DEFAULT_MAX_BYTES} a mesh may be")
+    size = path.stat().st_size
+    if size > DEFAULT_MAX_BYTES:
+        raise OwnObjectError(f"{field}.mesh: {path}: {size} bytes, over the {DEFAULT_MAX_BYTES} a mesh may be")
     try:
-        extent = _extent(str(path), stat.st_mtime_ns, stat.st_size)
+        extent = largest_extent(path)
     except (ValueError, OSError, IndexError, KeyError) as exc:
         raise OwnObjectError(f"{field}.mesh: {path}: not a mesh trimesh can read ({exc})") from None
     if not np.isfinite(extent) or extent <= 0:
@@ -169,8 +175,7 @@ def pybullet_data_dir() -> Path:
 
 
 def _normalised_scale(path: Path, largest: float) -> float:
-    mesh = trimesh.load(path, force="mesh", process=False)
-    extent = float(np.max(mesh.extents)) if len(mesh.vertices) else 0.0
+    extent = largest_extent(path)
     if extent <= 0:
         raise MeshError(path, "the mesh is empty")
     return largest / extent

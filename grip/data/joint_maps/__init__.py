@@ -2,7 +2,7 @@
 
 A map is a YAML file: ``targets`` (the user's joint name -> ``[Anny joint, weight]``), ``trunk`` (the targets
 aligned rigidly to start the root), optionally ``offsets`` (targets the data's skeleton places at a constant
-offset from Anny's joint: matched up to an offset fitted once per sequence, ``grip.data.fit``), ``order`` (the
+offset from Anny's joint: matched up to an offset fitted with the phenotype, ``grip.data.fit``), ``order`` (the
 joint names of data that come without names: SMPL's 22, SMPL-H's 52) and ``strip_prefix`` (dropped from the
 data's joint names, e.g. ``mixamorig:``).
 Shipped: ``smpl22``, ``smplh52`` (also the map that fits Anny to SMPL-X bodies when retargeting), ``mogaze`` and

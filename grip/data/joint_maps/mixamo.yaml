@@ -34,5 +34,5 @@ targets:
   RightHandPinky1: [finger5-1.R, 1.0]
 trunk: [Hips, LeftUpLeg, RightUpLeg, Spine, Neck, LeftShoulder, RightShoulder]
 # As in smplh52: the hips, spine, neck, shoulders (collars) and head are matched up to a constant offset in their
-# joint's frame, fitted per sequence.
+# joint's frame, fitted with the phenotype.
 offsets: [Hips, LeftUpLeg, RightUpLeg, Spine, Spine1, Spine2, Neck, LeftShoulder, RightShoulder, Head]

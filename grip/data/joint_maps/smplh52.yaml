@@ -35,5 +35,5 @@ targets:
   right_pinky1: [finger5-1.R, 1.0]
 trunk: [pelvis, left_hip, right_hip, spine1, neck, left_collar, right_collar]
 # The models put the hips, spine, neck, collars and head at different points of the body (a few cm, the same in
-# every frame): these targets are matched up to a constant offset in their joint's frame, fitted per sequence.
+# every frame): these targets are matched up to a constant offset in their joint's frame, fitted with the phenotype.
 offsets: [pelvis, left_hip, right_hip, spine1, spine2, spine3, neck, left_collar, right_collar, head]

@@ -21,6 +21,9 @@ llvmpipe only rasterises when pixels are read, ``ctx.finish()`` is not enough):
 Wall times: ``mp4_300_frames_s`` a 300-frame single-view MP4 (``render_video``: setup, posing,
 render, libx264 encode), ``preview_mp4_300_frames_s`` the side-by-side preview MP4 of the same
 300 frames (two close-ups and two wide insets per frame), ``contact_sheet_s`` its PNG.
+``workflow_preview_s``: what the workflow's ``render_preview`` costs per sequence (MP4 and contact sheet of the
+300 frames, best of the runs) at the default size of ``config/config.yaml`` and at 480 x 360 (the default
+before 2026-12-23), in the same run.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import yaml
 
 from bench.timing import best_rate
 from grip.body.anny_backend import AnnyBody
@@ -40,6 +44,8 @@ from grip.render.cameras import plan_cameras
 from grip.render.posing import CHUNK, SequencePoser, SequenceScene
 from grip.render.preview import render_preview, render_video
 from grip.render.scene import Renderer, gl_context
+
+ROOT = Path(__file__).resolve().parents[1]
 
 SIZE = (640, 480)
 TARGET_FPS = 50.0
@@ -108,6 +114,19 @@ def _frame_rates(body, seq, mesh, rotations: np.ndarray, n_frames: int, repeats:
     return {k: round(v, 1) for k, v in rates.items()}
 
 
+def _workflow_previews(body, seq, mesh, flat, gt, failed, tmp: Path, repeats: int) -> dict[str, float]:
+    """{"WxH": best seconds of an MP4 + contact sheet} at 480 x 360 and at the workflow's default size."""
+    preview = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())["preview"]
+    sizes = [(480, 360), (int(preview["width"]), int(preview["height"]))]
+    walls: dict[str, list[float]] = {f"{w}x{h}": [] for w, h in sizes}
+    for _ in range(repeats):
+        for w, h in sizes:  # alternating, so both sizes see the same machine
+            t0 = time.perf_counter()
+            render_preview(body, seq, mesh, flat, gt, tmp / "w.mp4", tmp / "w.png", failed, (w, h))
+            walls[f"{w}x{h}"].append(time.perf_counter() - t0)
+    return {k: round(min(v), 3) for k, v in walls.items()}
+
+
 def run(quick: bool = False) -> dict:
     import trimesh
 
@@ -137,6 +156,7 @@ def run(quick: bool = False) -> dict:
             sheet = render_preview(body, seq, mesh, flat, gt, None, Path(tmp) / "sheet.png", failed, SIZE)
             walls["sheet"].append(time.perf_counter() - t0)
         mp4_bytes = (Path(tmp) / "single.mp4").stat().st_size
+        previews = _workflow_previews(body, seq, mesh, flat, gt, failed, Path(tmp), 1 if quick else 2)
     best = {k: round(min(v), 3) for k, v in walls.items()}
     return {
         "benchmark": "render",
@@ -155,6 +175,7 @@ def run(quick: bool = False) -> dict:
         "preview_mp4_300_frames_s": best["preview"],
         "preview_mp4_breakdown_s": {k: preview[f"mp4_{k}_s"] for k in ("pose", "draw", "encode")},
         "contact_sheet_s": best["sheet"],
+        "workflow_preview_s": previews,
         "contact_sheet_keyframes": sheet["keyframes"],
         "target_mp4_300_frames_s": TARGET_MP4_S,
         "gl_context_s": round(context_s, 3),

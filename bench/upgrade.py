@@ -12,7 +12,8 @@ first command's excess over the others' median: imports, body model, networks, t
 ``peak_rss_mb`` (the largest job), ``jobs`` (Snakemake jobs run), and ``extrapolated_400k_frames_min`` (linear in
 frames: check that per-sequence cost is flat by running two sizes). ``--quick``: 12 sequences of three demo
 objects (4 per object, one chunk each) with at most 6 carried and 2 supported frames checked per sequence.
-``GRIP_BENCH_UPGRADE_N``: the size of a full run (default 60, all six objects).
+``GRIP_BENCH_UPGRADE_N``: the size of a full run (default 60, all six objects); ``GRIP_BENCH_KEEP``: a folder
+(new or empty) to copy the work folder to (inputs, results, logs, benchmark files) for profiling a stage.
 """
 
 from __future__ import annotations
@@ -106,6 +107,8 @@ def run(quick: bool = False) -> dict:
         per_stage, startups, peak = chunk_timings(work)
         jobs = len(re.findall(r"^Finished jobid", out.stderr, re.M))
         verified = json.loads((work / "results" / "bench" / "report" / "upgraded.json").read_text())
+        if os.environ.get("GRIP_BENCH_KEEP"):
+            shutil.copytree(work, os.environ["GRIP_BENCH_KEEP"], symlinks=True, dirs_exist_ok=True)
     return {
         "sequences": n,
         "frames": frames,

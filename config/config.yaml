@@ -38,8 +38,8 @@ physics:
   max_supported: 8
   protocol: grip
 preview:
-  width: 480
-  height: 360
+  width: 1920  # the video frame: input | upgraded close-ups side by side, 960 x 720 each
+  height: 720
   sample: 2  # previews for 2 sequences per object (or: all)
   sequences: []  # and for these
 export:

@@ -72,6 +72,30 @@ def _camera(**kw) -> Camera:
 # -- renderer --------------------------------------------------------------------------------
 
 
+def test_views_drawn_into_regions_of_one_image_equal_their_own_renders(clean):
+    """``begin`` + ``draw_view`` per region + one ``read``: each region holds exactly the pixels that view
+    renders alone (the viewport maps whole pixels), and a cleared inset drawn over another view too."""
+    _add(clean, trimesh.creation.box(extents=(0.3, 0.2, 0.25)), COLORS["object"])
+    _add(clean, trimesh.creation.icosphere(2, 0.12).apply_translation([0.2, 0.0, 0.1]), COLORS["input_hand"])
+    left, right = _camera(), Camera(eye=np.array([-1.2, 0.8, 0.6]), target=np.zeros(3), width=160, height=120)
+    inset = Camera(eye=np.array([0.0, -2.5, 1.5]), target=np.zeros(3), width=48, height=40)
+    alone = [clean.render(c) for c in (left, right, inset)]
+    clean.begin(320, 120)
+    clean.draw_view(left, left=0)
+    clean.draw_view(right, left=160)
+    clean.draw_view(inset, left=320 - 48, top=0, clear=True)
+    image = clean.read(320, 120)
+    pairs = [
+        (image[:, :160], alone[0]),
+        (image[40:, 160:], alone[1][40:]),
+        (image[:, 160 : 320 - 48], alone[1][:, : 160 - 48]),
+        (image[:40, 320 - 48 :], alone[2]),
+    ]
+    for got, want in pairs:  # the same pixels covered; colours interpolated from another origin round alike
+        difference = np.abs(got.astype(int) - want.astype(int))
+        assert difference.max() <= 1 and (difference > 0).mean() < 1e-3
+
+
 def test_box_renders_its_colour_where_project_puts_it(clean):
     _add(clean, trimesh.creation.box(extents=(0.3, 0.3, 0.3)), COLORS["object"])
     cam = _camera()

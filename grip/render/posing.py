@@ -9,6 +9,7 @@ buffers in place per frame.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,10 +18,15 @@ import trimesh
 
 from grip.body.skinning import POSE_THREADS, BodySkinner, body_faces_without_hands
 from grip.data.sequence import Sequence
+from grip.files import write_npz
+from grip.mesh.simplify import subset_decimation
+from grip.paths import cache_dir
 from grip.render.scene import COLORS, Renderer, RenderError
 from grip.runtime import torch_threads
 
 CHUNK = 64  # frames posed per batch
+COARSE_BODY_FACES = 4000  # the body in small views (the whole-body inset): triangles under a pixel there
+_COARSE_BODIES: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 SIDE_LABELS = {"input": "input hands", "output": "upgraded hands"}
 HAND_COLORS = {"input": COLORS["input_hand"], "output": COLORS["output_hand"]}
 
@@ -125,6 +131,29 @@ class SequencePoser:
 # -- the scene on the GPU -------------------------------------------------------------------
 
 
+def coarse_body(body, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(index (V',) into the body's vertices, faces (F', 3) into ``vertices[index]``): ``faces`` (the
+    body without its hands) decimated to ``COARSE_BODY_FACES`` on the model's default shape at rest, so
+    the same model gives the same coarse mesh in any sequence. Kept per process and in the grip cache
+    (``cache_dir()/grip/render``, keyed by the rest mesh's bytes): the decimation takes about 0.5 s."""
+    with torch.no_grad():
+        rest = body.forward(body.default_shape(), body.identity_rotations(1), torch.zeros(1, 3, dtype=body.dtype))
+    vertices = rest.vertices[0].double().numpy()
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    digest = hashlib.sha256(vertices.tobytes() + faces.tobytes() + str(COARSE_BODY_FACES).encode()).hexdigest()[:20]
+    if digest not in _COARSE_BODIES:
+        path = cache_dir() / "grip" / "render" / f"coarse_body_{digest}.npz"
+        try:
+            with np.load(path, allow_pickle=False) as cached:
+                _COARSE_BODIES[digest] = (cached["index"], cached["faces"])
+        except (OSError, KeyError, ValueError):  # absent or unreadable: build it again
+            index, coarse = subset_decimation(vertices, faces, COARSE_BODY_FACES)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            write_npz(path, {"index": index, "faces": coarse})
+            _COARSE_BODIES[digest] = (index, coarse)
+    return _COARSE_BODIES[digest]
+
+
 def _check_hand_colors(poser: SequencePoser, hand_colors: dict) -> dict[str, list[np.ndarray]]:
     """Validated {side: [left (T, Vl + 1, 3), right (T, Vr + 1, 3)] float32} per-vertex hand colours."""
     out = {}
@@ -156,9 +185,11 @@ class SequenceScene:
         self.renderer = renderer
         self.poser = poser
         self.hand_colors = _check_hand_colors(poser, hand_colors or {})
-        self.body_mesh = renderer.add_mesh(
-            body_faces_without_hands(body), poser.n_body_vertices, COLORS["body"], "body"
-        )
+        faces = body_faces_without_hands(body)
+        self.body_mesh = renderer.add_mesh(faces, poser.n_body_vertices, COLORS["body"], "body")
+        self.coarse_index, coarse_faces = coarse_body(body, faces)
+        self.coarse_body = renderer.add_mesh(coarse_faces, len(self.coarse_index), COLORS["body"], "body (coarse)")
+        self.coarse_body.visible = False
         self.hand_meshes = {
             side: [
                 renderer.add_mesh(h.surface_faces, len(h.surface_vertices) + 1, HAND_COLORS[side], f"{side} {h.side}")
@@ -169,13 +200,13 @@ class SequenceScene:
         self.object_mesh = renderer.add_mesh(
             poser.object_faces, len(poser.object_rest), COLORS["object"], "object " + poser.seq.object_id
         )
-        self._body_source = None
+        self._body_source: dict[bool, np.ndarray | None] = {False: None, True: None}  # per coarse/full mesh
         self.labels = dict(SIDE_LABELS)  # what each side's hands are, e.g. "ground-truth hands"
 
     def update(self, posed: Posed, k: int) -> None:
         """Upload frame ``posed.start + k``: every side's hands and the object (the body per ``show``)."""
         self._posed, self._k = posed, k
-        self._body_source = None
+        self._body_source = {False: None, True: None}
         for side, meshes in self.hand_meshes.items():
             colors = self.hand_colors.get(side)
             for h, (mesh, surf) in enumerate(zip(meshes, posed.hands[side], strict=True)):
@@ -184,12 +215,16 @@ class SequenceScene:
                     mesh.set_color(colors[h][posed.start + k])
         self.object_mesh.set_vertices(posed.object_vertices[k], posed.object_normals[k])
 
-    def show(self, side: str) -> None:
-        """Make ``side``'s hands (and body) the visible ones."""
+    def show(self, side: str, coarse: bool = False) -> None:
+        """Make ``side``'s hands (and body) the visible ones; ``coarse``: the coarse body (small views)."""
         body = self._posed.body[side]
-        if self._body_source is not body:
-            self.body_mesh.set_vertices(body[self._k])
-            self._body_source = body
+        if self._body_source[coarse] is not body:
+            if coarse:
+                self.coarse_body.set_vertices(body[self._k][self.coarse_index])
+            else:
+                self.body_mesh.set_vertices(body[self._k])
+            self._body_source[coarse] = body
+        self.body_mesh.visible, self.coarse_body.visible = not coarse, coarse
         for s, meshes in self.hand_meshes.items():
             for mesh in meshes:
                 mesh.visible = s == side

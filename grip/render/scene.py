@@ -51,39 +51,34 @@ _VERTEX_SHADER = """
 #version 330
 uniform mat4 view_projection;
 uniform mat4 view;
+uniform vec3 key_direction;
+uniform float ambient;
+uniform float head_strength;
+uniform float key_strength;
 in vec3 in_position;
 in vec3 in_normal;
 in vec3 in_color;
-out vec3 v_normal;
-out vec3 v_position;
 out vec3 v_color;
 void main() {
     gl_Position = view_projection * vec4(in_position, 1.0);
-    v_position = (view * vec4(in_position, 1.0)).xyz;
-    v_normal = mat3(view) * in_normal;
-    v_color = in_color;
+    vec3 position = (view * vec4(in_position, 1.0)).xyz;
+    vec3 normal = mat3(view) * in_normal;
+    float len = length(normal);
+    vec3 to_eye = normalize(-position);
+    vec3 n = len > 1e-20 ? normal / len : to_eye;
+    if (dot(n, to_eye) < 0.0) n = -n;
+    float head = max(dot(n, to_eye), 0.0);
+    float key = max(dot(n, key_direction), 0.0);
+    v_color = min(in_color * (ambient + head_strength * head + key_strength * key), vec3(1.0));
 }
 """
 
 _FRAGMENT_SHADER = """
 #version 330
-uniform vec3 key_direction;
-uniform float ambient;
-uniform float head_strength;
-uniform float key_strength;
-in vec3 v_normal;
-in vec3 v_position;
 in vec3 v_color;
 out vec4 f_color;
 void main() {
-    float len = length(v_normal);
-    vec3 to_eye = normalize(-v_position);
-    vec3 n = len > 1e-20 ? v_normal / len : to_eye;
-    if (dot(n, to_eye) < 0.0) n = -n;
-    float head = max(dot(n, to_eye), 0.0);
-    float key = max(dot(n, key_direction), 0.0);
-    vec3 c = v_color * (ambient + head_strength * head + key_strength * key);
-    f_color = vec4(min(c, vec3(1.0)), 1.0);
+    f_color = vec4(v_color, 1.0);
 }
 """
 
@@ -400,6 +395,7 @@ class Renderer:
         self.background = tuple(float(c) for c in background)
         self.meshes: list[Mesh] = []
         self._targets: dict[tuple[int, int, int], tuple] = {}
+        self._current: tuple | None = None  # (framebuffer, image height) of the image being drawn
         key = np.asarray(key_direction, dtype=np.float64)
         self._lighting = {
             "key_direction": tuple(float(x) for x in key / np.linalg.norm(key)),
@@ -434,13 +430,31 @@ class Renderer:
 
     def draw(self, camera: Camera, samples: int | None = None) -> None:
         """Draw the visible meshes seen by ``camera`` (no readback); ``samples`` overrides the MSAA count."""
-        draw, _, _ = self._target(camera.width, camera.height, self._samples(samples))
+        self.begin(camera.width, camera.height, samples)
+        self.draw_view(camera)
+
+    def begin(self, width: int, height: int, samples: int | None = None) -> None:
+        """Start a (W, H) image: bind its framebuffer and clear it; ``draw_view`` then fills parts of it."""
+        draw, _, _ = self._target(width, height, self._samples(samples))
         draw.use()
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE)
+        draw.viewport = (0, 0, width, height)
         draw.clear(*self.background, 1.0, depth=1.0)
+        self._current = (draw, int(height))
         for name, value in self._lighting.items():
             self.program[name].value = value
+
+    def draw_view(self, camera: Camera, left: int = 0, top: int = 0, clear: bool = False) -> None:
+        """Draw the visible meshes seen by ``camera`` into the (camera.width, camera.height) region of the
+        image ``begin`` started whose top-left pixel is (``left``, ``top``); ``clear``: clear that region
+        first (colour and depth: a view drawn over another, e.g. an inset)."""
+        fbo, height = self._current
+        bottom = height - top - camera.height  # GL counts rows from the bottom
+        region = (int(left), int(bottom), int(camera.width), int(camera.height))
+        if clear:
+            fbo.clear(*self.background, 1.0, depth=1.0, viewport=region)
+        fbo.viewport = region
         self.program["view_projection"].write(np.ascontiguousarray(camera.view_projection().T))
         self.program["view"].write(np.ascontiguousarray(camera.view_matrix().T))
         for mesh in self.meshes:
@@ -451,10 +465,11 @@ class Renderer:
         """(H, W, 3) uint8 of the last ``draw`` at that size, top row first; written into ``out`` if given."""
         draw, resolve, buffer = self._target(width, height, self._samples(samples))
         source = draw
+        draw.viewport = (0, 0, width, height)
         if resolve is not None:
             self.ctx.copy_framebuffer(resolve, draw)
             source = resolve
-        source.read_into(buffer, components=3, alignment=1)
+        source.read_into(buffer, viewport=(0, 0, width, height), components=3, alignment=1)
         if out is None:
             return buffer[::-1].copy()
         np.copyto(out, buffer[::-1])

@@ -2,7 +2,7 @@
 
 Keyframes (``keyframes``) are the first frames of approach, grasp, manipulation and release,
 else evenly spaced frames; the rows are the wide view, the input close-up and the upgraded
-close-up (``SHEET_ROWS``), each cell half a video frame (``sheet_layout``).
+close-up (``SHEET_ROWS``), each cell a close-up panel of the video frame halved each way (``sheet_layout``).
 """
 
 from __future__ import annotations
@@ -39,8 +39,9 @@ def keyframes(phase: np.ndarray | None, n_frames: int, count: int = 4) -> list[i
 
 
 def sheet_layout(n_keyframes: int, size: tuple[int, int]) -> tuple[tuple[int, int], int, tuple[int, int]]:
-    """((cell W, cell H), title height, (sheet W, sheet H)) of a contact sheet for frame ``size``."""
-    cw, ch = even_size((size[0] // 2, size[1] // 2))
+    """((cell W, cell H), title height, (sheet W, sheet H)) of a contact sheet for video frame ``size``: a
+    cell is half a close-up panel (W / 2, H) each way, so it has the panel's aspect (480 x 360 at 1920 x 720)."""
+    cw, ch = even_size((max(2, size[0] // 4), max(2, size[1] // 2)))
     title = max(11, size[1] // 32) * 2
     return (cw, ch), title, (n_keyframes * cw, title + len(SHEET_ROWS) * ch)
 

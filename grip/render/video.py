@@ -33,6 +33,11 @@ def even_size(size: tuple[int, int]) -> tuple[int, int]:
     return w, h
 
 
+# The encoder shares the two cores with the renderer: one reference frame, no B-frames and the cheapest
+# motion search halve x264's CPU time for about 1.5x the file size (measured on a 1920x720 preview).
+X264_PARAMS = "ref=1:bframes=0:me=dia:subme=1"
+
+
 class VideoWriter:
     """Frames (H, W, 3) uint8 piped to ffmpeg (imageio-ffmpeg): libx264, yuv420p.
 
@@ -58,7 +63,7 @@ class VideoWriter:
             pix_fmt_out="yuv420p",
             quality=quality,
             macro_block_size=2,
-            output_params=["-preset", "veryfast"],
+            output_params=["-preset", "veryfast", "-x264-params", X264_PARAMS],
         )
         self._gen.send(None)
 
@@ -139,13 +144,18 @@ def _compose_side_by_side(
     half = width // 2
     font = max(11, height // 32)
     iw, ih = inset_size(half, height)
-    for i, side in enumerate(SIDES):
+    spans = [(0, half), (half, width)]
+    renderer.begin(width, height)  # one image, one readback: every view drawn into its region
+    for side, (x0, x1) in zip(SIDES, spans, strict=True):
         scene.show(side)
-        x0, x1 = i * half, (i + 1) * half if i == 0 else width
-        renderer.render(plan.close(t, x1 - x0, height), out=frame[:, x0:x1])
+        renderer.draw_view(plan.close(t, x1 - x0, height), left=x0)
         if inset:  # the whole body, top right of the half
+            scene.show(side, coarse=True)
+            renderer.draw_view(plan.wide(iw, ih), left=x1 - iw, clear=True)
+    renderer.read(width, height, out=frame)
+    for side, (x0, x1) in zip(SIDES, spans, strict=True):
+        if inset:
             region = frame[:ih, x1 - iw : x1]
-            renderer.render(plan.wide(iw, ih), out=region)
             region[-1:], region[:, :1] = 150, 150
         paste_label(frame, scene.labels[side], x0 + 6, 6, font, bg=_rgb255(HAND_COLORS[side]))
     frame[:, half - 1 : half + 1] = 60

@@ -176,10 +176,12 @@ properties:
     default: {}
   preview:
     type: object
-    description: which sequences get rendered previews, and their size (pixels)
+    description: >-
+      which sequences get rendered previews, and their size (pixels): the video frame holds the input and the
+      upgraded close-ups side by side (each width / 2 x height); contact-sheet cells are half a close-up each way
     properties:
-      width: {type: integer, minimum: 64, default: 480}
-      height: {type: integer, minimum: 64, default: 360}
+      width: {type: integer, minimum: 64, default: 1920}
+      height: {type: integer, minimum: 64, default: 720}
       sample:
         oneOf:
           - {type: integer, minimum: 0}

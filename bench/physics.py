@@ -17,10 +17,15 @@ frames checked, carried and supported, of the three sets), ``protocol`` and ``se
 ``stepping_seconds_per_checked_frame`` (inside pybullet's ``stepSimulation``: the same work for the same worlds,
 so what moves it between runs is the machine's load) and ``setup_seconds_per_checked_frame`` (the rest: posing,
 distances, building each world, the per-sequence and per-object setup), the part code changes move.
+The early end of a settled hold (``PhysicsConfig.rest_steps``): every check also runs with every step
+(``rest_steps`` 0) on the same frames: ``exact_seconds_per_checked_frame``, ``rest_stop_speedup`` (exact time
+over the protocol's), ``verdict_differences`` (every checked frame whose rule or hold verdict differs, named:
+sequence, hand set, frame, reading) and ``max_hold_travel_change_mm``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import tempfile
 import time
@@ -40,7 +45,7 @@ from grip.geometry.rotations import matrix_to_axis_angle
 from grip.inference import DEFAULT_WEIGHTS, Pipeline
 from grip.mesh.clean import clean_mesh
 from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
-from grip.physics.protocols import DEFAULT_PROTOCOL
+from grip.physics.protocols import DEFAULT_PROTOCOL, protocol_config
 from grip.physics.sequence import check_sequence_physics
 
 DEMO = Path(__file__).resolve().parents[1] / "data" / "demo"
@@ -101,7 +106,10 @@ def run(quick: bool = False) -> dict:
     body = load_body_model("anny")
     pipeline = Pipeline.from_files(DEFAULT_WEIGHTS["cnet"], DEFAULT_WEIGHTS["rnet"], body=body)
     arrays_of: dict[str, list[dict[str, np.ndarray]]] = {kind: [] for kind in KINDS}
-    seconds, checked = 0.0, 0
+    exact = dataclasses.replace(protocol_config(DEFAULT_PROTOCOL), rest_steps=0)
+    seconds, exact_seconds, exact_stepping, checked = 0.0, 0.0, 0.0, 0
+    differences: list[str] = []
+    travel_change = 0.0
     with tempfile.TemporaryDirectory() as tmp, stepping_clock() as stepping:
         items = demo_items(Path(tmp))
         synth = os.environ.get("GRIP_BENCH_SYNTH_DIR")
@@ -110,11 +118,19 @@ def run(quick: bool = False) -> dict:
         for seq, mesh_path in tqdm(items, desc="physics", unit="seq"):
             mesh, distance = load_clean_mesh(mesh_path), distance_for_mesh(mesh_path)
             for kind, hands in hand_sets(body, pipeline, seq, distance).items():
+                start, stepped = time.perf_counter(), stepping[0]
+                _, every_step = check_sequence_physics(body, hands, mesh, distance, exact, max_frames=max_frames)
+                exact_seconds += time.perf_counter() - start
+                exact_stepping += stepping[0] - stepped  # the stepping keys count the protocol's checks alone
                 start = time.perf_counter()
                 _, arrays = check_sequence_physics(body, hands, mesh, distance, max_frames=max_frames)
                 seconds += time.perf_counter() - start
                 checked += len(arrays["frames"]) + len(arrays["supported_frames"])
                 arrays_of[kind].append(arrays)
+                differences += verdict_differences(seq.sequence_id, kind, arrays, every_step)
+                for prefix in ("", "supported_"):
+                    change = np.abs(arrays[f"{prefix}hold_displacement"] - every_step[f"{prefix}hold_displacement"])
+                    travel_change = max([travel_change, *(1000 * change[np.isfinite(change)]).tolist()])
     out: dict = {"protocol": DEFAULT_PROTOCOL, "sequences": len(items), "max_frames": max_frames}
     for kind in KINDS:
         for prefix, suffix in (("", ""), ("supported_", "_supported")):
@@ -124,7 +140,22 @@ def run(quick: bool = False) -> dict:
             out[f"{kind}_hold_share{suffix}"] = round(float(hold.mean()), 4) if len(hold) else None
             out[f"{kind}_{'supported' if prefix else 'carried'}_checked"] = len(rule)
     out["seconds_per_checked_frame"] = round(seconds / max(checked, 1), 4)
-    out["stepping_seconds_per_checked_frame"] = round(stepping[0] / max(checked, 1), 4)
-    out["setup_seconds_per_checked_frame"] = round((seconds - stepping[0]) / max(checked, 1), 4)
+    protocol_stepping = stepping[0] - exact_stepping
+    out["stepping_seconds_per_checked_frame"] = round(protocol_stepping / max(checked, 1), 4)
+    out["setup_seconds_per_checked_frame"] = round((seconds - protocol_stepping) / max(checked, 1), 4)
     out["physics_seconds"] = round(seconds, 1)
+    out["exact_seconds_per_checked_frame"] = round(exact_seconds / max(checked, 1), 4)
+    out["rest_stop_speedup"] = round(exact_seconds / max(seconds, 1e-9), 3)
+    out["verdict_differences"] = differences
+    out["max_hold_travel_change_mm"] = round(travel_change, 3)
+    return out
+
+
+def verdict_differences(sequence: str, kind: str, arrays: dict, exact: dict) -> list[str]:
+    """Named checked frames whose rule or hold verdict differs between two runs on the same frames."""
+    out = []
+    for prefix, frames in (("", "frames"), ("supported_", "supported_frames")):
+        for reading in ("rule_stable", "hold_stable"):
+            differ = np.flatnonzero(arrays[f"{prefix}{reading}"] != exact[f"{prefix}{reading}"])
+            out += [f"{sequence} {kind} frame {int(arrays[frames][i])} {prefix}{reading}" for i in differ]
     return out

@@ -267,3 +267,60 @@ def test_gate_shortcut_stops_after_a_failed_rule_and_agrees_otherwise():
         full = checker.check(resting, np.eye(3), np.zeros(3))
         short = checker.check(resting, np.eye(3), np.zeros(3), stop_on_rule_failure=True)
         assert full == short and full.hold_stable
+
+
+def _counting_steps(monkeypatch) -> list[int]:
+    """Count pybullet steps (``grip.physics.stability`` calls them through the module)."""
+    count, step = [0], p.stepSimulation
+
+    def counted(*args, **kwargs):
+        count[0] += 1
+        return step(*args, **kwargs)
+
+    monkeypatch.setattr(p, "stepSimulation", counted)
+    return count
+
+
+@pytest.mark.parametrize("scene", ["plate", "cup", "pinch"])
+def test_a_settled_hold_ends_early_and_reads_as_the_full_hold(cache, monkeypatch, scene):
+    """An object at rest (box on a plate, ball in the cup) stops once settled: fewer steps, the same verdicts,
+    the rule and protocol readings bit for bit, the hold's travel within the stated bound. The rigidly pinched
+    box holds but keeps turning (about 0.2 rad/s, 11 degrees over the hold): never at rest, read in full."""
+    jaws = [_mesh(_box((0.02, 0.06, 0.06), (-(HALF + 0.0095), 0.0, 0.0)))]
+    jaws.append(_mesh(_box((0.02, 0.06, 0.06), (HALF + 0.0095, 0.0, 0.0))))
+    shape, statics, at = {
+        "plate": (_box((2 * HALF,) * 3), [_plate()], (0.0, 0.0, HALF)),
+        "cup": (trimesh.creation.icosphere(subdivisions=2, radius=0.02), [_mesh(_cup())], (0.0, 0.0, 0.02)),
+        "pinch": (_box((2 * HALF,) * 3), jaws, (0.0, 0.0, 0.0)),
+    }[scene]
+    steps = _counting_steps(monkeypatch)
+    with _checker(cache, shape) as exact, _checker(cache, shape, rest_steps=12) as early:
+        full = exact.check(statics, I3, np.array(at))
+        assert steps[0] == 240
+        steps[0] = 0
+        short = early.check(statics, I3, np.array(at))
+    if scene == "pinch":
+        assert steps[0] == 240 and short == full
+        return
+    assert 35 < steps[0] < 240
+    assert short.hold_stable == full.hold_stable is True and short.rule_stable == full.rule_stable
+    assert short.rule_displacement == full.rule_displacement
+    assert short.protocol_displacement == full.protocol_displacement
+    bound = (240 - steps[0]) / 240 * early.config.rest_speed
+    assert abs(short.hold_displacement - full.hold_displacement) <= bound + 1e-6
+
+
+def test_a_falling_object_never_settles(box_checker, cache, monkeypatch):
+    """Free fall is never at rest: the rest stop runs every step and reads exactly as before."""
+    steps = _counting_steps(monkeypatch)
+    with _checker(cache, _box((2 * HALF,) * 3), rest_steps=12) as early:
+        reading = early.check([], I3, np.zeros(3))
+    assert steps[0] == 240
+    assert reading == box_checker.check([], I3, np.zeros(3))
+
+
+def test_rest_settings_are_validated():
+    with pytest.raises(ValueError, match="rest_steps"):
+        PhysicsConfig(rest_steps=-1)
+    with pytest.raises(ValueError, match="rest speeds"):
+        PhysicsConfig(rest_steps=5, rest_speed=0.0)

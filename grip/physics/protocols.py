@@ -22,7 +22,7 @@ from grip.physics.stability import PhysicsConfig
 
 DEFAULT_PROTOCOL = "grip"
 PROTOCOLS: dict[str, PhysicsConfig] = {
-    "grip": PhysicsConfig(contact_stiffness=3000.0, contact_damping=30.0),
+    "grip": PhysicsConfig(contact_stiffness=3000.0, contact_damping=30.0, rest_steps=12),
     "grasptta": PhysicsConfig(mass=1.0, friction=3.0, vhacd_resolution=1_000),
 }
 

@@ -80,6 +80,14 @@ class PhysicsConfig:
     vhacd_max_vertices_per_hull: int = 64
     contact_stiffness: float = 0.0  # N/m; > 0 makes the static meshes' contacts compliant (soft finger pads)
     contact_damping: float = 0.0  # N s/m, with ``contact_stiffness`` (see ``pad_contact``)
+    # The hold ends early once the object is at rest: 0 runs every step. At rest means under both speeds for
+    # this many steps in a row, after the protocol reading, and only where the remaining steps at
+    # ``rest_speed`` would not carry the travel across ``hold_threshold``; the hold's reading is then the
+    # pose at that step. An object at rest can still creep: on the demo (198 frames of three hand sets) the
+    # hold travel moved by up to 1.2 mm against the every-step run and no verdict changed (bench physics).
+    rest_steps: int = 0
+    rest_speed: float = 0.001  # m/s of the centre of mass
+    rest_angular_speed: float = 0.01  # rad/s
 
     def __post_init__(self) -> None:
         for name in ("mass", "time_step", "gravity", "rule_threshold", "hold_seconds", "hold_threshold"):
@@ -91,6 +99,11 @@ class PhysicsConfig:
         for name in ("rule_steps", "protocol_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"PhysicsConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.rest_steps < 0 or not (self.rest_speed > 0 and self.rest_angular_speed > 0):
+            raise ValueError(
+                f"PhysicsConfig.rest_steps must be >= 0 and the rest speeds positive, got {self.rest_steps}, "
+                f"{self.rest_speed}, {self.rest_angular_speed}"
+            )
         if self.contact_stiffness > 0 and 2 * self.contact_damping < BULLET_DEFAULT_DAMPING:
             raise ValueError(
                 f"PhysicsConfig.contact_damping must be >= {BULLET_DEFAULT_DAMPING / 2} with soft contacts, "
@@ -359,6 +372,7 @@ class StabilityChecker:
         start_q = _quaternion(rotation @ self.mass_properties.principal_axes)
         p.resetBasePositionAndOrientation(self.object_id, start.tolist(), start_q, physicsClientId=cid)
         marks, states = {c.rule_steps, c.protocol_steps, c.hold_steps}, {}
+        at_rest, watch_from = 0, max(c.rule_steps, c.protocol_steps)
         for step in range(1, max(marks) + 1):
             p.stepSimulation(physicsClientId=cid)
             if step in marks:
@@ -368,10 +382,29 @@ class StabilityChecker:
                 if not rule[0] < c.rule_threshold:
                     nan = (float("nan"), float("nan"))
                     return StabilityReading(*rule, *nan, *nan, False, False)
+            if c.rest_steps and watch_from <= step < c.hold_steps:
+                at_rest = at_rest + 1 if self._at_rest() else 0
+                if at_rest >= c.rest_steps and self._settled(start, start_q, step):
+                    states[c.hold_steps] = p.getBasePositionAndOrientation(self.object_id, physicsClientId=cid)
+                    break
         rule, protocol, hold = (
             _travel(start, start_q, *states[s]) for s in (c.rule_steps, c.protocol_steps, c.hold_steps)
         )
         return StabilityReading(*rule, *protocol, *hold, rule[0] < c.rule_threshold, hold[0] < c.hold_threshold)
+
+    def _at_rest(self) -> bool:
+        """The object moves slower than both rest speeds now."""
+        linear, angular = p.getBaseVelocity(self.object_id, physicsClientId=self.client)
+        c = self.config
+        return bool(np.linalg.norm(linear) < c.rest_speed and np.linalg.norm(angular) < c.rest_angular_speed)
+
+    def _settled(self, start: np.ndarray, start_q: Sequence[float], step: int) -> bool:
+        """At rest at ``step``: could the remaining steps, at ``rest_speed``, still carry the travel across the
+        hold threshold? If not, the hold's verdict is settled and its reading is the pose now."""
+        c = self.config
+        pose = p.getBasePositionAndOrientation(self.object_id, physicsClientId=self.client)
+        travel = _travel(start, start_q, *pose)[0]
+        return abs(travel - c.hold_threshold) > (c.hold_steps - step) * c.time_step * c.rest_speed
 
     def _build_world(self, meshes: list[Mesh], gravity: np.ndarray) -> None:
         """Empty the world and add the object and the static meshes.

@@ -25,6 +25,7 @@ point more than 5 mm above it.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -47,8 +48,10 @@ from grip.synth.library import GraspSource
 LIFT_CLEARANCE = 0.005  # m above the table: a frame is carried
 # Soft finger pads: a static rigid hand cannot squeeze, so compliant contacts (3000 N/m, 30 N s/m) stand in
 # for the pads' give. Measured on 32 candidates of 4 objects: 1 s holds went from 4 (rigid) to 8.
-# These are the calibrated ``grip`` protocol's settings: the physics stage reads written data the same way.
-SYNTH_PHYSICS = protocol_config(DEFAULT_PROTOCOL)
+# These are the calibrated ``grip`` protocol's settings: the physics stage reads written data the same way,
+# but every hold runs its full second here (no early end at rest: the shipped training data was made so, and
+# its config hash stays; the early end changes no verdict on the demo but moves hold travels by up to 1.2 mm).
+SYNTH_PHYSICS = dataclasses.replace(protocol_config(DEFAULT_PROTOCOL), rest_steps=0)
 
 
 @dataclass(frozen=True)

@@ -290,3 +290,26 @@ def test_batched_skinning_with_pose_correctives(smplx_body):
     with torch.no_grad():
         ref = smplx_body.forward(shape, rot, transl).vertices.numpy()
     assert np.abs(skin(rot, transl) - ref).max() < 1e-4
+
+
+def test_the_coarse_body_is_built_once_cached_and_rebuilt_from_a_bad_cache(anny32, tmp_path, monkeypatch):
+    """The inset's coarse body: original vertices, within the face budget, read back from the grip cache,
+    and rebuilt (not trusted) when the cached file is corrupt."""
+    from grip.render import posing
+
+    monkeypatch.setenv("GRIP_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(posing, "_COARSE_BODIES", {})
+    faces = body_faces_without_hands(anny32)
+    index, coarse = posing.coarse_body(anny32, faces)
+    assert len(coarse) <= posing.COARSE_BODY_FACES and index.max() < anny32.n_vertices
+    assert set(np.unique(faces).tolist()) >= set(index.tolist())  # every coarse vertex is one of the body's
+    (cached,) = (tmp_path / "grip" / "render").glob("coarse_body_*.npz")
+    calls = []
+    monkeypatch.setattr(posing, "subset_decimation", lambda *a: calls.append(a) or (index, coarse))
+    monkeypatch.setattr(posing, "_COARSE_BODIES", {})
+    again = posing.coarse_body(anny32, faces)
+    assert not calls and np.array_equal(again[0], index) and np.array_equal(again[1], coarse)
+    cached.write_bytes(b"not an npz")
+    monkeypatch.setattr(posing, "_COARSE_BODIES", {})
+    posing.coarse_body(anny32, faces)
+    assert len(calls) == 1

@@ -145,12 +145,14 @@ def coarse_body(body, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         path = cache_dir() / "grip" / "render" / f"coarse_body_{digest}.npz"
         try:
             with np.load(path, allow_pickle=False) as cached:
-                _COARSE_BODIES[digest] = (cached["index"], cached["faces"])
-        except (OSError, KeyError, ValueError):  # absent or unreadable: build it again
+                index, coarse = cached["index"], cached["faces"]
+            if not (index.max() < len(vertices) and coarse.max() < len(index) and coarse.min() >= 0):
+                raise ValueError(f"{path}: indices out of range")
+        except (OSError, KeyError, ValueError):  # absent, unreadable or not this body's: build it again
             index, coarse = subset_decimation(vertices, faces, COARSE_BODY_FACES)
             path.parent.mkdir(parents=True, exist_ok=True)
             write_npz(path, {"index": index, "faces": coarse})
-            _COARSE_BODIES[digest] = (index, coarse)
+        _COARSE_BODIES[digest] = (index, coarse)
     return _COARSE_BODIES[digest]
 
 

@@ -72,7 +72,7 @@ def register_batch(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--summary",
         default=None,
-        help="also write the summary here (JSON: each job ok or failed, seconds), once every job ran",
+        help="also write the chunk's manifest here (JSON: each job ok or failed, no timings), once every job ran",
     )
     p.set_defaults(func=cmd_batch)
 
@@ -95,7 +95,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if args.summary:
         from grip.files import write_json
 
-        write_json(args.summary, summary | {"results": [vars(r) for r in result.results]})
+        write_json(args.summary, result.manifest())
     print(json.dumps(summary))
     return 0
 

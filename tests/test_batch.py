@@ -166,3 +166,20 @@ def test_adding_a_sequence_changes_its_own_chunk_only(table, new):
 def test_a_chunk_size_below_one_is_refused():
     with pytest.raises(ValueError, match="at least 1"):
         plan_chunks({"a": "mug"}, 0)
+
+
+def test_the_manifest_names_every_job_and_holds_no_timings():
+    """The chunk manifest is a workflow output: equal outcomes give equal bytes whatever the jobs took."""
+    from grip.workflow.batch import BatchResult, JobResult
+
+    def outcome(seconds: float) -> BatchResult:
+        jobs = [JobResult("a", True, seconds), JobResult("b", False, 2 * seconds, "error: bad pose")]
+        return BatchResult([*jobs, JobResult("c", False, 0.0, "an input is a failure marker", skipped=True)])
+
+    fast, slow = outcome(0.1), outcome(7.3)
+    assert fast.summary()["seconds"] != slow.summary()["seconds"]
+    assert json.dumps(fast.manifest()) == json.dumps(slow.manifest())
+    manifest = fast.manifest()
+    assert manifest["failed"] == ["b", "c"] and manifest["not_run_after_an_earlier_failure"] == ["c"]
+    assert [r["name"] for r in manifest["results"]] == ["a", "b", "c"]
+    assert "seconds" not in json.dumps(manifest)

@@ -96,6 +96,12 @@ class BatchResult:
             "seconds": round(sum(r.seconds for r in ran), 3),
         }
 
+    def manifest(self) -> dict:
+        """The chunk's manifest (a workflow output): each job ok, failed or not run, and its error; no
+        wall-clock values, so the same inputs give the same bytes (the seconds go to the chunk's log)."""
+        summary = {k: v for k, v in self.summary().items() if k != "seconds"}
+        return summary | {"results": [{k: v for k, v in vars(r).items() if k != "seconds"} for r in self.results]}
+
 
 def mark_failed(job: BatchJob) -> None:
     """Replace whatever ``job`` wrote with failure markers: an empty file per output, an empty folder per folder."""

@@ -9,10 +9,12 @@ for the same content, and ``portable_path`` records a path relative to the worki
 from __future__ import annotations
 
 import contextlib
+import glob
 import hashlib
 import io
 import json
 import os
+import re
 import secrets
 import zipfile
 from collections.abc import Iterator, Mapping
@@ -38,6 +40,23 @@ def sha256_file(path: str | Path, chars: int | None = None) -> str:
     return digest.hexdigest()[:chars] if chars else digest.hexdigest()
 
 
+def partial_path(path: str | Path) -> Path:
+    """Where ``path`` is written before it is renamed into place: next to it, hidden, unique to this process
+    and call, with the same suffix (``.<stem>.<pid>-<8 hex>.tmp<suffix>``)."""
+    path = Path(path)
+    return path.with_name(f".{path.stem}.{os.getpid()}-{secrets.token_hex(4)}.tmp{path.suffix}")
+
+
+def stale_partials(path: str | Path) -> list[Path]:
+    """The partial files of ``path`` (``partial_path``'s names, any process) in its folder: what a process
+    killed before it could rename or remove them left. Another file's partials never match (``a`` and ``a.b``)."""
+    path = Path(path)
+    pattern = re.compile(rf"\.{re.escape(path.stem)}\.\d+-[0-9a-f]{{8}}\.tmp{re.escape(path.suffix)}")
+    if not path.parent.is_dir():
+        return []
+    return sorted(p for p in path.parent.glob(f".{glob.escape(path.stem)}.*.tmp*") if pattern.fullmatch(p.name))
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary path next to ``path`` to write to; renamed over ``path`` when the block succeeds.
@@ -50,7 +69,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}-{secrets.token_hex(4)}.tmp{path.suffix}")
+    tmp = partial_path(path)
     try:
         yield tmp
         os.replace(tmp, path)

@@ -183,3 +183,18 @@ def test_the_manifest_names_every_job_and_holds_no_timings():
     assert manifest["failed"] == ["b", "c"] and manifest["not_run_after_an_earlier_failure"] == ["c"]
     assert [r["name"] for r in manifest["results"]] == ["a", "b", "c"]
     assert "seconds" not in json.dumps(manifest)
+
+
+def test_a_rerun_removes_what_a_killed_writer_left(sequences, tmp_path):
+    """A process killed mid-write leaves its hidden partial next to the output; the chunk's rerun removes it
+    (Snakemake knows only the manifests) and writes the output, and other sequences' partials stay."""
+    from grip.files import partial_path
+
+    job = export_job(sequences, tmp_path, "a")
+    left = partial_path(job.outputs[0])
+    neighbour = partial_path(job.outputs[0].with_name("a.b.h5"))  # another sequence's, maybe being written
+    for path in (left, neighbour):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(b"half a file")
+    assert run_batch([job], main, progress=False).failed == []
+    assert not left.exists() and neighbour.exists() and job.outputs[0].stat().st_size > 0

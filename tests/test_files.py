@@ -11,7 +11,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from grip.files import atomic_path, atomic_write_bytes, portable_path, sha256_file, write_json, write_npz
+from grip.files import (
+    atomic_path,
+    atomic_write_bytes,
+    partial_path,
+    portable_path,
+    sha256_file,
+    stale_partials,
+    write_json,
+    write_npz,
+)
 
 
 def test_sha256_file_is_hashlib_of_the_bytes(tmp_path: Path) -> None:
@@ -82,3 +91,16 @@ def test_write_json_and_portable_path(tmp_path: Path, monkeypatch: pytest.Monkey
     assert portable_path(tmp_path / "a" / "m.ply", tmp_path / "b") == "../a/m.ply"  # both inside
     outside = tmp_path.parent
     assert portable_path(outside / "p" / "m.ply", outside / "q") == "../p/m.ply"  # both outside: fixed relation
+
+
+def test_stale_partials_are_this_files_own_whatever_the_process(tmp_path: Path) -> None:
+    """A killed writer's partial of ``a.mp4`` is found (any pid), never another file's (``a.b.mp4``, ``a.json``)."""
+    target = tmp_path / "a.mp4"
+    mine = partial_path(target)
+    assert mine.parent == tmp_path and mine.name.startswith(".a.") and mine.suffix == ".mp4"
+    other_pid = tmp_path / ".a.99999-0123abcd.tmp.mp4"
+    others = [partial_path(tmp_path / "a.b.mp4"), partial_path(tmp_path / "a.json"), tmp_path / ".a.mp4.keep"]
+    for path in (mine, other_pid, *others):
+        path.write_bytes(b"partial")
+    assert stale_partials(target) == sorted([mine, other_pid])
+    assert stale_partials(tmp_path / "missing" / "a.mp4") == []

@@ -19,6 +19,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from grip.data.sequence import Sequence
+from grip.files import partial_path
 from grip.render.cameras import CameraPlan
 from grip.render.labels import FAIL_RED, paste_label, phase_name, red_border
 from grip.render.posing import HAND_COLORS, SequenceScene
@@ -48,7 +49,7 @@ class VideoWriter:
     def __init__(self, path: str | Path, size: tuple[int, int], fps: float, quality: float = 6.0) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.partial = self.path.with_name(f".{self.path.stem}.tmp-{os.getpid()}{self.path.suffix or '.mp4'}")
+        self.partial = partial_path(self.path if self.path.suffix else self.path.with_suffix(".mp4"))  # ffmpeg reads it
         self.size = size
         self.frames = 0
         try:  # fail at once, naming the file, where ffmpeg could not write (a read-only folder)

@@ -26,7 +26,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from grip.files import is_failure_marker
+from grip.files import is_failure_marker, stale_partials
 
 
 @dataclass(frozen=True)
@@ -115,10 +115,13 @@ def mark_failed(job: BatchJob) -> None:
 
 
 def _remove(path: Path) -> None:
+    """Remove an output (file or folder) and the partial files of it that a killed process left."""
     if path.is_dir() and not path.is_symlink():
         shutil.rmtree(path)
     elif path.exists() or path.is_symlink():
         path.unlink()
+    for partial in stale_partials(path):
+        partial.unlink(missing_ok=True)
 
 
 @contextlib.contextmanager

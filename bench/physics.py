@@ -18,8 +18,9 @@ frames checked, carried and supported, of the three sets), ``protocol`` and ``se
 so what moves it between runs is the machine's load) and ``setup_seconds_per_checked_frame`` (the rest: posing,
 distances, building each world, the per-sequence and per-object setup), the part code changes move.
 The early end of a settled hold (``PhysicsConfig.rest_steps``): every check also runs with every step
-(``rest_steps`` 0) on the same frames: ``exact_seconds_per_checked_frame``, ``rest_stop_speedup`` (exact time
-over the protocol's), ``verdict_differences`` (every checked frame whose rule or hold verdict differs, named:
+(``rest_steps`` 0) on the same frames, first: ``exact_seconds_per_checked_frame``, ``rest_stop_speedup`` (exact time
+over the protocol's; the exact run pays the per-sequence caches' first builds), ``rest_stop_stepping_speedup``
+(stepping alone, free of that), ``verdict_differences`` (every checked frame whose rule or hold verdict differs, named:
 sequence, hand set, frame, reading) and ``max_hold_travel_change_mm``.
 """
 
@@ -145,7 +146,9 @@ def run(quick: bool = False) -> dict:
     out["setup_seconds_per_checked_frame"] = round((seconds - protocol_stepping) / max(checked, 1), 4)
     out["physics_seconds"] = round(seconds, 1)
     out["exact_seconds_per_checked_frame"] = round(exact_seconds / max(checked, 1), 4)
+    out["exact_stepping_seconds_per_checked_frame"] = round(exact_stepping / max(checked, 1), 4)
     out["rest_stop_speedup"] = round(exact_seconds / max(seconds, 1e-9), 3)
+    out["rest_stop_stepping_speedup"] = round(exact_stepping / max(protocol_stepping, 1e-9), 3)
     out["verdict_differences"] = differences
     out["max_hold_travel_change_mm"] = round(travel_change, 3)
     return out

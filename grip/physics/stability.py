@@ -384,8 +384,9 @@ class StabilityChecker:
                     return StabilityReading(*rule, *nan, *nan, False, False)
             if c.rest_steps and watch_from <= step < c.hold_steps:
                 at_rest = at_rest + 1 if self._at_rest() else 0
-                if at_rest >= c.rest_steps and self._settled(start, start_q, step):
-                    states[c.hold_steps] = p.getBasePositionAndOrientation(self.object_id, physicsClientId=cid)
+                settled = self._settled(start, start_q, step) if at_rest >= c.rest_steps else None
+                if settled is not None:
+                    states[c.hold_steps] = settled
                     break
         rule, protocol, hold = (
             _travel(start, start_q, *states[s]) for s in (c.rule_steps, c.protocol_steps, c.hold_steps)
@@ -398,13 +399,13 @@ class StabilityChecker:
         c = self.config
         return bool(np.linalg.norm(linear) < c.rest_speed and np.linalg.norm(angular) < c.rest_angular_speed)
 
-    def _settled(self, start: np.ndarray, start_q: Sequence[float], step: int) -> bool:
-        """At rest at ``step``: could the remaining steps, at ``rest_speed``, still carry the travel across the
-        hold threshold? If not, the hold's verdict is settled and its reading is the pose now."""
+    def _settled(self, start: np.ndarray, start_q: Sequence[float], step: int) -> tuple | None:
+        """At rest at ``step``: the pose now if the remaining steps, at ``rest_speed``, could not carry the travel
+        across the hold threshold (the hold's verdict is settled and this pose is its reading), else None."""
         c = self.config
         pose = p.getBasePositionAndOrientation(self.object_id, physicsClientId=self.client)
         travel = _travel(start, start_q, *pose)[0]
-        return abs(travel - c.hold_threshold) > (c.hold_steps - step) * c.time_step * c.rest_speed
+        return pose if abs(travel - c.hold_threshold) > (c.hold_steps - step) * c.time_step * c.rest_speed else None
 
     def _build_world(self, meshes: list[Mesh], gravity: np.ndarray) -> None:
         """Empty the world and add the object and the static meshes.

@@ -6,14 +6,14 @@
   meshes keep their GPU buffers across frames and are updated in place; ``render`` draws
   into a framebuffer reused per (size, samples) and reads back (H, W, 3) uint8, into a
   caller's array if given; ``begin`` / ``draw_view`` / ``read`` compose several views
-  (close-ups, insets) in one image with one readback, which on llvmpipe costs about a third
-  less than a readback per view. Multisampling is per call: off by default, since on
-  llvmpipe 4x MSAA costs about 3x the draw time (stills use it).
+  (close-ups, insets) in one image with one readback: on llvmpipe a preview's draw time fell by a
+  quarter at 480 x 360 and a sixth at 1920 x 720 against a readback per view. Multisampling is
+  per call: off by default, since on llvmpipe 4x MSAA costs about 3x the draw time (stills use it).
 * Deterministic: the same meshes, colours and camera give the same bytes.
 * Shading: per-vertex normals recomputed from the vertices each frame (area-weighted face
   normals, one sparse product), Lambert from a headlight and a fixed key light (both in
   camera space, so any view is lit) plus ambient; two-sided; lit per vertex (on llvmpipe a
-  fragment shader that only passes the colour on saves about a fifth of a 1920 x 720 frame).
+  fragment shader that only passes the colour on took 5-15 % off a 1920 x 720 preview's draw time).
 * Camera helpers: ``fit_camera`` frames a box tightly from a direction; ``wide_camera``
   frames a whole sequence (body + object); ``follow_cameras`` frames per-frame boxes (the
   active hands and the object) with a temporal Gaussian so the close-up does not jitter.

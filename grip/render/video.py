@@ -35,7 +35,7 @@ def even_size(size: tuple[int, int]) -> tuple[int, int]:
 
 
 # The encoder shares the two cores with the renderer: one reference frame, no B-frames and the cheapest
-# motion search halve x264's CPU time for about 1.5x the file size (measured on a 1920x720 preview).
+# motion search took x264's CPU time from 5.5 to 3.2 s for about 1.5x the file size (a 188-frame 1920x720 preview).
 X264_PARAMS = "ref=1:bframes=0:me=dia:subme=1"
 
 

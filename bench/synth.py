@@ -14,7 +14,8 @@ grids and V-HACD all computed, as for a new dataset; Anny's own cache is kept), 
 
 Reported: the rate (and the ratio to the baseline), the acceptance rate of grasp candidates, the accepted
 grasps' mean exact penetration volume, the share of candidates past the volume gate that have thumb + 2
-fingers in contact, and the 1 s hold share over the checked carried frames.
+fingers in contact, the 1 s hold share over the checked carried frames, and ``grasp_types``: written sequences
+per grasp type (the plan is the baseline's, which has no grasp types, so every job is a power grasp).
 """
 
 from __future__ import annotations
@@ -156,6 +157,7 @@ def run(quick: bool = False) -> dict:
         if base["frames_per_second_generated"]
         else None,
         "acceptance_rate": gates["acceptance_rate"],
+        "grasp_types": {k: v["written"] for k, v in card.get("grasp_types", {}).items()},
         "mean_penetration_cm3": gates["accepted_volume_cm3"].get("mean"),
         "median_penetration_cm3": gates["accepted_volume_cm3"].get("median"),
         "contact_ok_share": gates["contact_ok_share"],

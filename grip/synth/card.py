@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from grip.synth.config import SynthConfig, object_entries, splits
+from grip.synth.grasp_types import grasp_type
 from grip.synth.worker import SequenceResult
 
 
@@ -75,6 +76,7 @@ def dataset_card(
         "objects_used": objects_used,
         "per_object": per_object(config, results, stats),
         "hands": dict(Counter("+".join(r.sides) for r in ok)),
+        "grasp_types": grasp_types(results),
         "gates": {
             **gates,
             "acceptance_rate": gates["passed_hold"] / gates["candidates"] if gates["candidates"] else None,
@@ -113,6 +115,25 @@ def per_object(config: SynthConfig, results: list[SequenceResult], stats: dict[s
         if entry is not None and entry.label:
             row |= {"own": True, "label": entry.label, "large": entry.large}
         out[object_id] = row
+    return out
+
+
+def grasp_types(results: list[SequenceResult]) -> dict[str, dict]:
+    """type -> planned and written sequences, their share of all written ones, what the contacts of the written
+    sequences' accepted grasps show (``grip.synth.grasp_types.measured_type``, per grasping hand) and the
+    requirement in words."""
+    written = sum(r.ok for r in results)
+    out = {}
+    for name in sorted({r.grasp_type for r in results}):
+        mine = [r for r in results if r.grasp_type == name]
+        done = [r for r in mine if r.ok]
+        out[name] = {
+            "planned": len(mine),
+            "written": len(done),
+            "share_of_written": len(done) / written if written else None,
+            "measured_hands": dict(Counter(m for r in done for m in r.measured_types)),
+            "requires": grasp_type(name).describe(),
+        }
     return out
 
 
@@ -195,6 +216,16 @@ def card_markdown(card: dict) -> str:
         "",
         f"Hands: {card['hands']}. Failed sequences: {len(card['failed_sequences'])}. "
         f"Unusable objects: {len(card['unusable_objects'])}.",
+        "",
+        "## Grasp types",
+        "| type | planned | written | share of written | hands whose contacts show | requires |",
+        "|---|---|---|---|---|---|",
+        *(
+            f"| {k} | {v['planned']} | {v['written']} | "
+            + (f"{v['share_of_written']:.0%}" if v["share_of_written"] is not None else "-")
+            + f" | {v['measured_hands']} | {v['requires']} |"
+            for k, v in card.get("grasp_types", {}).items()
+        ),
         "",
         "## Grasp gates",
         f"Candidates {g['candidates']}: depth <= 5 mm {g['passed_depth']}, volume <= 1 cm^3 {g['passed_volume']}, "

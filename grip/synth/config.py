@@ -22,6 +22,7 @@ from grip.files import sha256_file
 from grip.physics.stability import PhysicsConfig
 from grip.synth.gates import SYNTH_PHYSICS, SequenceGateConfig
 from grip.synth.grasp import GraspConfig
+from grip.synth.grasp_types import GRASP_TYPES, draw_type
 from grip.synth.motion import MotionConfig
 from grip.synth.objects import (
     ObjectEntry,
@@ -38,7 +39,7 @@ PHENOTYPE_KEYS = ("gender", "age", "muscle", "weight", "height", "proportions")
 
 LATER_KEYS = (
     *("first_sequence", "volume_frames", "min_rule_share", "min_hold_share"),
-    *("own_objects", "own_object_folder", "own_object_units"),
+    *("own_objects", "own_object_folder", "own_object_units", "grasp_types"),
 )
 LATER_PHYSICS_KEYS = ("rest_steps", "rest_speed", "rest_angular_speed")  # PhysicsConfig's, the same way
 
@@ -80,6 +81,8 @@ class SynthConfig:
     left_share: float = 0.3
     bimanual_small_share: float = 0.1
     input_hands: str = "flat"
+    # (type, share) pairs: each job draws a grasp type among those that fit its hands (grip.synth.grasp_types)
+    grasp_types: tuple[tuple[str, float], ...] = (("power", 1.0),)
     workers: int = 2
     max_attempts: int = 6
     carried_checks: int = 8  # carried frames per sequence given the 1 s hold, evenly spaced
@@ -125,6 +128,8 @@ class SynthConfig:
                 kwargs[key] = _own_objects(value, base)
             elif key == "own_object_folder":
                 kwargs[key] = str(_resolve(str(value), base)) if value else ""
+            elif key == "grasp_types":
+                kwargs[key] = _grasp_types(value)
             elif isinstance(value, list):
                 kwargs[key] = tuple(value)
             else:
@@ -140,6 +145,13 @@ def _section(kind: type, name: str, value: dict[str, Any]):
     if unknown:
         raise SynthConfigError(f"unknown keys {unknown} in synth config section '{name}'")
     return kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in value.items()})
+
+
+def _grasp_types(value: Any) -> tuple[tuple[str, float], ...]:
+    """The config's ``grasp_types`` mapping (type -> share) as sorted (type, share) pairs."""
+    if not isinstance(value, dict):
+        raise SynthConfigError("grasp_types: expected a mapping of grasp type to share, e.g. {power: 0.7, flat: 0.3}")
+    return tuple(sorted((str(k), v) for k, v in value.items()))
 
 
 def _file_sha256(path: str) -> str:
@@ -222,6 +234,13 @@ def validate(config: SynthConfig) -> None:
         raise SynthConfigError("volume_frames and carried_checks must be >= 1")
     if config.test_fraction + config.validation_fraction >= 1.0:
         raise SynthConfigError("test_fraction + validation_fraction must leave objects for training")
+    for name, share in config.grasp_types:
+        if name not in GRASP_TYPES:
+            raise SynthConfigError(f"grasp_types: unknown grasp type {name!r}; known: {', '.join(GRASP_TYPES)}")
+        if not (isinstance(share, int | float) and share >= 0 and np.isfinite(share)):
+            raise SynthConfigError(f"grasp_types.{name}: a share is a number >= 0, got {share!r}")
+    if not sum(share for _, share in config.grasp_types) > 0:
+        raise SynthConfigError("grasp_types: at least one share must be > 0")
     if config.own_object_units not in ("m", "cm", "mm"):
         raise SynthConfigError(f"own_object_units must be m, cm or mm, got {config.own_object_units!r}")
     if config.own_objects or config.own_object_folder:
@@ -236,6 +255,7 @@ class Job:
     split: str
     subject: int
     sides: tuple[str, ...]
+    grasp_type: str = "power"
 
 
 def object_entries(config: SynthConfig) -> dict:
@@ -263,7 +283,9 @@ def plan(config: SynthConfig) -> list[Job]:
     """The jobs of a config: objects cycle through a seeded permutation, so every object is used.
 
     Job ``i`` depends only on the seed and ``i``, so ``first_sequence: N`` plans exactly the jobs
-    N.. that a config with more ``sequences`` would add (same objects, subjects, sides, splits).
+    N.. that a config with more ``sequences`` would add (same objects, subjects, sides, splits). Its grasp type
+    comes from a draw of its own (``default_rng([seed, 5, i])``): the other draws are those of configs older
+    than grasp types.
     """
     entries = object_entries(config)
     split = splits(config)
@@ -279,7 +301,8 @@ def plan(config: SynthConfig) -> list[Job]:
             sides = ("left", "right")
         else:
             sides = ("left",) if u < config.bimanual_small_share + config.left_share else ("right",)
-        jobs.append(Job(i, f"{object_id}_s{subject:02d}_{i:05d}", object_id, split[object_id], subject, sides))
+        kind = draw_type(dict(config.grasp_types), len(sides), np.random.default_rng([config.seed, 5, i]))
+        jobs.append(Job(i, f"{object_id}_s{subject:02d}_{i:05d}", object_id, split[object_id], subject, sides, kind))
     return jobs
 
 

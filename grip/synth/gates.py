@@ -10,8 +10,9 @@ arrays (the ground-truth hands posed by the body model in float64), before it is
   distance structure: exact near the surface) is at most ``GraspConfig.max_depth``;
 * volume: the exact hand-object intersection volume (manifold3d) at ``volume_frames`` held
   frames (evenly spaced, plus the deepest one) is at most ``GraspConfig.max_volume_cm3``;
-* contact: on every held frame each grasping hand has its thumb and ``min_fingers`` other finger
-  pads within ``contact_threshold`` of the surface;
+* contact: on every held frame each grasping hand has the contacts of the sequence's grasp type
+  (``grip.synth.grasp_types``; power: its thumb and ``min_fingers`` other finger pads within
+  ``contact_threshold`` of the surface; the type is the file's ``grasp_type`` provenance);
 * physics: on ``carried_checks`` evenly spaced carried frames (the object off the table) the
   object, among the static hands, passes the 5-step rule and the 1 s hold with the world's
   gravity on at least ``min_rule_share`` and ``min_hold_share`` of them.
@@ -42,6 +43,7 @@ from grip.physics.frames import lowest_points as object_lowest_points
 from grip.physics.protocols import DEFAULT_PROTOCOL, protocol_config
 from grip.physics.stability import PhysicsConfig
 from grip.synth.grasp import GraspConfig
+from grip.synth.grasp_types import POWER, GraspType, grasp_type, min_others
 from grip.synth.hand import GraspHand
 from grip.synth.library import GraspSource
 
@@ -147,8 +149,9 @@ class SequenceGates:
         self.source, self.config, self.grasp = source, config, source.config
         self.object_vertices = np.asarray(source.mesh.vertices)
 
-    def check(self, seq: Sequence, hands: dict) -> GateReading:
-        """All gates on ``seq`` (its ground-truth hands) for the subject whose hands are ``hands``."""
+    def check(self, seq: Sequence, hands: dict, kind: GraspType = POWER) -> GateReading:
+        """All gates on ``seq`` (its ground-truth hands, grasps of type ``kind``) for the subject whose hands
+        are ``hands``."""
         reading = GateReading()
         held = held_frames(seq)
         reading.held_frames = len(held)
@@ -166,15 +169,15 @@ class SequenceGates:
             sd = self.source.distance.signed_distance(torch.as_tensor(local, dtype=torch.float32)).double().numpy()
             depth = np.maximum(0.0, -sd.min(1))  # (H,)
             reading.depth_mm = max(reading.depth_mm, float(depth.max()) * 1000)
-            pads = np.stack(
-                [np.abs(sd[:, p]).min(1) <= self.grasp.contact_threshold for p in hands[HANDS[h]].groups.pads], 1
-            )
+            groups = hands[HANDS[h]].groups
+            pads = np.stack([np.abs(sd[:, p]).min(1) <= self.grasp.contact_threshold for p in groups.pads], 1)
+            palm = np.abs(sd[:, groups.palm]).min(1) <= self.grasp.contact_threshold
             reading.min_fingers = min(reading.min_fingers, int(pads.sum(1).min()))
-            others_ok = pads[:, 1:].sum(1) >= self.grasp.min_fingers
-            if not (pads[:, 0] & others_ok).all():
+            ok = kind.contact_ok(pads, palm, min_others(kind, self.grasp.min_fingers))
+            if not ok.all():
                 reading.failures.append(
-                    f"{HANDS[h]} hand: thumb + {self.grasp.min_fingers} fingers in contact on "
-                    f"{int((pads[:, 0] & others_ok).sum())}/{len(held)} held frames"
+                    f"{HANDS[h]} hand: {kind.name} grasp ({kind.describe()}) fingers in contact on "
+                    f"{int(ok.sum())}/{len(held)} held frames"
                 )
             faces = hands[HANDS[h]].faces
             checked = np.unique(np.r_[spaced(np.arange(len(held)), self.config.volume_frames), depth.argmax()])
@@ -240,7 +243,8 @@ def check_sequence(
     physics: PhysicsConfig = SYNTH_PHYSICS,
     config: SequenceGateConfig = SequenceGateConfig(),
 ) -> GateReading:
-    """The gates on any synthetic sequence (Anny, ground-truth hands, contact and phase labels) and its mesh."""
+    """The gates on any synthetic sequence (Anny, ground-truth hands, contact and phase labels) and its mesh;
+    the grasp type is the file's ``grasp_type`` provenance (power for files older than grasp types)."""
     if seq.hands_gt is None:
         raise ValueError(f"{seq.sequence_id}: the gates need the ground-truth hands")
     body = load_body_model(seq.body_model, dtype=torch.float64)
@@ -248,6 +252,6 @@ def check_sequence(
     hands = {side: GraspHand(body, shape, side) for side in HANDS}
     source = GraspSource(load_clean_mesh(mesh_path), distance_for_mesh(mesh_path), grasp or GraspConfig(), physics)
     try:
-        return SequenceGates(source, config).check(seq, hands)
+        return SequenceGates(source, config).check(seq, hands, grasp_type(seq.provenance.get("grasp_type", "power")))
     finally:
         source.close()

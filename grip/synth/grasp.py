@@ -28,6 +28,7 @@ import torch
 import trimesh
 
 from grip.geometry.distance import MeshDistance
+from grip.synth.grasp_types import PAD_CLEARANCE, PALM_CLEARANCE, POWER, GraspType, grasp_type, min_others
 from grip.synth.hand import GraspHand
 from grip.synth.sdf import GridSDF
 
@@ -71,7 +72,9 @@ class GraspCandidate:
         depth: max depth of a hand vertex inside the object (m).
         volume_cm3: exact penetration volume.
         fingers_in_contact: (5,) bool, pad within the contact threshold (canonical order).
+        palm_in_contact: a palm vertex within the contact threshold.
         hold: gravity direction (object frame, as a tuple) -> passed the 1 s hold.
+        kind: the grasp type it was optimised as (``grip.synth.grasp_types``).
     """
 
     side: str
@@ -82,10 +85,13 @@ class GraspCandidate:
     fingers_in_contact: np.ndarray = field(default_factory=lambda: np.zeros(5, bool))
     rule: dict = field(default_factory=dict)
     hold: dict = field(default_factory=dict)
+    kind: str = POWER.name
+    palm_in_contact: bool = False
 
-    @property
-    def contact_ok(self) -> bool:
-        return bool(self.fingers_in_contact[0]) and int(self.fingers_in_contact[1:].sum()) >= 2
+    def contact_ok(self, min_fingers: int) -> bool:
+        """The contacts its type requires (power: thumb + ``min_fingers`` other fingers)."""
+        kind = grasp_type(self.kind)
+        return bool(kind.contact_ok(self.fingers_in_contact, self.palm_in_contact, min_others(kind, min_fingers)))
 
     def as_json(self) -> dict:
         out = asdict(self)
@@ -97,9 +103,12 @@ class GraspCandidate:
         return out
 
 
-def preshape_angles(hand: GraspHand, open_amount: float = 0.0) -> torch.Tensor:
-    """(15, 3) a relaxed pre-shape; ``open_amount`` > 0 extends the fingers (the approach)."""
+def preshape_angles(hand: GraspHand, open_amount: float = 0.0, kind: GraspType = POWER) -> torch.Tensor:
+    """(15, 3) a relaxed pre-shape; ``open_amount`` > 0 extends the fingers (the approach); ``kind`` adds its
+    per-finger flexion (a precision grasp's curled ring and little fingers)."""
     flexion = torch.tensor([0.2, 0.15, 0.1] + [0.25, 0.2, 0.15] * 4) - open_amount
+    if kind.preshape is not None:
+        flexion = flexion + torch.tensor(kind.preshape).repeat_interleave(3)
     angles = torch.zeros(15, 3)
     angles[:, 0] = flexion
     angles[list(THUMB_ABDUCTION), 2] = 0.3 - open_amount
@@ -146,12 +155,14 @@ def place_candidates(
     rng: np.random.Generator,
     facing: np.ndarray | None = None,
     distal_towards: np.ndarray | None = None,
+    kind: GraspType = POWER,
 ) -> np.ndarray:
     """(K, 4, 4) wrist frames in the object frame, the least penetrating of ``config.candidates``.
 
     ``facing``: optional (3,) unit direction; only surface points whose outward normal is within
     45 degrees of it are used (the sides of a large object that two hands hold);
     ``distal_towards``: optional (3,) direction the fingers should roughly point along.
+    ``kind.placement`` "pinch" places the hand across the object instead (``place_pinches``).
     """
     points, face = trimesh.sample.sample_surface(mesh, config.candidates * 8, seed=int(rng.integers(2**31)))
     normals = mesh.face_normals[face]
@@ -160,15 +171,20 @@ def place_candidates(
         keep &= normals @ facing > 0.7
     if not keep.any():
         raise ValueError("no surface point of the object faces the requested direction")
-    points, normals = points[keep][: config.candidates], normals[keep][: config.candidates]
-    rotations = _frames_facing(normals, hand, rng, distal_towards)
     with torch.no_grad():
-        local = hand.surface(preshape_angles(hand)[None])[0].double().numpy()
-    thickness = float(((local[hand.groups.palm] - hand.palm_centre) @ hand.volar).max())
-    frames = np.tile(np.eye(4), (len(points), 1, 1))
-    frames[:, :3, :3] = rotations
-    centre = points + normals * (thickness + config.palm_gap)
-    frames[:, :3, 3] = centre - rotations @ hand.palm_centre
+        local = hand.surface(preshape_angles(hand, kind=kind)[None])[0].double().numpy()
+    if kind.placement == "pinch":
+        frames = place_pinches(hand, mesh, local, points[keep], normals[keep], config.candidates, rng)
+    else:
+        points, normals = points[keep][: config.candidates], normals[keep][: config.candidates]
+        rotations = _frames_facing(normals, hand, rng, distal_towards)
+        thickness = float(((local[hand.groups.palm] - hand.palm_centre) @ hand.volar).max())
+        frames = np.tile(np.eye(4), (len(points), 1, 1))
+        frames[:, :3, :3] = rotations
+        gap = config.palm_gap if kind.palm_gap is None else kind.palm_gap
+        centre = points + normals * (thickness + gap)
+        frames[:, :3, 3] = centre - rotations @ hand.palm_centre
+    rotations = frames[:, :3, :3]
     world = np.einsum("kij,vj->kvi", rotations, local) + frames[:, None, :3, 3]
     with torch.no_grad():
         sd = sdf(torch.as_tensor(world, dtype=torch.float32))
@@ -176,6 +192,65 @@ def place_candidates(
     table = np.maximum(mesh.bounds[0, 2] - world[..., 2], 0).sum(-1)
     order = np.argsort(penetration + table, kind="stable")[: config.optimised]
     return frames[order]
+
+
+MAX_APERTURE = 0.06  # m across the object, the widest pinch placed (the pre-shape opens 7 cm)
+PAD_DEPTH = 0.005  # m from a pad's vertex centroid out to the skin, plus a 2 mm gap
+MIN_ANTIPODAL = 0.7  # -n_a . n_b of a pinch's two surface normals (within ~45 degrees of opposite)
+
+
+def place_pinches(
+    hand: GraspHand,
+    mesh: trimesh.Trimesh,
+    local: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray,
+    count: int,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """(K, 4, 4) wrist frames with the thumb pad at a surface point and the index and middle pads across.
+
+    ``local`` (V + 1, 3) is the pre-shaped hand in its wrist frame, ``points`` / ``normals`` (N, 3) surface
+    samples. Each point's inward ray gives the opposite surface point; pairs wider than ``MAX_APERTURE`` or
+    whose normals are not roughly opposite are left out. The pre-shape's thumb-to-fingers vector is turned
+    onto the pair's axis with a random roll about it that keeps the fingers from pointing down; the thumb
+    pad sits just off its point and the open index and middle pads beyond the other (the optimiser closes
+    them). Up to ``count`` frames; ``ValueError`` when no pair fits.
+    """
+    origins = points - normals * 1e-4
+    hits, rays, tris = mesh.ray.intersects_location(origins, -normals, multiple_hits=True)
+    far = np.full(len(points), np.inf)
+    opposite = np.full(len(points), -1)
+    lengths = np.einsum("ij,ij->i", hits - origins[rays], -normals[rays])
+    for ray, tri, length in zip(rays, tris, lengths, strict=True):
+        if 1e-3 < length < far[ray]:
+            far[ray], opposite[ray] = length, tri
+    ok = (far <= MAX_APERTURE) & (opposite >= 0)
+    ok[ok] &= -np.einsum("ij,ij->i", normals[ok], mesh.face_normals[opposite[ok]]) > MIN_ANTIPODAL
+    if not ok.any():
+        raise ValueError(f"no two opposite surface points within {MAX_APERTURE * 100:g} cm for a pinch")
+    thumb = local[hand.groups.pads[0]].mean(0)
+    fingers = 0.5 * (local[hand.groups.pads[1]].mean(0) + local[hand.groups.pads[2]].mean(0))
+    axis_hand = (fingers - thumb) / np.linalg.norm(fingers - thumb)
+    e2 = hand.distal - (hand.distal @ axis_hand) * axis_hand
+    hand_basis = np.column_stack([axis_hand, e2 / np.linalg.norm(e2), np.cross(axis_hand, e2 / np.linalg.norm(e2))])
+    frames = []
+    for i in np.flatnonzero(ok)[:count]:
+        a, b = points[i], points[i] - normals[i] * (far[i] + 1e-4)  # thumb's point, fingers' point
+        axis = (b - a) / np.linalg.norm(b - a)
+        ref = np.cross(axis, [0.0, 0.0, 1.0]) if abs(axis[2]) < 0.95 else np.cross(axis, [1.0, 0.0, 0.0])
+        ref /= np.linalg.norm(ref)
+        for _ in range(16):  # a roll about the axis whose fingers do not point down
+            phi = rng.uniform(0, 2 * np.pi)
+            d = np.cos(phi) * ref + np.sin(phi) * np.cross(axis, ref)
+            rotation = np.column_stack([axis, d, np.cross(axis, d)]) @ hand_basis.T
+            if (rotation @ hand.distal)[2] > -0.2:
+                break
+        frame = np.eye(4)
+        frame[:3, :3] = rotation
+        frame[:3, 3] = a + normals[i] * PAD_DEPTH - rotation @ thumb
+        frames.append(frame)
+    return np.stack(frames)
 
 
 def _soft_min(x: torch.Tensor, temperature: float = 0.2) -> torch.Tensor:
@@ -193,23 +268,31 @@ def optimise(
     iterations: int | None = None,
     centre_z: float | None = None,
     move_wrist: bool = True,
+    kind: GraspType = POWER,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Optimise K candidates from wrist frames (K, 4, 4): -> frames (K, 4, 4), angles (K, 15, 3).
 
-    ``move_wrist`` False keeps the wrist frames as given (fingers only: a test-time fitter's case).
+    ``move_wrist`` False keeps the wrist frames as given (fingers only: a test-time fitter's case);
+    ``kind`` sets which pads are pulled onto the surface and which parts are kept off it.
     """
     K = len(frames)
     base_rot = torch.as_tensor(frames[:, :3, :3], dtype=torch.float32)
     base_pos = torch.as_tensor(frames[:, :3, 3], dtype=torch.float32)
     mask = _free_mask()
-    angles = (preshape_angles(hand) if start is None else start.float()).expand(K, 15, 3).clone().requires_grad_(True)
+    angles = (preshape_angles(hand, kind=kind) if start is None else start.float()).expand(K, 15, 3)
+    angles = angles.clone().requires_grad_(True)
     shift = torch.zeros(K, 3, requires_grad=True)
     turn = torch.zeros(K, 3, requires_grad=True)
     optimiser = torch.optim.Adam([angles, shift, turn] if move_wrist else [angles], lr=config.learning_rate)
-    limits = hand.body.finger_limits[hand.h].float()
+    limits = hand.body.finger_limits[hand.h].float().clone()
+    if kind.max_flexion is not None:
+        limits[3:, 0, 1] = limits[3:, 0, 1].clamp(max=kind.max_flexion)
+    reach_weight = torch.tensor(kind.reach)
+    palm_weight = config.palm_weight if kind.palm_reach is None else kind.palm_reach
+    kept_clear = [torch.as_tensor(p) for p, c in zip(hand.groups.pads, kind.clear, strict=True) if c]
     pads = [torch.as_tensor(p) for p in hand.groups.pads]
     pad_ids = torch.cat(pads)
-    squeeze = config.squeeze * 1000.0
+    squeeze = (config.squeeze if kind.squeeze is None else kind.squeeze) * 1000.0
     palm = torch.as_tensor(hand.groups.palm)
     for _ in range(config.iterations if iterations is None else iterations):
         optimiser.zero_grad()
@@ -222,8 +305,12 @@ def optimise(
         loss = config.penetration_weight * torch.relu(-sd - allowed).pow(2).sum(-1)
         reach = torch.stack([_soft_min(sd[:, p] + squeeze) for p in pads], -1)
         palm_reach = _soft_min(sd[:, palm].clamp_min(0))
-        loss = loss + config.contact_weight * (reach.pow(2).sum(-1) + config.palm_weight * palm_reach.pow(2))
-        if centre_z is not None and config.cage_weight > 0:
+        loss = loss + config.contact_weight * ((reach.pow(2) * reach_weight).sum(-1) + palm_weight * palm_reach.pow(2))
+        for p in kept_clear:
+            loss = loss + torch.relu(PAD_CLEARANCE * 1000.0 - sd[:, p]).pow(2).mean(-1)
+        if kind.palm_clear:
+            loss = loss + torch.relu(PALM_CLEARANCE * 1000.0 - sd[:, palm]).pow(2).mean(-1)
+        if centre_z is not None and config.cage_weight > 0 and kind.cage:
             pad_z = torch.stack([world[:, p, 2].mean(-1) for p in pads], -1) * 1000.0
             high = torch.relu(pad_z - (centre_z - config.cage_margin) * 1000.0)
             loss = loss + config.cage_weight * high.pow(2).sum(-1)
@@ -262,4 +349,5 @@ def contact_gates(
     sd = distance.signed_distance(torch.as_tensor(verts, dtype=torch.float32)).double().numpy()
     candidate.depth = float(max(0.0, -sd.min()))
     candidate.fingers_in_contact = np.array([np.abs(sd[p]).min() <= config.contact_threshold for p in hand.groups.pads])
+    candidate.palm_in_contact = bool(np.abs(sd[hand.groups.palm]).min() <= config.contact_threshold)
     return verts

@@ -23,6 +23,7 @@ from grip.geometry.distance import MeshDistance
 from grip.metrics.penetration import intersection_volume, solid
 from grip.physics.stability import PhysicsConfig, StabilityChecker
 from grip.synth.grasp import GraspCandidate, GraspConfig, contact_gates, optimise, place_candidates
+from grip.synth.grasp_types import POWER, GraspType, grasp_type
 from grip.synth.hand import GraspHand
 from grip.synth.sdf import GridSDF
 
@@ -94,7 +95,7 @@ class GraspSource:
         if candidate.volume_cm3 > self.config.max_volume_cm3:
             return False, verts
         self.stats.passed_volume += 1
-        if not candidate.contact_ok:
+        if not candidate.contact_ok(self.config.min_fingers):
             return False, verts
         self.stats.passed_contact += 1
         return True, verts
@@ -113,17 +114,17 @@ class GraspSource:
         rng: np.random.Generator,
         facing: np.ndarray | None = None,
         distal_towards: np.ndarray | None = None,
+        kind: GraspType = POWER,
     ) -> list[tuple[GraspCandidate, np.ndarray]]:
-        """One optimised batch; the candidates that pass the geometric gates, with their surfaces."""
+        """One optimised batch of grasps of type ``kind``; those that pass the geometric gates, with surfaces."""
         start = time.perf_counter()
-        frames = place_candidates(hand, self.mesh, self.sdf, self.config, rng, facing, distal_towards)
-        frames, angles = optimise(
-            hand, frames, self.sdf, float(self.mesh.bounds[0, 2]), self.config, centre_z=float(self.mesh.center_mass[2])
-        )
+        frames = place_candidates(hand, self.mesh, self.sdf, self.config, rng, facing, distal_towards, kind)
+        table, centre = float(self.mesh.bounds[0, 2]), float(self.mesh.center_mass[2])
+        frames, angles = optimise(hand, frames, self.sdf, table, self.config, centre_z=centre, kind=kind)
         self.stats.seconds += time.perf_counter() - start
         passed = []
         for k in range(len(frames)):
-            candidate = GraspCandidate(hand.side, frames[k], angles[k])
+            candidate = GraspCandidate(hand.side, frames[k], angles[k], kind=kind.name)
             self.stats.candidates += 1
             ok, verts = self._gate(hand, candidate)
             if ok:
@@ -149,7 +150,7 @@ class GraspSource:
         return True
 
     def transfer(self, hands: dict[str, GraspHand], key: tuple, donors: int = 3, iterations: int = 60) -> None:
-        """Refit grasps accepted for other subjects (same hands, same axis) to this subject's hands."""
+        """Refit grasps accepted for other subjects (same hands, axis and type) to this subject's hands."""
         options = [
             grasps
             for (subject, *rest), found in self.library.items()
@@ -170,9 +171,10 @@ class GraspSource:
                     start=torch.as_tensor(donor.angles),
                     iterations=iterations,
                     centre_z=centre,
+                    kind=grasp_type(donor.kind),
                 )
                 self.stats.seconds += time.perf_counter() - start
-                candidate = GraspCandidate(side, frames[0], angles[0])
+                candidate = GraspCandidate(side, frames[0], angles[0], kind=donor.kind)
                 self.stats.candidates += 1
                 ok, verts = self._gate(hands[side], candidate)
                 if not ok:
@@ -192,25 +194,26 @@ class GraspSource:
         forward: np.ndarray | None = None,
         tried: set[int] | None = None,
         rounds: int = 2,
+        kind: GraspType = POWER,
     ) -> tuple[int, dict[str, GraspCandidate]] | None:
-        """An accepted grasp set for ``sides`` not in ``tried`` (library positions), or None.
+        """An accepted grasp set of type ``kind`` for ``sides`` not in ``tried`` (library positions), or None.
 
         One hand, or both on the ``across`` axis (object frame, from the right palm to the left),
         their fingers pointing along ``forward``. Returns (its position in the library, the grasps).
         """
         tried = tried or set()
-        key = (subject, sides, None if across is None else tuple(np.round(across, 3)))
+        key = (subject, sides, None if across is None else tuple(np.round(across, 3)), kind.name)
         if not self.library[key]:
             self.transfer(hands, key)
         for _ in range(rounds):
             if len(self.library[key]) > len(tried):
                 break
             if len(sides) == 1:
-                for candidate, verts in self.synthesise(hands[sides[0]], rng):
+                for candidate, verts in self.synthesise(hands[sides[0]], rng, kind=kind):
                     self.accept(key, {sides[0]: candidate}, self.static(hands[sides[0]], verts))
             else:
-                left = self.synthesise(hands["left"], rng, across, forward)
-                right = self.synthesise(hands["right"], rng, -across, forward)
+                left = self.synthesise(hands["left"], rng, across, forward, kind)
+                right = self.synthesise(hands["right"], rng, -across, forward, kind)
                 for (lc, lv), (rc, rv) in list(zip(left, right, strict=False)):
                     meshes = self.static(hands["left"], lv) + self.static(hands["right"], rv)
                     self.accept(key, {"left": lc, "right": rc}, meshes)

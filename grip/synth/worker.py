@@ -25,6 +25,7 @@ from grip.files import sha256_file
 from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
 from grip.synth.config import Job, SynthConfig, gate_config, object_entries, subject_shape
 from grip.synth.gates import SequenceGates, hand_surfaces
+from grip.synth.grasp_types import grasp_type, measured_type
 from grip.synth.hand import GraspHand
 from grip.synth.ik import ArmIK
 from grip.synth.library import GraspSource
@@ -65,6 +66,8 @@ class SequenceResult:
     moved_without_contact: int = 0
     tilt: float = 0.0
     seconds: float = 0.0
+    grasp_type: str = "power"  # the job's type
+    measured_types: list[str] = field(default_factory=list)  # per grasping hand, read from its accepted grasp
 
 
 class ObjectWorker:
@@ -96,7 +99,10 @@ class ObjectWorker:
         failed, the same grasp carried level. After ``max_attempts`` the job fails with the reasons.
         """
         start = time.perf_counter()
-        result = SequenceResult(job.sequence_id, job.object_id, job.split, job.subject, job.sides, ok=False)
+        result = SequenceResult(
+            job.sequence_id, job.object_id, job.split, job.subject, job.sides, ok=False, grasp_type=job.grasp_type
+        )
+        kind = grasp_type(job.grasp_type)
         rng = np.random.default_rng([self.config.seed, 4, job.index])
         shape, hands, ik = self._subject(job.subject)
         across, forward = self._axes(job, rng)
@@ -104,7 +110,7 @@ class ObjectWorker:
         composed, reading, error = None, None, "no grasp passed the gates"
         tried: set[int] = set()
         for _attempt in range(self.config.max_attempts):
-            found = self.source.request(hands, job.subject, job.sides, rng, across, forward, tried)
+            found = self.source.request(hands, job.subject, job.sides, rng, across, forward, tried, kind=kind)
             if found is None:
                 break
             position, grasps = found
@@ -132,7 +138,7 @@ class ObjectWorker:
                     tried.add(position)
                 continue
             composed.sequence.contact = self._contact(composed.sequence, hands)
-            reading = self.gates.check(composed.sequence, hands)
+            reading = self.gates.check(composed.sequence, hands, kind)
             if reading.ok:
                 break
             error = "; ".join(reading.failures)
@@ -156,6 +162,11 @@ class ObjectWorker:
             "subject": str(job.subject),
             "seed": str(self.config.seed),
         }
+        if kind.name != "power":  # files of power grasps read as before grasp types (the gates' default)
+            seq.provenance["grasp_type"] = kind.name
+        result.measured_types = [
+            measured_type(g.fingers_in_contact, g.palm_in_contact, g.angles[:, 0]) for _, g in sorted(grasps.items())
+        ]
         write_sequence(seq, self.out / "sequences" / job.split / f"{job.sequence_id}.h5")
         result.ok, result.frames, result.tilt = True, seq.n_frames, composed.tilt
         result.carried_checked, result.carried_held = reading.carried_checked, reading.carried_held
@@ -203,8 +214,9 @@ def _run_isolated(worker: ObjectWorker, job: Job) -> SequenceResult:
         return worker.run(job)
     except (ValueError, RuntimeError, ArithmeticError) as exc:
         log.error("synth: %s: %s", job.sequence_id, exc)
+        error = f"{type(exc).__name__}: {exc}"
         return SequenceResult(
-            job.sequence_id, job.object_id, job.split, job.subject, job.sides, False, f"{type(exc).__name__}: {exc}"
+            job.sequence_id, job.object_id, job.split, job.subject, job.sides, False, error, grasp_type=job.grasp_type
         )
 
 
@@ -219,7 +231,14 @@ def run_object(args: tuple[str, list[Job], SynthConfig, Path]) -> tuple[str, lis
             object_id,
             [
                 SequenceResult(
-                    j.sequence_id, j.object_id, j.split, j.subject, j.sides, False, f"object unusable: {exc}"
+                    j.sequence_id,
+                    j.object_id,
+                    j.split,
+                    j.subject,
+                    j.sides,
+                    False,
+                    f"object unusable: {exc}",
+                    grasp_type=j.grasp_type,
                 )
                 for j in jobs
             ],

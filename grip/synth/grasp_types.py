@@ -1,0 +1,165 @@
+"""Grasp types: what the optimiser aims for and what a grasp's contacts must show to count as that type.
+
+A ``GraspType`` steers the finger optimiser (``grip.synth.grasp.optimise``: which finger pads are
+pulled onto the surface, which parts are kept clear of it, how far the palm stands off at placement,
+how far the fingers may bend) and states the contacts its grasps must have (``required``: these
+pads within the contact threshold; ``clear``: these pads and, with ``palm_clear``, the palm farther
+than it). ``measured_type`` reads the type back from contacts alone, so the dataset card counts what
+the written frames show, not what was asked for.
+
+- ``power``: every pad and the palm on the surface (a wrap); thumb + 2 other fingers required.
+- ``precision``: a pinch of the thumb and index pads (the middle's too where it reaches) with the palm off the object
+  (>= ``PALM_CLEARANCE``) and the ring and little fingers clear of it; placed across the object
+  (thumb and fingers on two opposite surface points, ``grip.synth.grasp.place_pinches``), the pads
+  aiming 1 mm into the surface (soft pads hold a pinch by that squeeze and friction).
+- ``flat``: the palm and the four finger pads on the surface with the fingers nearly straight
+  (flexion <= 0.35 rad at every finger joint), thumb free: the open-hand support of a large object
+  held between two palms (two-handed jobs only).
+
+A job's type is drawn (``draw_type``) by the config's shares among the types that fit its hands:
+power fits both, precision one hand, flat two.
+
+The pads are in ``grip.body.base.FINGERS`` order (thumb, index, middle, ring, little).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+PALM_CLEARANCE = 0.015  # m: a precision grasp's palm is at least this far from the surface
+PAD_CLEARANCE = 0.008  # m: pads a type keeps off the surface are pushed at least this far
+
+
+@dataclass(frozen=True)
+class GraspType:
+    """One kind of grasp; see the module docstring. Tuples of 5 follow the finger order."""
+
+    name: str
+    reach: tuple[float, ...]  # (5,) weight of each pad's pull onto the surface
+    palm_reach: float | None  # weight of the palm's pull (None: GraspConfig.palm_weight)
+    palm_clear: bool  # the palm is kept >= PALM_CLEARANCE from the surface
+    clear: tuple[bool, ...]  # (5,) pads kept >= PAD_CLEARANCE from the surface
+    required: tuple[bool, ...]  # (5,) pads that must be within the contact threshold
+    min_others: int  # and at least this many of the non-thumb pads (beyond the required ones)
+    palm_gap: float | None  # palm-to-surface distance at placement (None: GraspConfig.palm_gap)
+    max_flexion: float | None  # rad, upper bound of every finger joint's flexion (None: the body's limit)
+    preshape: tuple[float, ...] | None  # (5,) extra flexion of each finger in the start pose
+    palm_contact: bool | None  # True: the palm must touch, False: it must not, None: either
+    placement: str = "palm"  # "palm": the palm faces a surface point; "pinch": thumb and fingers on opposite sides
+    squeeze: float | None = None  # m the pads aim into the surface (None: GraspConfig.squeeze)
+    cage: bool = True  # the pads are pulled below the centre of mass (GraspConfig.cage_weight)
+    hands: tuple[int, ...] = (1, 2)  # the jobs it is drawn for: one-handed, two-handed
+
+    def contact_ok(self, pads: np.ndarray, palm: np.ndarray, min_others: int | None = None) -> np.ndarray:
+        """(..., 5) pad contacts, (...,) palm contact -> (...,) bool: the contacts this type requires
+        (``min_others`` overrides the type's count of other fingers: ``GraspConfig.min_fingers`` for power)."""
+        pads = np.asarray(pads, dtype=bool)
+        palm = np.asarray(palm, dtype=bool)
+        ok = pads[..., np.asarray(self.required)].all(-1)
+        ok &= pads[..., 1:].sum(-1) >= (self.min_others if min_others is None else min_others)
+        ok &= ~pads[..., np.asarray(self.clear)].any(-1)
+        if self.palm_contact is not None:
+            ok &= palm == self.palm_contact
+        return ok
+
+    def describe(self) -> str:
+        """The contacts it requires, in words (for the dataset card)."""
+        names = ("thumb", "index", "middle", "ring", "little")
+        need = [n for n, r in zip(names, self.required, strict=True) if r]
+        off = [n for n, c in zip(names, self.clear, strict=True) if c]
+        text = " + ".join(need) if need else "no pad in particular"
+        if self.min_others:
+            text += f", >= {self.min_others} fingers besides the thumb"
+        if off:
+            text += f"; {', '.join(off)} off the surface"
+        if self.palm_contact is not None:
+            text += "; palm on the surface" if self.palm_contact else "; palm off the surface"
+        if self.max_flexion is not None:
+            text += f"; finger flexion <= {self.max_flexion:g} rad"
+        return text
+
+
+POWER = GraspType(
+    name="power",
+    reach=(1.0,) * 5,
+    palm_reach=None,
+    palm_clear=False,
+    clear=(False,) * 5,
+    required=(True, False, False, False, False),
+    min_others=2,
+    palm_gap=None,
+    max_flexion=None,
+    preshape=None,
+    palm_contact=None,
+)
+PRECISION = GraspType(
+    name="precision",
+    reach=(1.0, 1.0, 0.3, 0.0, 0.0),
+    palm_reach=0.0,
+    palm_clear=True,
+    clear=(False, False, False, True, True),
+    required=(True, True, False, False, False),
+    min_others=1,
+    palm_gap=0.035,
+    max_flexion=None,
+    preshape=(-0.2, -0.3, -0.3, 0.6, 0.6),  # index and middle open: 7 cm from the thumb pad
+    palm_contact=False,
+    placement="pinch",
+    squeeze=0.001,
+    cage=False,
+    hands=(1,),
+)
+FLAT = GraspType(
+    name="flat",
+    reach=(0.0, 1.0, 1.0, 1.0, 1.0),
+    palm_reach=1.0,
+    palm_clear=False,
+    clear=(False,) * 5,
+    required=(False, False, False, False, False),
+    min_others=3,
+    palm_gap=None,
+    max_flexion=0.35,
+    preshape=(0.0, -0.15, -0.15, -0.15, -0.15),
+    palm_contact=True,
+    hands=(2,),
+)
+GRASP_TYPES: dict[str, GraspType] = {t.name: t for t in (POWER, PRECISION, FLAT)}
+
+
+def grasp_type(name: str) -> GraspType:
+    """The grasp type called ``name``; ``ValueError`` listing the known ones."""
+    if name not in GRASP_TYPES:
+        raise ValueError(f"unknown grasp type {name!r}: choose one of {', '.join(GRASP_TYPES)}")
+    return GRASP_TYPES[name]
+
+
+def min_others(kind: GraspType, min_fingers: int) -> int:
+    """Fingers besides the thumb ``kind`` needs: power takes the configured ``GraspConfig.min_fingers``."""
+    return min_fingers if kind.name == POWER.name else kind.min_others
+
+
+def draw_type(shares: dict[str, float], hands: int, rng: np.random.Generator) -> str:
+    """A type name for a job with ``hands`` hands, drawn by ``shares`` among the types that fit it (power
+    when none of the shared types does)."""
+    fitting = {k: v for k, v in shares.items() if v > 0 and hands in grasp_type(k).hands}
+    if not fitting:
+        return POWER.name
+    names = sorted(fitting)
+    weights = np.array([fitting[k] for k in names], dtype=np.float64)
+    return names[int(rng.choice(len(names), p=weights / weights.sum()))]
+
+
+def measured_type(pads: np.ndarray, palm: np.ndarray, flexion: np.ndarray) -> str:
+    """The type one grasp's contacts show: (5,) pad contacts, palm contact, (15,) finger flexions (rad).
+
+    The first of flat, precision, power whose contact requirements hold (flexion bound included);
+    "other" when none does.
+    """
+    for kind in (FLAT, PRECISION, POWER):
+        if kind.max_flexion is not None and float(np.max(flexion[3:])) > kind.max_flexion + 1e-6:
+            continue
+        if kind.contact_ok(pads, palm):
+            return kind.name
+    return "other"

@@ -1,0 +1,131 @@
+"""Grasp types: the contacts each requires, the draws per job, the pinch placement, the flat bound, the config."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import Counter
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from grip.geometry.distance import MeshDistance
+from grip.synth.config import SynthConfig, SynthConfigError, plan
+from grip.synth.grasp import PAD_DEPTH, GraspConfig, optimise, place_candidates, preshape_angles, world_surface
+from grip.synth.grasp_types import FLAT, POWER, PRECISION, draw_type, measured_type
+from grip.synth.hand import GraspHand
+from grip.synth.sdf import GridSDF
+
+T, F = True, False
+
+
+@pytest.mark.parametrize(
+    ("kind", "pads", "palm", "ok"),
+    [
+        (POWER, (T, T, T, F, F), T, T),  # thumb + 2
+        (POWER, (T, T, F, F, F), T, F),  # thumb + 1
+        (POWER, (F, T, T, T, T), T, F),  # no thumb
+        (PRECISION, (T, T, F, F, F), F, T),  # two-finger pinch
+        (PRECISION, (T, T, T, F, F), F, T),  # three-finger pinch
+        (PRECISION, (T, T, T, F, F), T, F),  # palm on the object: not a pinch
+        (PRECISION, (T, T, F, T, F), F, F),  # ring finger touches
+        (PRECISION, (T, F, T, F, F), F, F),  # no index
+        (FLAT, (F, T, T, T, F), T, T),  # palm + 3 fingers, thumb free
+        (FLAT, (F, T, T, T, T), F, F),  # palm off
+        (FLAT, (T, T, T, F, F), T, F),  # 2 fingers only
+    ],
+)
+def test_each_type_requires_its_contacts(kind, pads, palm, ok):
+    assert bool(kind.contact_ok(np.array(pads), np.array(palm))) is ok
+
+
+def test_contacts_per_frame_and_the_configured_finger_count():
+    pads = np.array([(T, T, T, F, F), (T, T, F, F, F)])
+    assert POWER.contact_ok(pads, np.array([T, T])).tolist() == [True, False]
+    assert POWER.contact_ok(pads, np.array([T, T]), min_others=1).tolist() == [True, True]
+
+
+def test_the_measured_type_reads_contacts_and_the_flat_bound():
+    straight, bent = np.full(15, 0.2), np.full(15, 0.9)
+    assert measured_type(np.array((F, T, T, T, T)), True, straight) == "flat"
+    assert measured_type(np.array((T, T, T, T, T)), True, bent) == "power"  # flexed: a wrap, not flat
+    assert measured_type(np.array((T, T, F, F, F)), False, bent) == "precision"
+    assert measured_type(np.array((F, T, F, F, F)), False, bent) == "other"
+
+
+def test_draws_fit_the_hands_and_follow_the_shares():
+    shares = {"power": 1.0, "precision": 1.0, "flat": 1.0}
+    one = Counter(draw_type(shares, 1, np.random.default_rng([0, i])) for i in range(2000))
+    two = Counter(draw_type(shares, 2, np.random.default_rng([0, i])) for i in range(2000))
+    assert set(one) == {"power", "precision"} and set(two) == {"power", "flat"}
+    assert 900 < one["precision"] < 1100 and 900 < two["flat"] < 1100  # 1000 +- 6.3 sigma
+    assert draw_type({"flat": 1.0}, 1, np.random.default_rng(0)) == "power"  # nothing fits one hand: power
+
+
+def test_the_plan_draws_types_without_moving_the_other_draws():
+    base = SynthConfig(
+        sequences=40, objects=("random_001", "box_large", "duck"), test_objects=(), validation_objects=()
+    )
+    typed = dataclasses.replace(base, grasp_types=(("flat", 1.0), ("power", 1.0), ("precision", 1.0)))
+    old, new = plan(base), plan(typed)
+    assert {j.grasp_type for j in old} == {"power"}
+    assert [dataclasses.replace(j, grasp_type="power") for j in new] == old
+    for job in new:
+        assert job.grasp_type in (("power", "flat") if len(job.sides) == 2 else ("power", "precision"))
+    assert {j.grasp_type for j in new} == {"power", "flat", "precision"}
+
+
+def test_grasp_type_configs_are_validated_and_hashed():
+    base = SynthConfig()
+    assert SynthConfig.from_dict({"grasp_types": {"power": 1.0}}).digest() == base.digest()
+    flat = SynthConfig.from_dict({"grasp_types": {"power": 0.5, "flat": 0.5}})
+    assert flat.digest() != base.digest() and dict(flat.grasp_types) == {"power": 0.5, "flat": 0.5}
+    for value, match in (
+        ({"hook": 1.0}, "unknown grasp type 'hook'"),
+        ({"power": -1.0}, "grasp_types.power"),
+        ({"power": 0.0}, "at least one share"),
+        (["power"], "expected a mapping"),
+    ):
+        with pytest.raises(SynthConfigError, match=match):
+            SynthConfig.from_dict({"grasp_types": value})
+
+
+@pytest.fixture(scope="module")
+def box():
+    mesh = trimesh.creation.box((0.04, 0.05, 0.06))
+    mesh.apply_translation([0.0, 0.0, 0.03])  # resting on z = 0
+    return mesh, GridSDF(MeshDistance.build(mesh.vertices, mesh.faces))
+
+
+def test_a_pinch_is_placed_across_the_object(anny, box):
+    mesh, sdf = box
+    hand = GraspHand(anny, torch.full((6,), 0.5, dtype=torch.float64), "right")
+    config = GraspConfig()
+    frames = place_candidates(hand, mesh, sdf, config, np.random.default_rng(3), kind=PRECISION)
+    assert len(frames) == config.optimised
+    start = preshape_angles(hand, kind=PRECISION).double().numpy()
+    for frame in frames:
+        np.testing.assert_allclose(frame[:3, :3] @ frame[:3, :3].T, np.eye(3), atol=1e-9)
+        verts = world_surface(hand, frame, start)
+        thumb = verts[hand.groups.pads[0]].mean(0)
+        index = verts[hand.groups.pads[1]].mean(0)
+        # the thumb pad's centre sits PAD_DEPTH off a face; the pinch axis crosses the box (through its inside)
+        _, distance, triangle = mesh.nearest.on_surface(thumb[None])
+        assert abs(distance[0] - PAD_DEPTH) < 1e-6 and not mesh.contains(thumb[None])[0]
+        normal = mesh.face_normals[triangle[0]]
+        assert (index - thumb) @ normal < -0.03  # the fingers go across, to the opposite face's side
+    wide = trimesh.creation.box((0.2, 0.2, 0.2))
+    with pytest.raises(ValueError, match="no two opposite surface points"):
+        place_candidates(hand, wide, sdf, config, np.random.default_rng(3), kind=PRECISION)
+
+
+def test_flat_grasps_keep_the_fingers_nearly_straight(anny, box):
+    mesh, sdf = box
+    hand = GraspHand(anny, torch.full((6,), 0.5, dtype=torch.float64), "right")
+    config = dataclasses.replace(GraspConfig(), optimised=2)
+    frames = place_candidates(hand, mesh, sdf, config, np.random.default_rng(1), kind=FLAT)
+    _, angles = optimise(hand, frames, sdf, 0.0, config, iterations=20, kind=FLAT)
+    assert angles[:, 3:, 0].max() <= FLAT.max_flexion + 1e-6
+    _, power = optimise(hand, frames, sdf, 0.0, config, iterations=20)
+    assert power[:, 3:, 0].max() > FLAT.max_flexion  # the bound is the type's, not the optimiser's

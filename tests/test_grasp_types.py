@@ -129,3 +129,14 @@ def test_flat_grasps_keep_the_fingers_nearly_straight(anny, box):
     assert angles[:, 3:, 0].max() <= FLAT.max_flexion + 1e-6
     _, power = optimise(hand, frames, sdf, 0.0, config, iterations=20)
     assert power[:, 3:, 0].max() > FLAT.max_flexion  # the bound is the type's, not the optimiser's
+
+
+def test_a_file_names_its_grasp_type_or_reads_as_power():
+    from types import SimpleNamespace
+
+    from grip.synth.gates import _file_grasp_type
+
+    assert _file_grasp_type(SimpleNamespace(sequence_id="a", provenance={})) is POWER
+    assert _file_grasp_type(SimpleNamespace(sequence_id="a", provenance={"grasp_type": "flat"})) is FLAT
+    with pytest.raises(ValueError, match="box_s00_00001: provenance grasp_type: unknown grasp type 'hook'"):
+        _file_grasp_type(SimpleNamespace(sequence_id="box_s00_00001", provenance={"grasp_type": "hook"}))

@@ -189,8 +189,8 @@ def write_card(card: dict, out: Path) -> None:
 def _written_gates_markdown(w: dict) -> str:
     t = w["thresholds"]
     return (
-        f"Every written sequence passed, on its own frames: depth <= {t['max_depth_mm']:g} mm and thumb + "
-        f"{t['min_fingers_besides_thumb']} fingers in contact on every held frame, volume <= "
+        f"Every written sequence passed, on its own frames: depth <= {t['max_depth_mm']:g} mm and its grasp "
+        f"type's contacts (power: thumb + {t['min_fingers_besides_thumb']} fingers) on every held frame, volume <= "
         f"{t['max_volume_cm3']:g} cm^3 on {t['volume_frames']} held frames (+ the deepest), the 5-step rule on >= "
         f"{t['min_rule_share']:.0%} and the 1 s hold on >= {t['min_hold_share']:.0%} of {t['carried_checks']} "
         f"carried frames. Compositions {w['compositions']}, rejected {w['rejected']}: {w['rejected_by']}. "
@@ -229,7 +229,7 @@ def card_markdown(card: dict) -> str:
         "",
         "## Grasp gates",
         f"Candidates {g['candidates']}: depth <= 5 mm {g['passed_depth']}, volume <= 1 cm^3 {g['passed_volume']}, "
-        f"thumb + 2 fingers {g['passed_contact']}, 5-step rule {g['passed_rule']}, 1 s hold {g['passed_hold']} "
+        f"the type's contacts {g['passed_contact']}, 5-step rule {g['passed_rule']}, 1 s hold {g['passed_hold']} "
         f"(acceptance {g['acceptance_rate']}).",
         f"Accepted grasps' penetration volume: {vol}.",
         "",

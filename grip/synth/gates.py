@@ -236,6 +236,14 @@ class SequenceGates:
             reading.failures.append(f"1 s hold on {reading.carried_held}/{n} carried frames")
 
 
+def _file_grasp_type(seq: Sequence) -> GraspType:
+    """The grasp type a file's ``grasp_type`` provenance names (power when it names none)."""
+    try:
+        return grasp_type(seq.provenance.get("grasp_type", POWER.name))
+    except ValueError as exc:
+        raise ValueError(f"{seq.sequence_id}: provenance grasp_type: {exc}") from None
+
+
 def check_sequence(
     seq: Sequence,
     mesh_path: str | Path,
@@ -252,6 +260,6 @@ def check_sequence(
     hands = {side: GraspHand(body, shape, side) for side in HANDS}
     source = GraspSource(load_clean_mesh(mesh_path), distance_for_mesh(mesh_path), grasp or GraspConfig(), physics)
     try:
-        return SequenceGates(source, config).check(seq, hands, grasp_type(seq.provenance.get("grasp_type", "power")))
+        return SequenceGates(source, config).check(seq, hands, _file_grasp_type(seq))
     finally:
         source.close()

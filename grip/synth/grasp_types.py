@@ -13,8 +13,8 @@ the written frames show, not what was asked for.
   (thumb and fingers on two opposite surface points, ``grip.synth.grasp.place_pinches``), the pads
   aiming 1 mm into the surface (soft pads hold a pinch by that squeeze and friction).
 - ``flat``: the palm and the four finger pads on the surface with the fingers nearly straight
-  (flexion <= 0.35 rad at every finger joint), thumb free: the open-hand support of a large object
-  held between two palms (two-handed jobs only).
+  (flexion <= 0.35 rad at every finger joint), thumb free: an object held between two open palms
+  (two-handed jobs only: a large object, or a small one carried with both hands).
 
 A job's type is drawn (``draw_type``) by the config's shares among the types that fit its hands:
 power fits both, precision one hand, flat two.

@@ -157,7 +157,7 @@ def run(quick: bool = False) -> dict:
         if base["frames_per_second_generated"]
         else None,
         "acceptance_rate": gates["acceptance_rate"],
-        "grasp_types": {k: v["written"] for k, v in card.get("grasp_types", {}).items()},
+        "grasp_types": {k: v["written"] for k, v in card["grasp_types"].items()},
         "mean_penetration_cm3": gates["accepted_volume_cm3"].get("mean"),
         "median_penetration_cm3": gates["accepted_volume_cm3"].get("median"),
         "contact_ok_share": gates["contact_ok_share"],

@@ -43,7 +43,7 @@ def test_each_type_requires_its_contacts(kind, pads, palm, ok):
 def test_contacts_per_frame_and_the_configured_finger_count():
     pads = np.array([(T, T, T, F, F), (T, T, F, F, F)])
     assert POWER.contact_ok(pads, np.array([T, T])).tolist() == [True, False]
-    assert POWER.contact_ok(pads, np.array([T, T]), min_others=1).tolist() == [True, True]
+    assert POWER.contact_ok(pads, np.array([T, T]), min_fingers=1).tolist() == [True, True]
 
 
 def test_the_measured_type_reads_contacts_and_the_flat_bound():

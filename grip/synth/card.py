@@ -76,7 +76,7 @@ def dataset_card(
         "objects_used": objects_used,
         "per_object": per_object(config, results, stats),
         "hands": dict(Counter("+".join(r.sides) for r in ok)),
-        "grasp_types": grasp_types(results),
+        "grasp_types": grasp_types(config, results),
         "gates": {
             **gates,
             "acceptance_rate": gates["passed_hold"] / gates["candidates"] if gates["candidates"] else None,
@@ -118,7 +118,7 @@ def per_object(config: SynthConfig, results: list[SequenceResult], stats: dict[s
     return out
 
 
-def grasp_types(results: list[SequenceResult]) -> dict[str, dict]:
+def grasp_types(config: SynthConfig, results: list[SequenceResult]) -> dict[str, dict]:
     """type -> planned and written sequences, their share of all written ones, what the contacts of the written
     sequences' accepted grasps show (``grip.synth.grasp_types.measured_type``, per grasping hand) and the
     requirement in words."""
@@ -132,7 +132,7 @@ def grasp_types(results: list[SequenceResult]) -> dict[str, dict]:
             "written": len(done),
             "share_of_written": len(done) / written if written else None,
             "measured_hands": dict(Counter(m for r in done for m in r.measured_types)),
-            "requires": grasp_type(name).describe(),
+            "requires": grasp_type(name).describe(config.grasp.min_fingers),
         }
     return out
 
@@ -224,7 +224,7 @@ def card_markdown(card: dict) -> str:
             f"| {k} | {v['planned']} | {v['written']} | "
             + (f"{v['share_of_written']:.0%}" if v["share_of_written"] is not None else "-")
             + f" | {v['measured_hands']} | {v['requires']} |"
-            for k, v in card.get("grasp_types", {}).items()
+            for k, v in card["grasp_types"].items()
         ),
         "",
         "## Grasp gates",

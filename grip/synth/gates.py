@@ -43,7 +43,7 @@ from grip.physics.frames import lowest_points as object_lowest_points
 from grip.physics.protocols import DEFAULT_PROTOCOL, protocol_config
 from grip.physics.stability import PhysicsConfig
 from grip.synth.grasp import GraspConfig
-from grip.synth.grasp_types import POWER, GraspType, grasp_type, min_others
+from grip.synth.grasp_types import POWER, GraspType, grasp_type
 from grip.synth.hand import GraspHand
 from grip.synth.library import GraspSource
 
@@ -173,10 +173,11 @@ class SequenceGates:
             pads = np.stack([np.abs(sd[:, p]).min(1) <= self.grasp.contact_threshold for p in groups.pads], 1)
             palm = np.abs(sd[:, groups.palm]).min(1) <= self.grasp.contact_threshold
             reading.min_fingers = min(reading.min_fingers, int(pads.sum(1).min()))
-            ok = kind.contact_ok(pads, palm, min_others(kind, self.grasp.min_fingers))
+            ok = kind.contact_ok(pads, palm, self.grasp.min_fingers)
             if not ok.all():
+                needs = kind.describe(self.grasp.min_fingers)
                 reading.failures.append(
-                    f"{HANDS[h]} hand: {kind.name} grasp ({kind.describe()}) fingers in contact on "
+                    f"{HANDS[h]} hand: {kind.name} grasp ({needs}) fingers in contact on "
                     f"{int(ok.sum())}/{len(held)} held frames"
                 )
             faces = hands[HANDS[h]].faces

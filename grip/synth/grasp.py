@@ -16,6 +16,10 @@
    thumb plus at least ``min_fingers`` other fingers within ``contact_threshold``,
    then physics (``grip.physics``): the paper's 5-step rule as a pre-filter and the
    1 s hold, for each gravity direction the caller asks for.
+
+A grasp type (``grip.synth.grasp_types``) changes steps 1-3: which pads the loss pulls onto the
+surface and which parts it pushes off, the pre-shape, a flexion bound, the placement (a pinch is
+placed across the object, ``place_pinches``) and the contacts the gate requires.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ import torch
 import trimesh
 
 from grip.geometry.distance import MeshDistance
-from grip.synth.grasp_types import PAD_CLEARANCE, PALM_CLEARANCE, POWER, GraspType, grasp_type, min_others
+from grip.synth.grasp_types import PAD_CLEARANCE, PALM_CLEARANCE, POWER, GraspType, grasp_type
 from grip.synth.hand import GraspHand
 from grip.synth.sdf import GridSDF
 
@@ -90,8 +94,7 @@ class GraspCandidate:
 
     def contact_ok(self, min_fingers: int) -> bool:
         """The contacts its type requires (power: thumb + ``min_fingers`` other fingers)."""
-        kind = grasp_type(self.kind)
-        return bool(kind.contact_ok(self.fingers_in_contact, self.palm_in_contact, min_others(kind, min_fingers)))
+        return bool(grasp_type(self.kind).contact_ok(self.fingers_in_contact, self.palm_in_contact, min_fingers))
 
     def as_json(self) -> dict:
         out = asdict(self)
@@ -233,7 +236,8 @@ def place_pinches(
     fingers = 0.5 * (local[hand.groups.pads[1]].mean(0) + local[hand.groups.pads[2]].mean(0))
     axis_hand = (fingers - thumb) / np.linalg.norm(fingers - thumb)
     e2 = hand.distal - (hand.distal @ axis_hand) * axis_hand
-    hand_basis = np.column_stack([axis_hand, e2 / np.linalg.norm(e2), np.cross(axis_hand, e2 / np.linalg.norm(e2))])
+    e2 /= np.linalg.norm(e2)
+    hand_basis = np.column_stack([axis_hand, e2, np.cross(axis_hand, e2)])
     frames = []
     for i in np.flatnonzero(ok)[:count]:
         a, b = points[i], points[i] - normals[i] * (far[i] + 1e-4)  # thumb's point, fingers' point
@@ -308,7 +312,7 @@ def optimise(
         loss = loss + config.contact_weight * ((reach.pow(2) * reach_weight).sum(-1) + palm_weight * palm_reach.pow(2))
         for p in kept_clear:
             loss = loss + torch.relu(PAD_CLEARANCE * 1000.0 - sd[:, p]).pow(2).mean(-1)
-        if kind.palm_clear:
+        if kind.palm_contact is False:
             loss = loss + torch.relu(PALM_CLEARANCE * 1000.0 - sd[:, palm]).pow(2).mean(-1)
         if centre_z is not None and config.cage_weight > 0 and kind.cage:
             pad_z = torch.stack([world[:, p, 2].mean(-1) for p in pads], -1) * 1000.0

@@ -3,11 +3,12 @@
 A ``GraspType`` steers the finger optimiser (``grip.synth.grasp.optimise``: which finger pads are
 pulled onto the surface, which parts are kept clear of it, how far the palm stands off at placement,
 how far the fingers may bend) and states the contacts its grasps must have (``required``: these
-pads within the contact threshold; ``clear``: these pads and, with ``palm_clear``, the palm farther
-than it). ``measured_type`` reads the type back from contacts alone, so the dataset card counts what
+pads within the contact threshold; ``clear``: these pads farther than it; ``palm_contact``: the palm
+on or off). ``measured_type`` reads the type back from contacts alone, so the dataset card counts what
 the written frames show, not what was asked for.
 
-- ``power``: every pad and the palm on the surface (a wrap); thumb + 2 other fingers required.
+- ``power``: every pad and the palm on the surface (a wrap); thumb + ``GraspConfig.min_fingers`` (2) others
+  required.
 - ``precision``: a pinch of the thumb and index pads (the middle's too where it reaches) with the palm off the object
   (>= ``PALM_CLEARANCE``) and the ring and little fingers clear of it; placed across the object
   (thumb and fingers on two opposite surface points, ``grip.synth.grasp.place_pinches``), the pads
@@ -39,39 +40,42 @@ class GraspType:
     name: str
     reach: tuple[float, ...]  # (5,) weight of each pad's pull onto the surface
     palm_reach: float | None  # weight of the palm's pull (None: GraspConfig.palm_weight)
-    palm_clear: bool  # the palm is kept >= PALM_CLEARANCE from the surface
-    clear: tuple[bool, ...]  # (5,) pads kept >= PAD_CLEARANCE from the surface
+    clear: tuple[bool, ...]  # (5,) pads kept >= PAD_CLEARANCE from the surface, and required off it
     required: tuple[bool, ...]  # (5,) pads that must be within the contact threshold
-    min_others: int  # and at least this many of the non-thumb pads (beyond the required ones)
+    min_others: int | None  # at least this many non-thumb pads in contact (None: GraspConfig.min_fingers)
     palm_gap: float | None  # palm-to-surface distance at placement (None: GraspConfig.palm_gap)
     max_flexion: float | None  # rad, upper bound of every finger joint's flexion (None: the body's limit)
     preshape: tuple[float, ...] | None  # (5,) extra flexion of each finger in the start pose
-    palm_contact: bool | None  # True: the palm must touch, False: it must not, None: either
+    palm_contact: bool | None  # True: the palm must touch; False: it must not (pushed PALM_CLEARANCE off); None
     placement: str = "palm"  # "palm": the palm faces a surface point; "pinch": thumb and fingers on opposite sides
     squeeze: float | None = None  # m the pads aim into the surface (None: GraspConfig.squeeze)
     cage: bool = True  # the pads are pulled below the centre of mass (GraspConfig.cage_weight)
     hands: tuple[int, ...] = (1, 2)  # the jobs it is drawn for: one-handed, two-handed
 
-    def contact_ok(self, pads: np.ndarray, palm: np.ndarray, min_others: int | None = None) -> np.ndarray:
+    def others(self, min_fingers: int) -> int:
+        """Non-thumb pads it needs in contact, given ``GraspConfig.min_fingers``."""
+        return min_fingers if self.min_others is None else self.min_others
+
+    def contact_ok(self, pads: np.ndarray, palm: np.ndarray, min_fingers: int = 2) -> np.ndarray:
         """(..., 5) pad contacts, (...,) palm contact -> (...,) bool: the contacts this type requires
-        (``min_others`` overrides the type's count of other fingers: ``GraspConfig.min_fingers`` for power)."""
+        (``min_fingers``: ``GraspConfig.min_fingers``, the count of a type that sets none)."""
         pads = np.asarray(pads, dtype=bool)
         palm = np.asarray(palm, dtype=bool)
         ok = pads[..., np.asarray(self.required)].all(-1)
-        ok &= pads[..., 1:].sum(-1) >= (self.min_others if min_others is None else min_others)
+        ok &= pads[..., 1:].sum(-1) >= self.others(min_fingers)
         ok &= ~pads[..., np.asarray(self.clear)].any(-1)
         if self.palm_contact is not None:
             ok &= palm == self.palm_contact
         return ok
 
-    def describe(self) -> str:
+    def describe(self, min_fingers: int = 2) -> str:
         """The contacts it requires, in words (for the dataset card)."""
         names = ("thumb", "index", "middle", "ring", "little")
         need = [n for n, r in zip(names, self.required, strict=True) if r]
         off = [n for n, c in zip(names, self.clear, strict=True) if c]
         text = " + ".join(need) if need else "no pad in particular"
-        if self.min_others:
-            text += f", >= {self.min_others} fingers besides the thumb"
+        if self.others(min_fingers):
+            text += f", >= {self.others(min_fingers)} fingers besides the thumb"
         if off:
             text += f"; {', '.join(off)} off the surface"
         if self.palm_contact is not None:
@@ -85,10 +89,9 @@ POWER = GraspType(
     name="power",
     reach=(1.0,) * 5,
     palm_reach=None,
-    palm_clear=False,
     clear=(False,) * 5,
     required=(True, False, False, False, False),
-    min_others=2,
+    min_others=None,
     palm_gap=None,
     max_flexion=None,
     preshape=None,
@@ -98,7 +101,6 @@ PRECISION = GraspType(
     name="precision",
     reach=(1.0, 1.0, 0.3, 0.0, 0.0),
     palm_reach=0.0,
-    palm_clear=True,
     clear=(False, False, False, True, True),
     required=(True, True, False, False, False),
     min_others=1,
@@ -115,7 +117,6 @@ FLAT = GraspType(
     name="flat",
     reach=(0.0, 1.0, 1.0, 1.0, 1.0),
     palm_reach=1.0,
-    palm_clear=False,
     clear=(False,) * 5,
     required=(False, False, False, False, False),
     min_others=3,
@@ -133,11 +134,6 @@ def grasp_type(name: str) -> GraspType:
     if name not in GRASP_TYPES:
         raise ValueError(f"unknown grasp type {name!r}: choose one of {', '.join(GRASP_TYPES)}")
     return GRASP_TYPES[name]
-
-
-def min_others(kind: GraspType, min_fingers: int) -> int:
-    """Fingers besides the thumb ``kind`` needs: power takes the configured ``GraspConfig.min_fingers``."""
-    return min_fingers if kind.name == POWER.name else kind.min_others
 
 
 def draw_type(shares: dict[str, float], hands: int, rng: np.random.Generator) -> str:

@@ -25,7 +25,7 @@ from grip.files import sha256_file
 from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
 from grip.synth.config import Job, SynthConfig, gate_config, object_entries, subject_shape
 from grip.synth.gates import SequenceGates, hand_surfaces
-from grip.synth.grasp_types import grasp_type, measured_type
+from grip.synth.grasp_types import POWER, grasp_type, measured_type
 from grip.synth.hand import GraspHand
 from grip.synth.ik import ArmIK
 from grip.synth.library import GraspSource
@@ -162,7 +162,7 @@ class ObjectWorker:
             "subject": str(job.subject),
             "seed": str(self.config.seed),
         }
-        if kind.name != "power":  # files of power grasps read as before grasp types (the gates' default)
+        if kind is not POWER:  # files of power grasps read as before grasp types (the gates' default)
             seq.provenance["grasp_type"] = kind.name
         result.measured_types = [
             measured_type(g.fingers_in_contact, g.palm_in_contact, g.angles[:, 0]) for _, g in sorted(grasps.items())

@@ -12,7 +12,15 @@ import trimesh
 
 from grip.geometry.distance import MeshDistance
 from grip.synth.config import SynthConfig, SynthConfigError, plan
-from grip.synth.grasp import PAD_DEPTH, GraspConfig, optimise, place_candidates, preshape_angles, world_surface
+from grip.synth.grasp import (
+    PAD_DEPTH,
+    GraspConfig,
+    optimise,
+    pinch_axis,
+    place_candidates,
+    preshape_angles,
+    world_surface,
+)
 from grip.synth.grasp_types import FLAT, POWER, PRECISION, draw_type, measured_type
 from grip.synth.hand import GraspHand
 from grip.synth.sdf import GridSDF
@@ -140,3 +148,28 @@ def test_a_file_names_its_grasp_type_or_reads_as_power():
     assert _file_grasp_type(SimpleNamespace(sequence_id="a", provenance={"grasp_type": "flat"})) is FLAT
     with pytest.raises(ValueError, match="box_s00_00001: provenance grasp_type: unknown grasp type 'hook'"):
         _file_grasp_type(SimpleNamespace(sequence_id="box_s00_00001", provenance={"grasp_type": "hook"}))
+
+
+def test_a_pinch_keeps_thumb_and_index_on_the_axis_it_was_placed_on(anny, box):
+    mesh, sdf = box
+    hand = GraspHand(anny, torch.full((6,), 0.5, dtype=torch.float64), "right")
+    config = dataclasses.replace(GraspConfig(), optimised=4)
+    frames = place_candidates(hand, mesh, sdf, config, np.random.default_rng(3), kind=PRECISION)
+    thumb, axis = pinch_axis(hand, world_surface(hand, np.eye(4), preshape_angles(hand, kind=PRECISION).numpy()))
+
+    def off_axis(weight: float) -> float:
+        """Summed distance (m) of the thumb and index pad centres from the placed axis after optimisation."""
+        out, angles = optimise(hand, frames, sdf, 0.0, dataclasses.replace(config, pinch_weight=weight), kind=PRECISION)
+        total = 0.0
+        for start, frame, a in zip(frames, out, angles, strict=True):
+            verts, point, direction = (
+                world_surface(hand, frame, a),
+                start[:3, :3] @ thumb + start[:3, 3],
+                start[:3, :3] @ axis,
+            )
+            for pad in hand.groups.pads[:2]:
+                d = verts[pad].mean(0) - point
+                total += float(np.linalg.norm(d - (d @ direction) * direction))
+        return total
+
+    assert off_axis(config.pinch_weight) < 0.75 * off_axis(0.0)  # measured: about half

@@ -1,7 +1,7 @@
 # The demo's objects with grasp types: large objects (and a third of the small ones) carried with both hands,
 # half of those between two open palms (flat), the rest wrapped (power); see grip.synth.grasp_types.
-# Precision pinches are planned only when a share is given to them: none passed the physics hold yet
-# (bench/README.md, "synth: grasp types"). Run with:
+# Precision pinches are planned only when a share is given to them: 5 of 96 candidates passed the physics
+# gates on six small objects (bench/README.md, "synth: grasp types"). Run with:
 #   grip synth config/synth/grasp_types.yaml --out results/synth_grasp_types
 name: grasp_types
 seed: 7

@@ -57,6 +57,7 @@ class GraspConfig:
     squeeze: float = 0.0005  # pads aim this deep (m): a rigid hand holds by slight overlap, like a pinch
     cage_weight: float = 0.01  # pulls the finger pads below the object's centre of mass (a cage holds)
     cage_margin: float = 0.01  # metres below the centre of mass
+    pinch_weight: float = 0.05  # keeps a pinch's thumb and index pads on the axis it was placed on (per mm^2)
     table_weight: float = 1.0
     shift_weight: float = 1e-3
     max_depth: float = 0.005  # gate, metres
@@ -202,6 +203,14 @@ PAD_DEPTH = 0.005  # m from a pad's vertex centroid out to the skin, plus a 2 mm
 MIN_ANTIPODAL = 0.7  # -n_a . n_b of a pinch's two surface normals (within ~45 degrees of opposite)
 
 
+def pinch_axis(hand: GraspHand, local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(V + 1, 3) pre-shaped hand (wrist frame) -> its thumb pad centre (3,) and the unit axis (3,) from it to
+    the midpoint of the index and middle pad centres: what a pinch placement lays across the object."""
+    thumb = local[hand.groups.pads[0]].mean(0)
+    fingers = 0.5 * (local[hand.groups.pads[1]].mean(0) + local[hand.groups.pads[2]].mean(0))
+    return thumb, (fingers - thumb) / np.linalg.norm(fingers - thumb)
+
+
 def place_pinches(
     hand: GraspHand,
     mesh: trimesh.Trimesh,
@@ -232,9 +241,7 @@ def place_pinches(
     ok[ok] &= -np.einsum("ij,ij->i", normals[ok], mesh.face_normals[opposite[ok]]) > MIN_ANTIPODAL
     if not ok.any():
         raise ValueError(f"no two opposite surface points within {MAX_APERTURE * 100:g} cm for a pinch")
-    thumb = local[hand.groups.pads[0]].mean(0)
-    fingers = 0.5 * (local[hand.groups.pads[1]].mean(0) + local[hand.groups.pads[2]].mean(0))
-    axis_hand = (fingers - thumb) / np.linalg.norm(fingers - thumb)
+    thumb, axis_hand = pinch_axis(hand, local)
     e2 = hand.distal - (hand.distal @ axis_hand) * axis_hand
     e2 /= np.linalg.norm(e2)
     hand_basis = np.column_stack([axis_hand, e2, np.cross(axis_hand, e2)])
@@ -294,6 +301,11 @@ def optimise(
     reach_weight = torch.tensor(kind.reach)
     palm_weight = config.palm_weight if kind.palm_reach is None else kind.palm_reach
     kept_clear = [torch.as_tensor(p) for p, c in zip(hand.groups.pads, kind.clear, strict=True) if c]
+    if kind.placement == "pinch":  # the placed axis through the object, in the object frame: (K, 3) point, direction
+        with torch.no_grad():
+            start_local = hand.surface(preshape_angles(hand, kind=kind)[None])[0].double().numpy()
+        thumb, axis = (torch.as_tensor(x, dtype=torch.float32) for x in pinch_axis(hand, start_local))
+        line_point, line_axis = base_rot @ thumb + base_pos, base_rot @ axis
     pads = [torch.as_tensor(p) for p in hand.groups.pads]
     pad_ids = torch.cat(pads)
     squeeze = (config.squeeze if kind.squeeze is None else kind.squeeze) * 1000.0
@@ -314,6 +326,11 @@ def optimise(
             loss = loss + torch.relu(PAD_CLEARANCE * 1000.0 - sd[:, p]).pow(2).mean(-1)
         if kind.palm_contact is False:
             loss = loss + torch.relu(PALM_CLEARANCE * 1000.0 - sd[:, palm]).pow(2).mean(-1)
+        if kind.placement == "pinch":  # thumb and index pads stay on the placed axis: opposed across the object
+            for p in pads[:2]:
+                off = world[:, p].mean(1) - line_point
+                off = off - (off * line_axis).sum(-1, keepdim=True) * line_axis
+                loss = loss + config.pinch_weight * (off * 1000.0).pow(2).sum(-1)
         if centre_z is not None and config.cage_weight > 0 and kind.cage:
             pad_z = torch.stack([world[:, p, 2].mean(-1) for p in pads], -1) * 1000.0
             high = torch.relu(pad_z - (centre_z - config.cage_margin) * 1000.0)

@@ -12,7 +12,8 @@ the written frames show, not what was asked for.
 - ``precision``: a pinch of the thumb and index pads (the middle's too where it reaches) with the palm off the object
   (>= ``PALM_CLEARANCE``) and the ring and little fingers clear of it; placed across the object
   (thumb and fingers on two opposite surface points, ``grip.synth.grasp.place_pinches``), the pads
-  aiming 1 mm into the surface (soft pads hold a pinch by that squeeze and friction).
+  aiming 1 mm into the surface (soft pads hold a pinch by that squeeze and friction) and the thumb and
+  index pads kept on the placed axis (``GraspConfig.pinch_weight``), so they stay opposed.
 - ``flat``: the palm and the four finger pads on the surface with the fingers nearly straight
   (flexion <= 0.35 rad at every finger joint), thumb free: an object held between two open palms
   (two-handed jobs only: a large object, or a small one carried with both hands).

@@ -41,7 +41,11 @@ LATER_KEYS = (
     *("first_sequence", "volume_frames", "min_rule_share", "min_hold_share"),
     *("own_objects", "own_object_folder", "own_object_units", "grasp_types"),
 )
-LATER_PHYSICS_KEYS = ("rest_steps", "rest_speed", "rest_angular_speed")  # PhysicsConfig's, the same way
+# the sections' keys added later, the same way: (section, its class, keys)
+LATER_SECTION_KEYS = (
+    ("physics", PhysicsConfig, ("rest_steps", "rest_speed", "rest_angular_speed")),
+    ("grasp", GraspConfig, ("pinch_weight",)),
+)
 
 
 class SynthConfigError(ValueError):
@@ -102,9 +106,10 @@ class SynthConfig:
         for key in LATER_KEYS:
             if values[key] == getattr(SynthConfig, key):
                 del values[key]
-        for key in LATER_PHYSICS_KEYS:
-            if values["physics"][key] == getattr(PhysicsConfig, key):
-                del values["physics"][key]
+        for section, kind, keys in LATER_SECTION_KEYS:
+            for key in keys:
+                if values[section][key] == getattr(kind, key):
+                    del values[section][key]
         own = own_objects(self)
         if own:  # the meshes' contents count: an edited file is a new object
             values["own_object_sha256"] = {o.object_id: _file_sha256(o.mesh) for o in own}

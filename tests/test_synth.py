@@ -10,15 +10,17 @@ from collections import Counter
 import numpy as np
 import pytest
 import torch
+from PIL import Image
 
 from grip.data.sequence import PHASES, read_sequence
 from grip.geometry.distance import exact_signed_distance
 from grip.geometry.rotations import axis_angle_to_matrix
 from grip.mesh.cleaned import load_clean_mesh
 from grip.metrics.penetration import intersection_volume, solid
+from grip.render.sheet import sheet_layout
 from grip.synth import config as synth_config
 from grip.synth import engine
-from grip.synth.config import SynthConfig, SynthConfigError, load_config, plan, splits
+from grip.synth.config import SynthConfig, SynthConfigError, load_config, plan, splits, validate
 from grip.synth.engine import generate
 from grip.synth.gates import check_sequence
 
@@ -74,6 +76,27 @@ def test_every_sequence_is_written_or_named_and_the_card_counts_them(tiny):
         seq = read_sequence(f)
         assert 4.0 <= seq.n_frames / seq.fps <= 12.0 and seq.fps == 30.0
         assert seq.hands_gt is not None and seq.contact is not None
+
+
+def test_the_card_shows_a_contact_sheet_of_each_written_type(tiny):
+    """Each grasp type written has its example sheet: a PNG of the sheet's layout (4 keyframes, 3 rows) that
+    shows more than the background, linked from card.md; the sheets do not change the config's hash."""
+    out, card = tiny
+    written = {r["grasp_type"] for r in card["sequences_list"] if r["ok"]}
+    assert set(card["grasp_types"]) >= written and written
+    *_, size = sheet_layout(4, (640, 480))
+    for name in written:
+        (example,) = card["grasp_types"][name]["examples"]  # card_examples = 1
+        assert "error" not in example, example
+        image = np.asarray(Image.open(out / example["png"]).convert("RGB"))
+        assert image.shape == (size[1], size[0], 3)
+        assert image.reshape(-1, 3).std(0).min() > 10  # body, hands and object drawn, not one flat colour
+        assert f"]({example['png']})" in (out / "card.md").read_text()
+        (path,) = (out / "sequences").rglob(f"{example['sequence']}.h5")
+        assert read_sequence(path).object_id == example["object"]
+    assert dataclasses.replace(TINY, card_examples=0).digest() == TINY.digest()
+    with pytest.raises(SynthConfigError, match="card_examples"):
+        validate(dataclasses.replace(TINY, card_examples=-1))
 
 
 def test_grasps_in_the_library_passed_the_gates(tiny):

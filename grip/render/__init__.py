@@ -2,8 +2,9 @@
 
 Every name is loaded on first use, so ``import grip.render.cli`` (``grip --help``) imports no numpy:
 ``grip.render.scene``: ``Camera``, ``Renderer``, camera helpers, colours (no torch import);
-``grip.render.preview``: ``render_preview`` (side-by-side MP4 + contact sheet), ``render_video``
-(one view), the input checks; ``grip.render.posing``: ``SequencePoser`` (CPU posing in batches),
+``grip.render.preview``: ``render_preview`` (side-by-side MP4 + contact sheet), ``render_file`` (the
+same of a sequence file), ``render_video`` (one view), the input checks; ``grip.render.posing``:
+``SequencePoser`` (CPU posing in batches),
 ``SequenceScene`` (the meshes on the GPU); ``grip.render.cameras``: ``CameraPlan``, ``plan_cameras``;
 ``grip.render.video``: ``VideoWriter`` (libx264), ``write_preview_video`` (the side-by-side MP4);
 ``grip.render.sheet``: ``write_contact_sheet``, ``keyframes``; ``grip.render.labels``: text labels.
@@ -29,6 +30,7 @@ _LAZY = {
     "load_object_mesh": "preview",
     "object_mesh_path": "preview",
     "prepare": "preview",
+    "render_file": "preview",
     "render_preview": "preview",
     "render_video": "preview",
     "CameraPlan": "cameras",

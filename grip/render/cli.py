@@ -22,37 +22,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    import torch
-
-    from grip.body import load_body_model
-    from grip.data.sequence import SequenceFormatError, read_sequence
-    from grip.geometry.rotations import axis_angle_to_matrix
-    from grip.render import RenderError, object_mesh_path, render_preview
+    from grip.data.sequence import SequenceFormatError
+    from grip.render import RenderError, render_file
 
     try:
-        seq = read_sequence(args.sequence)
-        body = load_body_model(seq.body_model, model_dir=args.smplx_dir, gender=seq.gender)
-        rotations = seq.joint_rotations(body.dtype)
-        if args.upgraded:
-            upgraded = read_sequence(args.upgraded)
-            output = upgraded.joint_rotations(body.dtype)
-            label = "upgraded hands"
-        elif seq.hands_gt is not None:
-            gt = axis_angle_to_matrix(torch.as_tensor(seq.hands_gt, dtype=body.dtype))
-            output, label = body.set_fingers(rotations, gt), "ground-truth hands"
-        else:
-            raise SequenceFormatError(args.sequence, "hands_gt/finger_rotvec", "absent: pass --upgraded FILE")
-        mesh = args.mesh or object_mesh_path(seq, args.sequence)
-        result = render_preview(
-            body,
-            seq,
-            mesh,
-            rotations,
-            output,
-            args.mp4,
+        result = render_file(
+            args.sequence,
             args.png,
+            args.mp4,
+            upgraded_file=args.upgraded,
+            mesh=args.mesh,
             size=(args.width, args.height),
-            output_label=label,
+            model_dir=args.smplx_dir,
         )
     except (SequenceFormatError, RenderError) as exc:
         print(f"grip {args.command}: error: {exc}", file=sys.stderr)

@@ -28,7 +28,9 @@ import numpy as np
 import torch
 import trimesh
 
-from grip.data.sequence import Sequence
+from grip.body import load_body_model
+from grip.data.sequence import Sequence, SequenceFormatError, read_sequence
+from grip.geometry.rotations import axis_angle_to_matrix
 from grip.render.cameras import CameraPlan, plan_cameras
 from grip.render.labels import paste_label, phase_name, red_border
 from grip.render.posing import SequencePoser, SequenceScene
@@ -190,6 +192,33 @@ def render_preview(
     result["total_s"] = round(time.perf_counter() - start, 3)
     log.info("preview of %s: %s", seq.sequence_id, result)
     return result
+
+
+def render_file(
+    sequence_file: str | Path,
+    out_png: str | Path | None,
+    out_mp4: str | Path | None = None,
+    upgraded_file: str | Path | None = None,
+    mesh: str | Path | None = None,
+    size: tuple[int, int] = (640, 480),
+    model_dir: str | Path | None = None,
+    body=None,
+) -> dict:
+    """``render_preview`` of a sequence file: its input hands against those of ``upgraded_file`` (default: the
+    file's own ground-truth fingers). ``mesh`` defaults to the file's ``object/mesh``; ``body`` to the file's
+    body model (``model_dir``: SMPL-X files). ``SequenceFormatError`` when neither hands are there."""
+    seq = read_sequence(sequence_file)
+    body = body or load_body_model(seq.body_model, model_dir=model_dir, gender=seq.gender)
+    rotations = seq.joint_rotations(body.dtype)
+    if upgraded_file:
+        output, label = read_sequence(upgraded_file).joint_rotations(body.dtype), "upgraded hands"
+    elif seq.hands_gt is not None:
+        gt = axis_angle_to_matrix(torch.as_tensor(seq.hands_gt, dtype=body.dtype))
+        output, label = body.set_fingers(rotations, gt), "ground-truth hands"
+    else:
+        raise SequenceFormatError(sequence_file, "hands_gt/finger_rotvec", "absent: pass an upgraded file")
+    mesh = mesh or object_mesh_path(seq, sequence_file)
+    return render_preview(body, seq, mesh, rotations, output, out_mp4, out_png, size=size, output_label=label)
 
 
 def render_video(

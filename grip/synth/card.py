@@ -36,8 +36,10 @@ def dataset_card(
     stats: dict[str, dict],
     object_errors: dict[str, str],
     seconds: float,
+    examples: dict[str, list[dict]] | None = None,
 ) -> dict:
-    """Counts, splits, gate statistics, physics of carried frames, timing, seed and config hash."""
+    """Counts, splits, gate statistics, physics of carried frames, timing, seed and config hash; ``examples``
+    type -> its contact sheets (``grip.synth.examples.write_examples``)."""
     ok = [r for r in results if r.ok]
     gates: dict[str, Any] = Counter()
     volumes, depths, fingers = [], [], []
@@ -76,7 +78,7 @@ def dataset_card(
         "objects_used": objects_used,
         "per_object": per_object(config, results, stats),
         "hands": dict(Counter("+".join(r.sides) for r in ok)),
-        "grasp_types": grasp_types(config, results),
+        "grasp_types": grasp_types(config, results, examples or {}),
         "gates": {
             **gates,
             "acceptance_rate": gates["passed_hold"] / gates["candidates"] if gates["candidates"] else None,
@@ -118,10 +120,10 @@ def per_object(config: SynthConfig, results: list[SequenceResult], stats: dict[s
     return out
 
 
-def grasp_types(config: SynthConfig, results: list[SequenceResult]) -> dict[str, dict]:
+def grasp_types(config: SynthConfig, results: list[SequenceResult], examples: dict[str, list[dict]]) -> dict[str, dict]:
     """type -> planned and written sequences, their share of all written ones, what the contacts of the written
-    sequences' accepted grasps show (``grip.synth.grasp_types.measured_type``, per grasping hand) and the
-    requirement in words."""
+    sequences' accepted grasps show (``grip.synth.grasp_types.measured_type``, per grasping hand), the
+    requirement in words and the type's contact-sheet examples."""
     written = sum(r.ok for r in results)
     out = {}
     for name in sorted({r.grasp_type for r in results}):
@@ -133,6 +135,7 @@ def grasp_types(config: SynthConfig, results: list[SequenceResult]) -> dict[str,
             "share_of_written": len(done) / written if written else None,
             "measured_hands": dict(Counter(m for r in done for m in r.measured_types)),
             "requires": grasp_type(name).describe(config.grasp.min_fingers),
+            "examples": examples.get(name, []),
         }
     return out
 
@@ -198,6 +201,16 @@ def _written_gates_markdown(w: dict) -> str:
     )
 
 
+def _examples_markdown(types: dict) -> list[str]:
+    """Each type's contact sheets (keyframes; wide view, input hands, ground-truth hands) as images."""
+    lines = []
+    for name, v in types.items():
+        for e in v.get("examples", []):
+            what = f"{name}: `{e['sequence']}` ({e['object']})"
+            lines += ["", f"![{what}]({e['png']})" if "png" in e else f"{what}: no sheet ({e['error']})"]
+    return lines
+
+
 def card_markdown(card: dict) -> str:
     g = card["gates"]
     vol = g["accepted_volume_cm3"]
@@ -226,6 +239,7 @@ def card_markdown(card: dict) -> str:
             + f" | {v['measured_hands']} | {v['requires']} |"
             for k, v in card["grasp_types"].items()
         ),
+        *_examples_markdown(card["grasp_types"]),
         "",
         "## Grasp gates",
         f"Candidates {g['candidates']}: depth <= 5 mm {g['passed_depth']}, volume <= 1 cm^3 {g['passed_volume']}, "

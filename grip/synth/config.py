@@ -88,6 +88,7 @@ class SynthConfig:
     # (type, share) pairs: each job draws a grasp type among those that fit its hands (grip.synth.grasp_types)
     grasp_types: tuple[tuple[str, float], ...] = (("power", 1.0),)
     workers: int = 2
+    card_examples: int = 1  # contact sheets of each grasp type in the dataset card (0: none); not in the hash
     max_attempts: int = 6
     carried_checks: int = 8  # carried frames per sequence given the 1 s hold, evenly spaced
     # gates read on every composed sequence before it is written (grip.synth.gates)
@@ -100,9 +101,10 @@ class SynthConfig:
     physics: PhysicsConfig = field(default_factory=lambda: SYNTH_PHYSICS)
 
     def digest(self) -> str:
-        """Hash of everything that changes the output (not ``workers``); keys added later (``first_sequence``,
-        the written-frame gates) count only when set away from their defaults, so older configs keep their hash."""
-        values = {k: v for k, v in asdict(self).items() if k != "workers"}
+        """Hash of everything that changes the sequences (not ``workers``, ``card_examples``); keys added later
+        (``first_sequence``, the written-frame gates) count only when set away from their defaults, so older configs
+        keep their hash."""
+        values = {k: v for k, v in asdict(self).items() if k not in ("workers", "card_examples")}
         for key in LATER_KEYS:
             if values[key] == getattr(SynthConfig, key):
                 del values[key]
@@ -226,6 +228,8 @@ def validate(config: SynthConfig) -> None:
             raise SynthConfigError(f"phenotype.{key} {(a, b)} must be a range inside [0, 1]")
     if config.sequences < 1 or config.subjects < 1 or config.workers < 1:
         raise SynthConfigError("sequences, subjects and workers must be >= 1")
+    if not isinstance(config.card_examples, int) or config.card_examples < 0:
+        raise SynthConfigError(f"card_examples must be an integer >= 0, got {config.card_examples!r}")
     if not 0 <= config.first_sequence < config.sequences:
         raise SynthConfigError(
             f"first_sequence {config.first_sequence} must be in 0 .. sequences - 1 ({config.sequences - 1})"

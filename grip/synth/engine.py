@@ -4,7 +4,8 @@
 ``generate`` runs them grouped by object (one worker owns an object: its cleaned mesh,
 distance structure, physics checker and grasp library) on ``workers`` processes and
 writes ``sequences/<split>/<id>.h5``, ``meshes/<object>.ply``,
-``grasp_library/<object>.json`` and the dataset card (``card.json``, ``card.md``).
+``grasp_library/<object>.json`` and the dataset card (``card.json``, ``card.md``, with contact sheets of
+each grasp type in ``examples/``).
 
 Every random draw of job ``i`` comes from ``default_rng([seed, i])`` and each object's
 jobs run in index order, so a seed gives byte-identical sequence files whatever the
@@ -25,6 +26,7 @@ from tqdm import tqdm
 
 from grip.synth.card import dataset_card, write_card
 from grip.synth.config import Job, SynthConfig, plan, validate
+from grip.synth.examples import write_examples
 from grip.synth.worker import SequenceResult, run_object
 
 __all__ = ["generate"]
@@ -96,7 +98,9 @@ def generate(config: SynthConfig, out_dir: str | Path, progress: bool = True, re
         bar.update(len(done))
     bar.close()
     results.sort(key=lambda r: r.sequence_id)
-    card = dataset_card(config, results, stats, object_errors, time.perf_counter() - start)
+    seconds = time.perf_counter() - start  # of the sequences: the examples below are the card's
+    examples = write_examples(out, results, config.card_examples, progress) if config.card_examples else {}
+    card = dataset_card(config, results, stats, object_errors, seconds, examples)
     write_card(card, out)
     return card
 

@@ -44,6 +44,11 @@ def _body():
     return _BODY
 
 
+def sequence_file(out: Path, split: str, sequence_id: str) -> Path:
+    """Where a sequence of ``split`` is written under the output folder ``out``."""
+    return out / "sequences" / split / f"{sequence_id}.h5"
+
+
 @dataclass
 class SequenceResult:
     sequence_id: str
@@ -167,7 +172,7 @@ class ObjectWorker:
         result.measured_types = [
             measured_type(g.fingers_in_contact, g.palm_in_contact, g.angles[:, 0]) for _, g in sorted(grasps.items())
         ]
-        write_sequence(seq, self.out / "sequences" / job.split / f"{job.sequence_id}.h5")
+        write_sequence(seq, sequence_file(self.out, job.split, job.sequence_id))
         result.ok, result.frames, result.tilt = True, seq.n_frames, composed.tilt
         result.carried_checked, result.carried_held = reading.carried_checked, reading.carried_held
         result.rule_passed, result.failed_frames = reading.rule_passed, reading.failed_frames

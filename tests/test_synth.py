@@ -17,11 +17,12 @@ from grip.geometry.distance import exact_signed_distance
 from grip.geometry.rotations import axis_angle_to_matrix
 from grip.mesh.cleaned import load_clean_mesh
 from grip.metrics.penetration import intersection_volume, solid
-from grip.render.sheet import sheet_layout
+from grip.render.sheet import keyframes, sheet_layout
 from grip.synth import config as synth_config
 from grip.synth import engine
 from grip.synth.config import SynthConfig, SynthConfigError, load_config, plan, splits, validate
 from grip.synth.engine import generate
+from grip.synth.examples import example_frames
 from grip.synth.gates import check_sequence
 
 TINY = SynthConfig(
@@ -79,21 +80,25 @@ def test_every_sequence_is_written_or_named_and_the_card_counts_them(tiny):
 
 
 def test_the_card_shows_a_contact_sheet_of_each_written_type(tiny):
-    """Each grasp type written has its example sheet: a PNG of the sheet's layout (4 keyframes, 3 rows) that
-    shows more than the background, linked from card.md; the sheets do not change the config's hash."""
+    """Each grasp type written has its example sheet: a PNG of the sheet's layout (the keyframes, plus the held
+    frame turned most when the carry tilts; 3 rows) that shows more than the background, linked from card.md;
+    the sheets do not change the config's hash."""
     out, card = tiny
     written = {r["grasp_type"] for r in card["sequences_list"] if r["ok"]}
     assert set(card["grasp_types"]) >= written and written
-    *_, size = sheet_layout(4, (640, 480))
     for name in written:
         (example,) = card["grasp_types"][name]["examples"]  # card_examples = 1
         assert "error" not in example, example
+        (path,) = (out / "sequences").rglob(f"{example['sequence']}.h5")
+        seq = read_sequence(path)
+        assert seq.object_id == example["object"]
+        frames = example_frames(seq)
+        assert set(keyframes(seq.phase, seq.n_frames)) <= set(frames) and len(frames) <= 6
+        *_, size = sheet_layout(len(frames), (640, 480))
         image = np.asarray(Image.open(out / example["png"]).convert("RGB"))
         assert image.shape == (size[1], size[0], 3)
         assert image.reshape(-1, 3).std(0).min() > 10  # body, hands and object drawn, not one flat colour
         assert f"]({example['png']})" in (out / "card.md").read_text()
-        (path,) = (out / "sequences").rglob(f"{example['sequence']}.h5")
-        assert read_sequence(path).object_id == example["object"]
     assert dataclasses.replace(TINY, card_examples=0).digest() == TINY.digest()
     with pytest.raises(SynthConfigError, match="card_examples"):
         validate(dataclasses.replace(TINY, card_examples=-1))
@@ -264,3 +269,38 @@ def test_an_extension_batch_plans_exactly_the_jobs_a_longer_run_adds():
     assert splits(extension) == splits(base)
     with pytest.raises(SynthConfigError, match="first_sequence"):
         synth_config.validate(dataclasses.replace(base, first_sequence=20))
+
+
+def test_fingers_adjust_while_held_and_only_they_differ(tiny, tmp_path):
+    """A run asking every job for a lift: each written sequence with the adjustment is the static run's file
+    (same grasp: same attempts) but for one hand's spare finger, inside the carried hold; its changed frames
+    passed the 1 s hold, and the gates find them again in the file."""
+    out, card = tiny
+    lifted = generate(dataclasses.replace(TINY, finger_adjustments=(("lift", 1.0),)), tmp_path, progress=False)
+    static = {r["sequence_id"]: r for r in card["sequences_list"]}
+    compared = 0
+    for r in lifted["sequences_list"]:
+        if not (r["ok"] and r["adjusted"] and static[r["sequence_id"]]["ok"]):
+            continue
+        assert r["adjusted_checked"] >= 1 and r["adjusted_held"] == r["adjusted_checked"]
+        if r["attempts"] != static[r["sequence_id"]]["attempts"]:
+            continue
+        (a,) = (out / "sequences").rglob(f"{r['sequence_id']}.h5")
+        (b,) = tmp_path.glob(f"sequences/*/{r['sequence_id']}.h5")
+        before, after = read_sequence(a), read_sequence(b)
+        for name in ("pose", "root_orient", "root_transl", "object_rotation", "object_transl", "phase"):
+            np.testing.assert_array_equal(getattr(before, name), getattr(after, name), err_msg=name)
+        differ = np.argwhere(np.abs(after.hands_gt - before.hands_gt).max(-1) > 0)  # (frame, hand, joint)
+        assert len({(h, j // 3) for _, h, j in differ}) == 1  # one finger of one hand
+        held = np.flatnonzero(before.phase == PHASES.index("manipulation"))
+        assert set(differ[:, 0]) <= set(held)
+        assert after.provenance["finger_adjustment"].startswith("lift: ")
+        again = check_sequence(after, b.parent / after.object_mesh)
+        assert again.ok and again.adjusted_checked == r["adjusted_checked"], again.failures
+        compared += 1
+    assert compared >= 1, lifted["sequences_list"]
+    summary = lifted["finger_adjustments"]["lift"]
+    assert summary["planned"] == 3 and summary["frames_held"] == summary["frames_checked"] >= 1
+    (example,) = summary["examples"]
+    frames = example_frames(read_sequence(next(tmp_path.glob(f"sequences/*/{example['sequence']}.h5"))))
+    assert len(frames) >= 5 and (tmp_path / example["png"]).is_file()  # the change frame is a column

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from grip.cli import main
-from grip.synth.config import SynthConfigError, load_config
+from grip.synth.config import SynthConfigError, load_config, plan
 
 
 def test_a_python_tag_is_one_line_naming_the_file_and_never_runs(tmp_path):
@@ -37,3 +39,12 @@ def test_other_bad_files_are_one_line_naming_the_file(tmp_path, text, match):
     with pytest.raises(SynthConfigError, match=match) as info:
         load_config(path)
     assert "\n" not in str(info.value) and str(info.value).startswith(f"{path}: ")
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).parents[1] / "config" / "synth").glob("*.yaml")), ids=str)
+def test_every_shipped_synth_config_loads_and_plans(path):
+    config = load_config(path)
+    jobs = plan(config)
+    assert len(jobs) == config.sequences - config.first_sequence
+    kinds = {j.use_motion for j in jobs} | {j.finger_adjustment for j in jobs}
+    assert kinds <= {"", *dict(config.use_motions), *dict(config.finger_adjustments)}

@@ -147,6 +147,7 @@ def render_preview(
     progress: bool | None = None,
     output_hand_colors: list[np.ndarray] | None = None,
     output_label: str = "upgraded hands",
+    sheet_frames: list[int] | None = None,
 ) -> dict:
     """Side-by-side MP4 (input vs upgraded hands) and contact sheet PNG of one sequence.
 
@@ -161,6 +162,7 @@ def render_preview(
         output_hand_colors: optional [left (T, Vh + 1, 3), right] per-vertex colours of the upgraded
             hands (e.g. ``distance_colors``: penetration red, contact green); default all pink.
         output_label: what the right-hand side shows (e.g. "ground-truth hands").
+        sheet_frames: the contact sheet's columns (default: ``grip.render.sheet.keyframes``).
     Returns: frame counts, keyframes, sizes and timings (s).
     """
     start = time.perf_counter()
@@ -185,7 +187,7 @@ def render_preview(
             result |= {f"mp4_{k}": v for k, v in video.items() if k != "frames"}
         if out_png is not None:
             t0 = time.perf_counter()
-            result |= {"png": str(out_png), **write_contact_sheet(scene, plan, out_png, size, mask)}
+            result |= {"png": str(out_png), **write_contact_sheet(scene, plan, out_png, size, mask, sheet_frames)}
             result["png_s"] = round(time.perf_counter() - t0, 3)
     finally:
         renderer.release()
@@ -203,10 +205,12 @@ def render_file(
     size: tuple[int, int] = (640, 480),
     model_dir: str | Path | None = None,
     body=None,
+    sheet_frames: list[int] | None = None,
 ) -> dict:
     """``render_preview`` of a sequence file: its input hands against those of ``upgraded_file`` (default: the
     file's own ground-truth fingers). ``mesh`` defaults to the file's ``object/mesh``; ``body`` to the file's
-    body model (``model_dir``: SMPL-X files). ``SequenceFormatError`` when neither hands are there."""
+    body model (``model_dir``: SMPL-X files); ``sheet_frames`` the sheet's columns (default: its keyframes).
+    ``SequenceFormatError`` when neither hands are there."""
     seq = read_sequence(sequence_file)
     body = body or load_body_model(seq.body_model, model_dir=model_dir, gender=seq.gender)
     rotations = seq.joint_rotations(body.dtype)
@@ -218,7 +222,9 @@ def render_file(
     else:
         raise SequenceFormatError(sequence_file, "hands_gt/finger_rotvec", "absent: pass an upgraded file")
     mesh = mesh or object_mesh_path(seq, sequence_file)
-    return render_preview(body, seq, mesh, rotations, output, out_mp4, out_png, size=size, output_label=label)
+    return render_preview(
+        body, seq, mesh, rotations, output, out_mp4, out_png, size=size, output_label=label, sheet_frames=sheet_frames
+    )
 
 
 def render_video(

@@ -36,10 +36,11 @@ def dataset_card(
     stats: dict[str, dict],
     object_errors: dict[str, str],
     seconds: float,
-    examples: dict[str, list[dict]] | None = None,
+    examples: dict[str, dict[str, list[dict]]] | None = None,
 ) -> dict:
     """Counts, splits, gate statistics, physics of carried frames, timing, seed and config hash; ``examples``
-    type -> its contact sheets (``grip.synth.examples.write_examples``)."""
+    section -> kind -> its contact sheets (``grip.synth.examples.write_examples``)."""
+    examples = examples or {}
     ok = [r for r in results if r.ok]
     gates: dict[str, Any] = Counter()
     volumes, depths, fingers = [], [], []
@@ -78,7 +79,9 @@ def dataset_card(
         "objects_used": objects_used,
         "per_object": per_object(config, results, stats),
         "hands": dict(Counter("+".join(r.sides) for r in ok)),
-        "grasp_types": grasp_types(config, results, examples or {}),
+        "grasp_types": grasp_types(config, results, examples.get("grasp_types", {})),
+        "finger_adjustments": finger_adjustments(results, examples.get("finger_adjustments", {})),
+        "use_motions": use_motions(results, examples.get("use_motions", {})),
         "gates": {
             **gates,
             "acceptance_rate": gates["passed_hold"] / gates["candidates"] if gates["candidates"] else None,
@@ -135,6 +138,44 @@ def grasp_types(config: SynthConfig, results: list[SequenceResult], examples: di
             "share_of_written": len(done) / written if written else None,
             "measured_hands": dict(Counter(m for r in done for m in r.measured_types)),
             "requires": grasp_type(name).describe(config.grasp.min_fingers),
+            "examples": examples.get(name, []),
+        }
+    return out
+
+
+def finger_adjustments(results: list[SequenceResult], examples: dict[str, list[dict]]) -> dict[str, dict]:
+    """kind -> jobs that asked for it, written sequences, those written with the adjustment laid (a grasp with
+    a spare finger and a long enough carried hold), and the frames where the fingers change most that went
+    through the 1 s hold (all of them held: a gate)."""
+    out = {}
+    for name in sorted({r.finger_adjustment for r in results} - {""}):
+        mine = [r for r in results if r.finger_adjustment == name]
+        done = [r for r in mine if r.ok]
+        out[name] = {
+            "planned": len(mine),
+            "written": len(done),
+            "with_adjustment": sum(bool(r.adjusted) for r in done),
+            "frames_checked": sum(r.adjusted_checked for r in done),
+            "frames_held": sum(r.adjusted_held for r in done),
+            "examples": examples.get(name, []),
+        }
+    return out
+
+
+def use_motions(results: list[SequenceResult], examples: dict[str, list[dict]]) -> dict[str, dict]:
+    """kind -> jobs that asked for it, written sequences, compositions tried and rejected, and the carried frames
+    checked and held of the written ones."""
+    out = {}
+    for name in sorted({r.use_motion for r in results} - {""}):
+        mine = [r for r in results if r.use_motion == name]
+        done = [r for r in mine if r.ok]
+        out[name] = {
+            "planned": len(mine),
+            "written": len(done),
+            "compositions": sum(r.attempts for r in mine),
+            "rejected": sum(len(r.rejected) for r in mine),
+            "carried_checked": sum(r.carried_checked for r in done),
+            "carried_held": sum(r.carried_held for r in done),
             "examples": examples.get(name, []),
         }
     return out
@@ -202,13 +243,44 @@ def _written_gates_markdown(w: dict) -> str:
 
 
 def _examples_markdown(types: dict) -> list[str]:
-    """Each type's contact sheets (keyframes; wide view, input hands, ground-truth hands) as images."""
+    """Each kind's contact sheets (keyframes; wide view, input hands, ground-truth hands) as images."""
     lines = []
     for name, v in types.items():
         for e in v.get("examples", []):
             what = f"{name}: `{e['sequence']}` ({e['object']})"
             lines += ["", f"![{what}]({e['png']})" if "png" in e else f"{what}: no sheet ({e['error']})"]
     return lines
+
+
+def _adjustments_markdown(kinds: dict) -> list[str]:
+    if not kinds:
+        return []
+    lines = [
+        "",
+        "## Finger adjustments while held",
+        "| kind | planned | written | with the adjustment | changed frames through the 1 s hold | held |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, v in kinds.items():
+        row = (name, v["planned"], v["written"], v["with_adjustment"], v["frames_checked"], v["frames_held"])
+        lines.append("| " + " | ".join(map(str, row)) + " |")
+    return lines + _examples_markdown(kinds)
+
+
+def _uses_markdown(kinds: dict) -> list[str]:
+    if not kinds:
+        return []
+    lines = [
+        "",
+        "## Use motions",
+        "| kind | planned | written | compositions | rejected | carried frames checked | held |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, v in kinds.items():
+        row = (name, *(v[k] for k in ("planned", "written", "compositions", "rejected")))
+        row += (v["carried_checked"], v["carried_held"])
+        lines.append("| " + " | ".join(map(str, row)) + " |")
+    return lines + _examples_markdown(kinds)
 
 
 def card_markdown(card: dict) -> str:
@@ -240,6 +312,8 @@ def card_markdown(card: dict) -> str:
             for k, v in card["grasp_types"].items()
         ),
         *_examples_markdown(card["grasp_types"]),
+        *_adjustments_markdown(card.get("finger_adjustments", {})),
+        *_uses_markdown(card.get("use_motions", {})),
         "",
         "## Grasp gates",
         f"Candidates {g['candidates']}: depth <= 5 mm {g['passed_depth']}, volume <= 1 cm^3 {g['passed_volume']}, "

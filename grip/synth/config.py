@@ -20,6 +20,7 @@ import yaml
 
 from grip.files import sha256_file
 from grip.physics.stability import PhysicsConfig
+from grip.synth.adjust import ADJUSTMENTS
 from grip.synth.gates import SYNTH_PHYSICS, SequenceGateConfig
 from grip.synth.grasp import GraspConfig
 from grip.synth.grasp_types import GRASP_TYPES, draw_type
@@ -33,18 +34,24 @@ from grip.synth.objects import (
     own_entry,
     split_of,
 )
+from grip.synth.use import USE_MOTIONS
 
 PHENOTYPE_KEYS = ("gender", "age", "muscle", "weight", "height", "proportions")
 
 
 LATER_KEYS = (
     *("first_sequence", "volume_frames", "min_rule_share", "min_hold_share"),
-    *("own_objects", "own_object_folder", "own_object_units", "grasp_types"),
+    *("own_objects", "own_object_folder", "own_object_units", "grasp_types", "finger_adjustments", "use_motions"),
 )
 # the sections' keys added later, the same way: (section, its class, keys)
 LATER_SECTION_KEYS = (
     ("physics", PhysicsConfig, ("rest_steps", "rest_speed", "rest_angular_speed")),
     ("grasp", GraspConfig, ("pinch_weight",)),
+    (
+        "motion",
+        MotionConfig,
+        ("use_lift", "use_tilt", "pour_angle", "inspect_height", "inspect_distance", "inspect_angle"),
+    ),
 )
 
 
@@ -87,6 +94,10 @@ class SynthConfig:
     input_hands: str = "flat"
     # (type, share) pairs: each job draws a grasp type among those that fit its hands (grip.synth.grasp_types)
     grasp_types: tuple[tuple[str, float], ...] = (("power", 1.0),)
+    # (kind, share) pairs: the share of jobs whose fingers adjust while held (grip.synth.adjust; sum <= 1)
+    finger_adjustments: tuple[tuple[str, float], ...] = ()
+    # (kind, share) pairs: the share of jobs whose carried part is a use motion (grip.synth.use; sum <= 1)
+    use_motions: tuple[tuple[str, float], ...] = ()
     workers: int = 2
     card_examples: int = 1  # contact sheets of each grasp type in the dataset card (0: none); not in the hash
     max_attempts: int = 6
@@ -135,8 +146,8 @@ class SynthConfig:
                 kwargs[key] = _own_objects(value, base)
             elif key == "own_object_folder":
                 kwargs[key] = str(_resolve(str(value), base)) if value else ""
-            elif key == "grasp_types":
-                kwargs[key] = _grasp_types(value)
+            elif key in ("grasp_types", "finger_adjustments", "use_motions"):
+                kwargs[key] = _shares(key, value)
             elif isinstance(value, list):
                 kwargs[key] = tuple(value)
             else:
@@ -154,10 +165,13 @@ def _section(kind: type, name: str, value: dict[str, Any]):
     return kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in value.items()})
 
 
-def _grasp_types(value: Any) -> tuple[tuple[str, float], ...]:
-    """The config's ``grasp_types`` mapping (type -> share) as sorted (type, share) pairs."""
+def _shares(key: str, value: Any) -> tuple[tuple[str, float], ...]:
+    """The config's ``grasp_types`` / ``finger_adjustments`` mapping (name -> share) as sorted pairs."""
     if not isinstance(value, dict):
-        raise SynthConfigError("grasp_types: expected a mapping of grasp type to share, e.g. {power: 0.7, flat: 0.3}")
+        example = {"grasp_types": "{power: 0.7, flat: 0.3}", "finger_adjustments": "{lift: 0.2, loosen: 0.1}"}.get(
+            key, "{pour: 0.2, inspect: 0.2}"
+        )
+        raise SynthConfigError(f"{key}: expected a mapping of name to share, e.g. {example}")
     return tuple(sorted((str(k), v) for k, v in value.items()))
 
 
@@ -250,6 +264,14 @@ def validate(config: SynthConfig) -> None:
             raise SynthConfigError(f"grasp_types.{name}: a share is a number >= 0, got {share!r}")
     if not sum(share for _, share in config.grasp_types) > 0:
         raise SynthConfigError("grasp_types: at least one share must be > 0")
+    for key, known in (("finger_adjustments", ADJUSTMENTS), ("use_motions", USE_MOTIONS)):
+        for name, share in getattr(config, key):
+            if name not in known:
+                raise SynthConfigError(f"{key}: unknown kind {name!r}; known: {', '.join(known)}")
+            if not (isinstance(share, int | float) and share >= 0 and np.isfinite(share)):
+                raise SynthConfigError(f"{key}.{name}: a share is a number >= 0, got {share!r}")
+        if sum(share for _, share in getattr(config, key)) > 1.0 + 1e-9:
+            raise SynthConfigError(f"{key}: the shares are of all jobs and must add up to <= 1")
     if config.own_object_units not in ("m", "cm", "mm"):
         raise SynthConfigError(f"own_object_units must be m, cm or mm, got {config.own_object_units!r}")
     if config.own_objects or config.own_object_folder:
@@ -265,6 +287,8 @@ class Job:
     subject: int
     sides: tuple[str, ...]
     grasp_type: str = "power"
+    finger_adjustment: str = ""  # grip.synth.adjust kind, "" for none
+    use_motion: str = ""  # grip.synth.use kind, "" for a plain carry
 
 
 def object_entries(config: SynthConfig) -> dict:
@@ -292,9 +316,9 @@ def plan(config: SynthConfig) -> list[Job]:
     """The jobs of a config: objects cycle through a seeded permutation, so every object is used.
 
     Job ``i`` depends only on the seed and ``i``, so ``first_sequence: N`` plans exactly the jobs
-    N.. that a config with more ``sequences`` would add (same objects, subjects, sides, splits). Its grasp type
-    comes from a draw of its own (``default_rng([seed, 5, i])``): the other draws are those of configs older
-    than grasp types.
+    N.. that a config with more ``sequences`` would add (same objects, subjects, sides, splits). Its grasp type,
+    finger adjustment and use motion come from draws of their own (``default_rng([seed, 5, i])``, ``[seed, 6, i]``,
+    ``[seed, 7, i]``): the other draws are those of configs older than them.
     """
     entries = object_entries(config)
     split = splits(config)
@@ -311,8 +335,22 @@ def plan(config: SynthConfig) -> list[Job]:
         else:
             sides = ("left",) if u < config.bimanual_small_share + config.left_share else ("right",)
         kind = draw_type(dict(config.grasp_types), len(sides), np.random.default_rng([config.seed, 5, i]))
-        jobs.append(Job(i, f"{object_id}_s{subject:02d}_{i:05d}", object_id, split[object_id], subject, sides, kind))
+        adjust = draw_share(dict(config.finger_adjustments), np.random.default_rng([config.seed, 6, i]))
+        use = draw_share(dict(config.use_motions), np.random.default_rng([config.seed, 7, i]))
+        sequence_id = f"{object_id}_s{subject:02d}_{i:05d}"
+        jobs.append(Job(i, sequence_id, object_id, split[object_id], subject, sides, kind, adjust, use))
     return jobs
+
+
+def draw_share(shares: dict[str, float], rng: np.random.Generator) -> str:
+    """A name of ``shares`` (name -> share of all jobs, summing to <= 1) with probability its share, "" (none)
+    with the rest."""
+    u, total = rng.uniform(), 0.0
+    for name in sorted(shares):
+        total += shares[name]
+        if u < total:
+            return name
+    return ""
 
 
 def subject_shape(config: SynthConfig, subject: int) -> np.ndarray:

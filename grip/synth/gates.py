@@ -15,7 +15,9 @@ arrays (the ground-truth hands posed by the body model in float64), before it is
   ``contact_threshold`` of the surface; the type is the file's ``grasp_type`` provenance);
 * physics: on ``carried_checks`` evenly spaced carried frames (the object off the table) the
   object, among the static hands, passes the 5-step rule and the 1 s hold with the world's
-  gravity on at least ``min_rule_share`` and ``min_hold_share`` of them.
+  gravity on at least ``min_rule_share`` and ``min_hold_share`` of them; and the 1 s hold on each
+  carried frame where the fingers are farthest from the grasp (``finger_change_frames``: one frame
+  per excursion of fingers that adjust while held, ``grip.synth.adjust``; a static hold has none).
 
 Everything is read from the sequence's own arrays, so any file the engine wrote (canonical, or
 converted to the generic format) can be checked again (``check_sequence``): held frames are the
@@ -48,6 +50,7 @@ from grip.synth.hand import GraspHand
 from grip.synth.library import GraspSource
 
 LIFT_CLEARANCE = 0.005  # m above the table: a frame is carried
+FINGER_CHANGE = 0.02  # rad: a held frame whose fingers differ more from the grasp is a change (finger_change_frames)
 # Soft finger pads: a static rigid hand cannot squeeze, so compliant contacts (3000 N/m, 30 N s/m) stand in
 # for the pads' give. Measured on 32 candidates of 4 objects: 1 s holds went from 4 (rigid) to 8.
 # These are the calibrated ``grip`` protocol's settings: the physics stage reads written data the same way,
@@ -78,6 +81,8 @@ class GateReading:
     rule_passed: int = 0
     carried_held: int = 0
     failed_frames: list[int] = field(default_factory=list)  # carried frames that did not hold
+    adjusted_checked: int = 0  # carried frames where the fingers change most (finger_change_frames)
+    adjusted_held: int = 0
     failures: list[str] = field(default_factory=list)
 
     @property
@@ -128,6 +133,18 @@ def grasping_hands(seq: Sequence, held: np.ndarray) -> list[int]:
     if seq.contact is None:
         raise ValueError(f"{seq.sequence_id}: the gates need the contact labels of every frame")
     return [h for h in range(2) if seq.contact[held, h].mean() > 0.5]
+
+
+def finger_change_frames(seq: Sequence, held: np.ndarray, hands: list[int]) -> np.ndarray:
+    """(K,) held frames where the ``hands``' ground-truth fingers are farthest from the grasp (their pose at the
+    first held frame): one frame per run of frames that differ from it by more than ``FINGER_CHANGE``."""
+    if not len(held) or not hands:
+        return held[:0]
+    fingers = seq.hands_gt[held][:, hands]  # (H, G, 15, 3) axis-angle
+    change = np.abs(fingers - fingers[0]).max(axis=(1, 2, 3))  # (H,) rad
+    moving = np.r_[False, change > FINGER_CHANGE, False]
+    edges = np.flatnonzero(np.diff(moving.astype(np.int8)))
+    return np.array([held[a + int(change[a:b].argmax())] for a, b in zip(edges[::2], edges[1::2], strict=True)], int)
 
 
 def spaced(frames: np.ndarray, count: int) -> np.ndarray:
@@ -197,20 +214,45 @@ class SequenceGates:
         return reading
 
     def _physics(self, seq: Sequence, hands: dict, held: np.ndarray, reading: GateReading) -> None:
-        """The 5-step rule and the 1 s hold, world gravity, on evenly spaced carried frames."""
-        frames = spaced(carried_frames(seq, self.object_vertices, held), self.config.carried_checks)
+        """The 5-step rule and the 1 s hold, world gravity, on evenly spaced carried frames; the 1 s hold too on
+        each carried frame where the fingers change most (``finger_change_frames``)."""
+        carried = carried_frames(seq, self.object_vertices, held)
+        frames = spaced(carried, self.config.carried_checks)
         if not len(frames):
             reading.failures.append("the object is never lifted off the table")
             return
-        surfaces = hand_surfaces(seq, hands["left"].body, hands["left"].poser, frames)
         grasping = grasping_hands(seq, held)
+        changed = np.intersect1d(finger_change_frames(seq, held, grasping), carried)
+        readings = self._simulate(seq, hands, grasping, np.r_[frames, changed], cached=len(frames))
+        for t, found in zip(frames, readings, strict=False):
+            reading.rule_passed += int(found.rule_stable)
+            reading.carried_held += int(found.hold_stable)
+            if not found.hold_stable:
+                reading.failed_frames.append(int(t))
+        reading.carried_checked = n = len(frames)
+        if reading.rule_passed < self.config.min_rule_share * n:
+            reading.failures.append(f"5-step rule on {reading.rule_passed}/{n} carried frames")
+        if reading.carried_held < self.config.min_hold_share * n:
+            reading.failures.append(f"1 s hold on {reading.carried_held}/{n} carried frames")
+        reading.adjusted_checked = len(changed)
+        reading.adjusted_held = sum(int(r.hold_stable) for r in readings[len(frames) :])
+        if reading.adjusted_held < reading.adjusted_checked:
+            reading.failures.append(
+                f"1 s hold on {reading.adjusted_held}/{reading.adjusted_checked} frames where the fingers change"
+            )
+
+    def _simulate(self, seq: Sequence, hands: dict, grasping: list[int], frames: np.ndarray, cached: int) -> list:
+        """The physics reading of each of ``frames``; the first ``cached`` share readings between frames whose
+        gravity (object frame) and hands agree to 1 degree and 1 mm (the same problem), the rest are each
+        simulated."""
+        surfaces = hand_surfaces(seq, hands["left"].body, hands["left"].poser, frames)
         simulated: list[tuple[np.ndarray, np.ndarray, object]] = []
+        out = []
         for k, t in enumerate(frames):
             R, tr = seq.object_rotation[t], seq.object_transl[t]
             local = [(surfaces[h][k] - tr) @ R for h in grasping]  # R^T (p - t)
             gravity = R.T @ np.array([0.0, 0.0, -1.0])
             anchor = np.concatenate([v[:: max(1, len(v) // 64)] for v in local])
-            # frames whose gravity (object frame) and hands agree to 1 degree and 1 mm: the same problem
             found = next(
                 (
                     r
@@ -219,22 +261,15 @@ class SequenceGates:
                 ),
                 None,
             )
-            if found is None:
+            if found is None or k >= cached:
                 meshes = [
                     m for h, v in zip(grasping, local, strict=True) for m in self.source.static(hands[HANDS[h]], v)
                 ]
                 found = self.source.physics.check(meshes, np.eye(3), np.zeros(3), gravity)
-                simulated.append((gravity, anchor, found))
-            reading.rule_passed += int(found.rule_stable)
-            reading.carried_held += int(found.hold_stable)
-            if not found.hold_stable:
-                reading.failed_frames.append(int(t))
-        reading.carried_checked = len(frames)
-        n = len(frames)
-        if reading.rule_passed < self.config.min_rule_share * n:
-            reading.failures.append(f"5-step rule on {reading.rule_passed}/{n} carried frames")
-        if reading.carried_held < self.config.min_hold_share * n:
-            reading.failures.append(f"1 s hold on {reading.carried_held}/{n} carried frames")
+                if k < cached:
+                    simulated.append((gravity, anchor, found))
+            out.append(found)
+        return out
 
 
 def _file_grasp_type(seq: Sequence) -> GraspType:

@@ -16,6 +16,7 @@ its own grasp on the moving object.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,9 +27,11 @@ from grip.body.base import HANDS, BodyModel
 from grip.data.sequence import PHASES, Sequence
 from grip.geometry.rotations import matrix_to_axis_angle
 from grip.geometry.trajectory import min_jerk
+from grip.synth.adjust import AdjustmentRequest, FingerAdjustment, apply_adjustment, draw_adjustment
 from grip.synth.grasp import GraspCandidate, preshape_angles
 from grip.synth.hand import GraspHand
 from grip.synth.ik import ArmIK
+from grip.synth.use import UseRequest, axis_rotation, inspect_poses, pour_poses
 
 
 class CompositionError(RuntimeError):
@@ -61,6 +64,13 @@ class MotionConfig:
     pre_distance: float = 0.09  # wrist distance from the grasp at the pre-grasp key
     max_ik_position: float = 0.005
     max_ik_rotation: float = 0.15
+    # use motions (grip.synth.use): their lift and turn take these times instead of ``lift`` and ``tilt``
+    use_lift: tuple[float, float] = (1.0, 1.5)
+    use_tilt: tuple[float, float] = (0.8, 1.3)
+    pour_angle: tuple[float, float] = (0.9, 1.5)  # rad the object tips when pouring
+    inspect_height: tuple[float, float] = (0.45, 0.6)  # m above the table top, the object's centre: chest to face
+    inspect_distance: tuple[float, float] = (0.15, 0.22)  # m from the pelvis to the object's near side
+    inspect_angle: tuple[float, float] = (0.7, 1.3)  # rad the object turns to show another side
 
 
 @dataclass
@@ -72,6 +82,7 @@ class Composed:
     carried: np.ndarray  # (T,) bool: object lifted off the table
     keys: dict[str, int] = field(default_factory=dict)
     tilt: float = 0.0
+    adjustment: FingerAdjustment | None = None  # the fingers' adjustment while held (grip.synth.adjust)
 
 
 def _u(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
@@ -87,10 +98,6 @@ def _translate(frame: np.ndarray, offset: np.ndarray) -> np.ndarray:
 def _rot_z(angle: float) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
-    return roma.rotvec_to_rotmat(torch.as_tensor(axis / np.linalg.norm(axis) * angle)).numpy()
 
 
 def stand_height(body: BodyModel, shape: torch.Tensor) -> float:
@@ -259,13 +266,18 @@ def _key_targets(
     grasp_world = lifted @ scene.grasps[primary].wrist
     if len(sides) == 1:  # turn about the forearm (the hand's distal axis) through the wrist
         turn = np.eye(4)
-        turn[:3, :3] = _axis_rotation(scene.hands[primary].distal, tilt)
+        turn[:3, :3] = axis_rotation(scene.hands[primary].distal, tilt)
         tilted = grasp_world @ turn @ np.linalg.inv(scene.grasps[primary].wrist)
     else:  # tip the object towards the body about the across-body axis through its centre
         tilted = lifted.copy()
-        tilted[:3, :3] = _axis_rotation(np.array([1.0, 0.0, 0.0]), tilt) @ lifted[:3, :3]
+        tilted[:3, :3] = axis_rotation(np.array([1.0, 0.0, 0.0]), tilt) @ lifted[:3, :3]
     down = _translate(place, np.array([shift[0], shift[1], 0.0]))
-    objects = {"contact": place, "lifted": lifted, "tilted": tilted, "down": down}
+    return _wrist_keys(scene, {"contact": place, "lifted": lifted, "tilted": tilted, "down": down}, config)
+
+
+def _wrist_keys(scene: Scene, objects: dict[str, np.ndarray], config: MotionConfig) -> dict[str, dict[str, np.ndarray]]:
+    """Wrist targets per key and grasping side for the object poses ``objects`` (also kept under "object")."""
+    sides = list(scene.grasps)
     keys: dict[str, dict[str, np.ndarray]] = {"object": objects}
     for name, pose in objects.items():
         keys[name] = {side: pose @ scene.grasps[side].wrist for side in sides}
@@ -276,6 +288,26 @@ def _key_targets(
             volar = target[:3, :3] @ scene.hands[side].volar
             keys[name][side] = _translate(target, -volar * config.pre_distance + np.array([0.0, 0.0, 0.03]))
     return keys
+
+
+def _use_keys(
+    scene: Scene, keys: dict, use: UseRequest, config: MotionConfig, table: float
+) -> tuple[dict[str, dict[str, np.ndarray]], float]:
+    """``keys`` with the lifted and tilted object poses of the use motion ``use`` (``grip.synth.use``), and the
+    angle it turns the object by."""
+    sides = list(scene.grasps)
+    wrist = scene.grasps[sides[0]].wrist
+    place, rng = keys["object"]["contact"], use.rng
+    sign = float(rng.choice([-1.0, 1.0]))
+    if use.kind == "pour":
+        angle = _u(rng, config.pour_angle)
+        lifted, tilted = pour_poses(place, wrist, scene.object_vertices, sides, _u(rng, config.lift_height), angle)
+    else:
+        angle = sign * _u(rng, config.inspect_angle)
+        height, distance = _u(rng, config.inspect_height), _u(rng, config.inspect_distance)
+        distal, vertices = scene.hands[sides[0]].distal, scene.object_vertices
+        lifted, tilted = inspect_poses(place, wrist, distal, vertices, sides, table, height, distance, angle)
+    return _wrist_keys(scene, keys["object"] | {"lifted": lifted, "tilted": tilted}, config), angle
 
 
 def _check_natural(scene: Scene, keys: dict, rest: torch.Tensor, transl: torch.Tensor) -> None:
@@ -372,8 +404,17 @@ def _follow_second_hand(
     return out
 
 
-def compose(scene: Scene, rng: np.random.Generator, config: MotionConfig = MotionConfig()) -> Composed:
-    """One sequence of ``scene``; raises ``CompositionError`` when a key is out of reach."""
+def compose(
+    scene: Scene,
+    rng: np.random.Generator,
+    config: MotionConfig = MotionConfig(),
+    adjust: AdjustmentRequest | None = None,
+    use: UseRequest | None = None,
+) -> Composed:
+    """One sequence of ``scene``; raises ``CompositionError`` when a key is out of reach. With ``adjust``, the
+    fingers of one grasping hand adjust while the object is carried (``grip.synth.adjust``; none where no
+    finger is spare); with ``use``, the carried part is a use motion (``grip.synth.use``: pour, inspect). Either
+    draws from its own generator: every other draw is as without."""
     body = scene.body
     table = _u(rng, config.table_height)
     transl = torch.tensor([0.0, 0.0, stand_height(body, scene.shape)], dtype=torch.float64)
@@ -381,9 +422,13 @@ def compose(scene: Scene, rng: np.random.Generator, config: MotionConfig = Motio
     tilt = _u(rng, config.tilt_angle) * rng.choice([-1.0, 1.0]) if rng.uniform() < config.tilt_probability else 0.0
     place = _placement(scene, rng, config, table)
     keys = _key_targets(scene, place, rng, config, tilt)
+    timing = config
+    if use is not None:
+        keys, tilt = _use_keys(scene, keys, use, config, table)
+        timing = dataclasses.replace(config, lift=config.use_lift, tilt=config.use_tilt)
     _check_natural(scene, keys, rest, transl)
     solved = _solve_keys(scene, keys, rest, transl, config)
-    timeline = Timeline(config, rng, tilt != 0.0)
+    timeline = Timeline(timing, rng, tilt != 0.0)
     T = timeline.n_frames
     key_frames = [timeline.frames[name] for name in Timeline.ORDER]
     rotations = _interpolate_keys(key_frames, torch.stack([solved[n] for n in Timeline.ORDER]), T)
@@ -399,6 +444,12 @@ def compose(scene: Scene, rng: np.random.Generator, config: MotionConfig = Motio
     if len(scene.grasps) == 2:
         rotations = _follow_second_hand(scene, rotations, transl_t, objects, held, config)
     angles = _interpolate_angles(key_frames, _finger_keys(scene, rng, config), T)
+    adjustment = None
+    if adjust is not None:
+        window = (timeline.frames["lifted"], timeline.frames["untilted"])
+        adjustment = draw_adjustment(adjust.kind, scene.grasps, window, config.fps, adjust.min_fingers, adjust.rng)
+        if adjustment is not None:
+            angles = apply_adjustment(angles, adjustment, body.finger_limits[..., 0, 0].double().numpy())
     fingers = body.fingers_from_angles(torch.as_tensor(angles, dtype=torch.float64))
     rotations = body.set_fingers(rotations, fingers)
     lowest = np.einsum("tij,vj->tvi", objects[:, :3, :3], scene.object_vertices)[..., 2].min(1) + objects[:, 2, 3]
@@ -409,7 +460,11 @@ def compose(scene: Scene, rng: np.random.Generator, config: MotionConfig = Motio
         "tilt_rad": f"{tilt:.4f}",
         "grasping": ",".join(scene.grasps),
     }
-    return Composed(sequence, table, carried, dict(timeline.frames), tilt)
+    if adjustment is not None:
+        sequence.provenance["finger_adjustment"] = adjustment.describe()
+    if use is not None:
+        sequence.provenance["use_motion"] = use.kind
+    return Composed(sequence, table, carried, dict(timeline.frames), tilt, adjustment)
 
 
 def _as_sequence(

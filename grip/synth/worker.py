@@ -23,6 +23,7 @@ from grip.body.base import HANDS
 from grip.data.sequence import write_sequence
 from grip.files import sha256_file
 from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
+from grip.synth.adjust import AdjustmentRequest
 from grip.synth.config import Job, SynthConfig, gate_config, object_entries, subject_shape
 from grip.synth.gates import SequenceGates, hand_surfaces
 from grip.synth.grasp_types import POWER, grasp_type, measured_type
@@ -31,6 +32,7 @@ from grip.synth.ik import ArmIK
 from grip.synth.library import GraspSource
 from grip.synth.motion import CompositionError, Scene, compose
 from grip.synth.objects import prepare_mesh
+from grip.synth.use import UseRequest
 
 log = logging.getLogger("grip.synth.engine")  # the name synth's log lines have always carried
 
@@ -73,6 +75,16 @@ class SequenceResult:
     seconds: float = 0.0
     grasp_type: str = "power"  # the job's type
     measured_types: list[str] = field(default_factory=list)  # per grasping hand, read from its accepted grasp
+    finger_adjustment: str = ""  # the job's adjustment kind (grip.synth.adjust), "" for none
+    adjusted: str = ""  # the written sequence's adjustment, described ("" when none could be laid)
+    adjusted_checked: int = 0  # carried frames where the fingers change most, through the 1 s hold
+    adjusted_held: int = 0
+    use_motion: str = ""  # the job's use motion (grip.synth.use), "" for a plain carry
+
+    @property
+    def adjusted_kind(self) -> str:
+        """The kind of the adjustment laid on the written sequence ("" for none)."""
+        return self.adjusted.partition(":")[0]
 
 
 class ObjectWorker:
@@ -107,6 +119,7 @@ class ObjectWorker:
         result = SequenceResult(
             job.sequence_id, job.object_id, job.split, job.subject, job.sides, ok=False, grasp_type=job.grasp_type
         )
+        result.finger_adjustment, result.use_motion = job.finger_adjustment, job.use_motion
         kind = grasp_type(job.grasp_type)
         rng = np.random.default_rng([self.config.seed, 4, job.index])
         shape, hands, ik = self._subject(job.subject)
@@ -114,7 +127,7 @@ class ObjectWorker:
         motion = self.config.motion
         composed, reading, error = None, None, "no grasp passed the gates"
         tried: set[int] = set()
-        for _attempt in range(self.config.max_attempts):
+        for attempt in range(self.config.max_attempts):
             found = self.source.request(hands, job.subject, job.sides, rng, across, forward, tried, kind=kind)
             if found is None:
                 break
@@ -134,8 +147,15 @@ class ObjectWorker:
                 across=across,
                 input_hands=self.config.input_hands,
             )
+            adjust = None
+            if job.finger_adjustment:  # its own draws: the composition's are those of the job without
+                adjust_rng = np.random.default_rng([self.config.seed, 6, job.index, attempt])
+                adjust = AdjustmentRequest(job.finger_adjustment, self.config.grasp.min_fingers, adjust_rng)
+            use = None
+            if job.use_motion:
+                use = UseRequest(job.use_motion, np.random.default_rng([self.config.seed, 7, job.index, attempt]))
             try:
-                composed = compose(scene, rng, motion)
+                composed = compose(scene, rng, motion, adjust, use)
             except CompositionError as exc:
                 error, composed = str(exc), None
                 result.rejected.append(f"composition: {error}")
@@ -149,7 +169,7 @@ class ObjectWorker:
             error = "; ".join(reading.failures)
             result.rejected.append(f"gates: {error}")
             physics_only = all("carried frames" in f for f in reading.failures)
-            if physics_only and composed.tilt != 0.0:  # the same grasp, carried level
+            if physics_only and composed.tilt != 0.0 and not job.use_motion:  # the same grasp, carried level
                 motion = dataclasses.replace(motion, tilt_probability=0.0)
             else:
                 tried.add(position)
@@ -176,6 +196,8 @@ class ObjectWorker:
         result.ok, result.frames, result.tilt = True, seq.n_frames, composed.tilt
         result.carried_checked, result.carried_held = reading.carried_checked, reading.carried_held
         result.rule_passed, result.failed_frames = reading.rule_passed, reading.failed_frames
+        result.adjusted = composed.adjustment.describe() if composed.adjustment is not None else ""
+        result.adjusted_checked, result.adjusted_held = reading.adjusted_checked, reading.adjusted_held
         result.depth_mm, result.volume_cm3 = round(reading.depth_mm, 3), round(reading.volume_cm3, 4)
         result.contact_frames = int(contact.any(1).sum())
         result.moved_without_contact = int((moved & ~contact.any(1)).sum())

@@ -10,10 +10,15 @@ import pytest
 import torch
 import trimesh
 
+from grip.data.sequence import PHASES, read_sequence
 from grip.geometry.distance import MeshDistance
 from grip.synth.config import SynthConfig, SynthConfigError, plan
+from grip.synth.engine import generate
+from grip.synth.gates import check_sequence
 from grip.synth.grasp import (
     PAD_DEPTH,
+    TOUCH_DOWN,
+    TOUCH_GAP,
     GraspConfig,
     optimise,
     pinch_axis,
@@ -21,7 +26,7 @@ from grip.synth.grasp import (
     preshape_angles,
     world_surface,
 )
-from grip.synth.grasp_types import FLAT, POWER, PRECISION, draw_type, measured_type
+from grip.synth.grasp_types import FLAT, POWER, PRECISION, TOUCH, draw_type, measured_type
 from grip.synth.hand import GraspHand
 from grip.synth.sdf import GridSDF
 
@@ -42,6 +47,9 @@ T, F = True, False
         (FLAT, (F, T, T, T, F), T, T),  # palm + 3 fingers, thumb free
         (FLAT, (F, T, T, T, T), F, F),  # palm off
         (FLAT, (T, T, T, F, F), T, F),  # 2 fingers only
+        (TOUCH, (F, T, F, F, F), F, T),  # the index pad alone
+        (TOUCH, (T, T, F, F, F), F, F),  # the thumb too: a pinch, not a touch
+        (TOUCH, (F, T, F, F, F), T, F),  # the palm on the object
     ],
 )
 def test_each_type_requires_its_contacts(kind, pads, palm, ok):
@@ -59,7 +67,8 @@ def test_the_measured_type_reads_contacts_and_the_flat_bound():
     assert measured_type(np.array((F, T, T, T, T)), True, straight) == "flat"
     assert measured_type(np.array((T, T, T, T, T)), True, bent) == "power"  # flexed: a wrap, not flat
     assert measured_type(np.array((T, T, F, F, F)), False, bent) == "precision"
-    assert measured_type(np.array((F, T, F, F, F)), False, bent) == "other"
+    assert measured_type(np.array((F, T, F, F, F)), False, bent) == "touch"  # the index pad alone
+    assert measured_type(np.array((F, T, T, F, F)), False, bent) == "other"
 
 
 def test_draws_fit_the_hands_and_follow_the_shares():
@@ -173,3 +182,55 @@ def test_a_pinch_keeps_thumb_and_index_on_the_axis_it_was_placed_on(anny, box):
         return total
 
     assert off_axis(config.pinch_weight) < 0.75 * off_axis(0.0)  # measured: about half
+
+
+def test_a_touch_points_the_index_down_at_the_top(anny, box):
+    mesh, sdf = box
+    hand = GraspHand(anny, torch.full((6,), 0.5, dtype=torch.float64), "right")
+    config = GraspConfig()
+    frames = place_candidates(hand, mesh, sdf, config, np.random.default_rng(2), kind=TOUCH)
+    start = preshape_angles(hand, kind=TOUCH).double().numpy()
+    top = mesh.bounds[1, 2]
+    for frame in frames:
+        np.testing.assert_allclose(frame[:3, :3] @ frame[:3, :3].T, np.eye(3), atol=1e-9)
+        pad = world_surface(hand, frame, start)[hand.groups.pads[1]].mean(0)
+        assert pad[2] == pytest.approx(top + PAD_DEPTH + TOUCH_GAP)  # above a point of the top face
+        assert mesh.bounds[0, 0] <= pad[0] <= mesh.bounds[1, 0] and mesh.bounds[0, 1] <= pad[1] <= mesh.bounds[1, 1]
+        distal = frame[:3, :3] @ hand.distal
+        assert distal[2] == pytest.approx(-np.sin(TOUCH_DOWN))  # pointing down at the surface
+    assert measured_type([F, T, F, F, F], False, start[:, 0]) == "touch"
+    on_a_corner = np.eye(4)
+    on_a_corner[:3, :3] = trimesh.geometry.align_vectors([1.0, 1.0, 1.0], [0.0, 0.0, 1.0])[:3, :3]
+    tipped = mesh.copy().apply_transform(on_a_corner)  # every face normal at most 0.58 upwards
+    with pytest.raises(ValueError, match="faces up"):
+        place_candidates(hand, tipped, sdf, config, np.random.default_rng(2), kind=TOUCH)
+
+
+def test_a_touch_sequence_leaves_the_object_where_it_is(tmp_path):
+    """A touch job: written with the index pad on the object on every held frame, the object never moving,
+    no physics gate (nothing is carried), and the gates read from the file pass with its type."""
+    config = SynthConfig(
+        name="touch",
+        seed=7,
+        sequences=2,
+        subjects=1,
+        objects=("toy_cube", "mug"),
+        test_objects=(),
+        validation_objects=(),
+        left_share=0.5,
+        bimanual_small_share=0.0,
+        grasp_types=(("touch", 1.0),),
+        workers=1,
+        card_examples=0,
+    )
+    card = generate(config, tmp_path, progress=False)
+    assert card["grasp_types"]["touch"]["written"] >= 1, card["failed_sequences"]
+    for path in sorted((tmp_path / "sequences").rglob("*.h5")):
+        seq = read_sequence(path)
+        assert seq.provenance["grasp_type"] == "touch"
+        np.testing.assert_array_equal(seq.object_transl, np.broadcast_to(seq.object_transl[0], seq.object_transl.shape))
+        held = seq.phase == PHASES.index("manipulation")
+        assert held.sum() >= 8 and seq.contact[held].any(1).all()
+        reading = check_sequence(seq, path.parent / seq.object_mesh)
+        assert reading.ok and reading.carried_checked == 0, reading.failures
+    assert card["gates"]["touches"] >= 1 and card["carried_physics"]["checked_frames"] == 0

@@ -6,11 +6,16 @@ import dataclasses
 
 import numpy as np
 import pytest
+import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from grip.body import HANDS, load_body_model
+from grip.data.sequence import PHASES, read_sequence
 from grip.synth.config import SynthConfig, SynthConfigError, plan, validate
-from grip.synth.use import TWO_HAND_SHARE, about, axis_rotation, inspect_poses, pour_poses, shape_axis
+from grip.synth.engine import generate
+from grip.synth.gates import check_sequence
+from grip.synth.use import TWO_HAND_SHARE, about, axis_rotation, inspect_poses, pour_poses, shape_axis, turn_wrists
 
 
 def _pose(yaw: float, at) -> np.ndarray:
@@ -97,3 +102,52 @@ def test_jobs_draw_their_use_on_their_own_and_configs_are_checked():
         validate(dataclasses.replace(base, use_motions=(("juggle", 0.1),)))
     with pytest.raises(SynthConfigError, match="use_motions: the shares"):
         validate(dataclasses.replace(base, use_motions=(("pour", 0.6), ("inspect", 0.6))))
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.floats(-0.4, 0.4).filter(lambda a: abs(a) > 0.01), st.integers(1, 3))
+def test_each_turn_step_turns_the_object_about_its_vertical_through_its_centre(step, steps):
+    box = _box() + np.array([0.01, 0.02, 0.05])
+    wrist = _pose(0.7, [0.0, 0.09, 0.04])
+    wrists = turn_wrists(box, wrist, step, steps)
+    assert len(wrists) == steps + 1 and np.allclose(wrists[0], wrist)
+    centre = box.mean(0)
+    for k, turned in enumerate(wrists):
+        move = wrist @ np.linalg.inv(turned)  # the object's motion in its own frame, the hand held still
+        assert np.allclose(move[:3, :3] @ centre + move[:3, 3], centre)  # about the centre
+        assert np.allclose(move[:3, :3] @ [0.0, 0.0, 1.0], [0.0, 0.0, 1.0])  # about the vertical
+        assert _angle(np.eye(3), move[:3, :3]) == pytest.approx(abs(k * step), abs=1e-9)
+
+
+def test_an_in_hand_turn_turns_the_object_in_the_hand_and_sets_it_down_flat(tmp_path):
+    config = SynthConfig(
+        name="turn",
+        seed=7,
+        sequences=3,
+        subjects=1,
+        objects=("toy_cube",),
+        test_objects=(),
+        validation_objects=(),
+        left_share=0.0,
+        bimanual_small_share=0.0,
+        use_motions=(("turn", 1.0),),
+        workers=1,
+        card_examples=0,
+    )
+    card = generate(config, tmp_path, progress=False)
+    assert card["use_motions"]["turn"]["written"] >= 1, card["failed_sequences"]
+    body = load_body_model("anny", dtype=torch.float64)
+    for path in sorted((tmp_path / "sequences").rglob("*.h5")):
+        seq = read_sequence(path)
+        done, _, rest = seq.provenance["in_hand_turn"].partition(" x ")
+        step = float(rest.split(" rad")[0])
+        poser = body.hand_poser(torch.as_tensor(seq.shape, dtype=torch.float64))
+        with torch.no_grad():
+            pose = poser.pose(seq.joint_rotations(torch.float64), torch.as_tensor(seq.root_transl))
+        wrist = pose.wrist_frames[:, HANDS.index("right")].numpy()  # (T, 4, 4)
+        held = np.flatnonzero(seq.phase == PHASES.index("manipulation"))
+        relative = [wrist[t, :3, :3].T @ seq.object_rotation[t] for t in (held[0], held[-1])]
+        assert _angle(*relative) == pytest.approx(abs(int(done) * step), abs=0.02)  # turned in the hand
+        assert np.allclose(seq.object_rotation[-1][:, 2], [0.0, 0.0, 1.0], atol=0.02)  # set down upright
+        reading = check_sequence(seq, path.parent / seq.object_mesh)
+        assert reading.ok and reading.adjusted_checked >= 1, reading.failures

@@ -1,4 +1,4 @@
-# Variety on the demo's objects and a mug: grasp types (power, flat), fingers that adjust while held
+# Variety on the demo's objects and a mug: grasp types (power, flat, touch), fingers that adjust while held
 # (lift, tap, loosen) and use motions (pour, inspect), each a share of the plan; the card counts each kind
 # and shows a contact sheet of each (examples/). Run with:
 #   grip synth config/synth/variety.yaml --out results/synth_variety
@@ -11,7 +11,7 @@ test_objects: []
 validation_objects: [toy_cylinder]
 left_share: 0.3
 bimanual_small_share: 0.3
-grasp_types: {power: 1.0, flat: 1.0}
+grasp_types: {power: 1.0, flat: 1.0, touch: 0.3}
 finger_adjustments: {lift: 0.2, tap: 0.15, loosen: 0.15}
 use_motions: {pour: 0.25, inspect: 0.25}
 input_hands: flat

@@ -45,7 +45,10 @@ def dataset_card(
     gates: dict[str, Any] = Counter()
     volumes, depths, fingers = [], [], []
     for s in stats.values():
-        for key in ("candidates", "passed_depth", "passed_volume", "passed_contact", "passed_rule", "passed_hold"):
+        for key in (
+            *("candidates", "passed_depth", "passed_volume", "passed_contact", "passed_rule", "passed_hold"),
+            "touches",
+        ):
             gates[key] += s.get(key, 0)
         volumes += s.get("volume_cm3", [])
         depths += s.get("depth_mm", [])
@@ -84,7 +87,10 @@ def dataset_card(
         "use_motions": use_motions(results, examples.get("use_motions", {})),
         "gates": {
             **gates,
-            "acceptance_rate": gates["passed_hold"] / gates["candidates"] if gates["candidates"] else None,
+            # candidates through every gate they have: the 1 s hold, or for a touch the contact gate
+            "acceptance_rate": (gates["passed_hold"] + gates["touches"]) / gates["candidates"]
+            if gates["candidates"]
+            else None,
             "accepted_volume_cm3": _summary(volumes),
             "accepted_depth_mm": _summary(depths),
             "accepted_fingers_in_contact": _summary(fingers),
@@ -317,8 +323,8 @@ def card_markdown(card: dict) -> str:
         "",
         "## Grasp gates",
         f"Candidates {g['candidates']}: depth <= 5 mm {g['passed_depth']}, volume <= 1 cm^3 {g['passed_volume']}, "
-        f"the type's contacts {g['passed_contact']}, 5-step rule {g['passed_rule']}, 1 s hold {g['passed_hold']} "
-        f"(acceptance {g['acceptance_rate']}).",
+        f"the type's contacts {g['passed_contact']}, 5-step rule {g['passed_rule']}, 1 s hold {g['passed_hold']}, "
+        f"touches (no physics gate) {g.get('touches', 0)} (acceptance {g['acceptance_rate']}).",
         f"Accepted grasps' penetration volume: {vol}.",
         "",
         "## Gates on the written frames",

@@ -23,7 +23,7 @@ from grip.physics.stability import PhysicsConfig
 from grip.synth.adjust import ADJUSTMENTS
 from grip.synth.gates import SYNTH_PHYSICS, SequenceGateConfig
 from grip.synth.grasp import GraspConfig
-from grip.synth.grasp_types import GRASP_TYPES, draw_type
+from grip.synth.grasp_types import GRASP_TYPES, draw_type, grasp_type
 from grip.synth.motion import MotionConfig
 from grip.synth.objects import (
     ObjectEntry,
@@ -50,7 +50,10 @@ LATER_SECTION_KEYS = (
     (
         "motion",
         MotionConfig,
-        ("use_lift", "use_tilt", "pour_angle", "inspect_height", "inspect_distance", "inspect_angle"),
+        (
+            *("use_lift", "use_tilt", "pour_angle", "inspect_height", "inspect_distance", "inspect_angle"),
+            *("touch_press", "touch_hold", "turn_step", "turn_steps", "turn_hold"),
+        ),
     ),
 )
 
@@ -337,6 +340,10 @@ def plan(config: SynthConfig) -> list[Job]:
         kind = draw_type(dict(config.grasp_types), len(sides), np.random.default_rng([config.seed, 5, i]))
         adjust = draw_share(dict(config.finger_adjustments), np.random.default_rng([config.seed, 6, i]))
         use = draw_share(dict(config.use_motions), np.random.default_rng([config.seed, 7, i]))
+        if not grasp_type(kind).holds:  # a touch carries nothing: no use of the object, no fingers adjusting
+            adjust = use = ""
+        if use == "turn" and len(sides) == 2:  # a turn in the hand is one hand's
+            use = ""
         sequence_id = f"{object_id}_s{subject:02d}_{i:05d}"
         jobs.append(Job(i, sequence_id, object_id, split[object_id], subject, sides, kind, adjust, use))
     return jobs

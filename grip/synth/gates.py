@@ -18,6 +18,8 @@ arrays (the ground-truth hands posed by the body model in float64), before it is
   gravity on at least ``min_rule_share`` and ``min_hold_share`` of them; and the 1 s hold on each
   carried frame where the fingers are farthest from the grasp (``finger_change_frames``: one frame
   per excursion of fingers that adjust while held, ``grip.synth.adjust``; a static hold has none).
+  A touch (``grip.synth.grasp_types.TOUCH``: it holds nothing, the object stays on the table) has no
+  physics gate.
 
 Everything is read from the sequence's own arrays, so any file the engine wrote (canonical, or
 converted to the generic format) can be checked again (``check_sequence``): held frames are the
@@ -210,7 +212,8 @@ class SequenceGates:
             reading.failures.append(
                 f"penetration {reading.volume_cm3:.2f} cm^3 on a held frame (gate {self.grasp.max_volume_cm3:g})"
             )
-        self._physics(seq, hands, held, reading)
+        if kind.holds:  # a touch holds nothing: the object stays on the table
+            self._physics(seq, hands, held, reading)
         return reading
 
     def _physics(self, seq: Sequence, hands: dict, held: np.ndarray, reading: GateReading) -> None:

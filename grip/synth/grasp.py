@@ -166,7 +166,8 @@ def place_candidates(
     ``facing``: optional (3,) unit direction; only surface points whose outward normal is within
     45 degrees of it are used (the sides of a large object that two hands hold);
     ``distal_towards``: optional (3,) direction the fingers should roughly point along.
-    ``kind.placement`` "pinch" places the hand across the object instead (``place_pinches``).
+    ``kind.placement`` "pinch" places the hand across the object instead (``place_pinches``), "touch" with
+    the index pointing down at a point of the top (``place_touches``).
     """
     points, face = trimesh.sample.sample_surface(mesh, config.candidates * 8, seed=int(rng.integers(2**31)))
     normals = mesh.face_normals[face]
@@ -179,6 +180,8 @@ def place_candidates(
         local = hand.surface(preshape_angles(hand, kind=kind)[None])[0].double().numpy()
     if kind.placement == "pinch":
         frames = place_pinches(hand, mesh, local, points[keep], normals[keep], config.candidates, rng)
+    elif kind.placement == "touch":
+        frames = place_touches(hand, local, points[keep], normals[keep], config.candidates, rng)
     else:
         points, normals = points[keep][: config.candidates], normals[keep][: config.candidates]
         rotations = _frames_facing(normals, hand, rng, distal_towards)
@@ -196,6 +199,37 @@ def place_candidates(
     table = np.maximum(mesh.bounds[0, 2] - world[..., 2], 0).sum(-1)
     order = np.argsort(penetration + table, kind="stable")[: config.optimised]
     return frames[order]
+
+
+TOUCH_UP = 0.7  # a touched surface point's normal has at least this upward component (the object's top)
+TOUCH_DOWN = np.radians(50.0)  # the pointing finger's angle below the horizontal
+TOUCH_GAP = 0.004  # m from the index pad's skin to the surface at placement; the optimiser closes it
+
+
+def place_touches(
+    hand: GraspHand, local: np.ndarray, points: np.ndarray, normals: np.ndarray, count: int, rng: np.random.Generator
+) -> np.ndarray:
+    """(K, 4, 4) wrist frames of a touch: the pre-shaped hand (``local`` (V + 1, 3), wrist frame) with its
+    fingers pointing ``TOUCH_DOWN`` below a random horizontal at an upward-facing surface point (``points``,
+    ``normals`` (N, 3)), the index pad ``TOUCH_GAP`` off it, the palm facing down and back."""
+    up = normals[:, 2] > TOUCH_UP
+    if not up.any():
+        raise ValueError("no surface point of the object faces up: nothing to touch from above")
+    points, normals = points[up][:count], normals[up][:count]
+    pad = local[hand.groups.pads[1]].mean(0)  # the index pad's vertex centroid
+    src = np.column_stack([hand.volar, hand.distal, np.cross(hand.volar, hand.distal)])
+    frames = np.tile(np.eye(4), (len(points), 1, 1))
+    for i, n in enumerate(normals):
+        phi = rng.uniform(0, 2 * np.pi)
+        horizontal = np.array([np.cos(phi), np.sin(phi), 0.0])
+        distal = np.cos(TOUCH_DOWN) * horizontal - np.sin(TOUCH_DOWN) * n
+        distal /= np.linalg.norm(distal)
+        volar = -n - (-n @ distal) * distal
+        volar /= np.linalg.norm(volar)
+        rotation = np.column_stack([volar, distal, np.cross(volar, distal)]) @ src.T
+        frames[i, :3, :3] = rotation
+        frames[i, :3, 3] = points[i] + n * (PAD_DEPTH + TOUCH_GAP) - rotation @ pad
+    return frames
 
 
 MAX_APERTURE = 0.06  # m across the object, the widest pinch placed (the pre-shape opens 7 cm)

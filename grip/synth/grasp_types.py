@@ -18,8 +18,13 @@ the written frames show, not what was asked for.
   (flexion <= 0.35 rad at every finger joint), thumb free: an object held between two open palms
   (two-handed jobs only: a large object, or a small one carried with both hands).
 
+- ``touch``: no grasp: the index pad touches the object's top (a tap) with the other pads and the palm
+  off it, the object staying on the table (``holds`` False: no physics gate; the composed sequence
+  does not lift it). Placed with the index pointing down at a surface point facing up
+  (``grip.synth.grasp.place_touches``); one-handed jobs.
+
 A job's type is drawn (``draw_type``) by the config's shares among the types that fit its hands:
-power fits both, precision one hand, flat two.
+power fits both, precision and touch one hand, flat two.
 
 The pads are in ``grip.body.base.FINGERS`` order (thumb, index, middle, ring, little).
 """
@@ -52,6 +57,7 @@ class GraspType:
     squeeze: float | None = None  # m the pads aim into the surface (None: GraspConfig.squeeze)
     cage: bool = True  # the pads are pulled below the centre of mass (GraspConfig.cage_weight)
     hands: tuple[int, ...] = (1, 2)  # the jobs it is drawn for: one-handed, two-handed
+    holds: bool = True  # False: a touch without grasping (the object stays on the table; no physics gates)
 
     def others(self, min_fingers: int) -> int:
         """Non-thumb pads it needs in contact, given ``GraspConfig.min_fingers``."""
@@ -127,7 +133,24 @@ FLAT = GraspType(
     palm_contact=True,
     hands=(2,),
 )
-GRASP_TYPES: dict[str, GraspType] = {t.name: t for t in (POWER, PRECISION, FLAT)}
+TOUCH = GraspType(
+    name="touch",
+    reach=(0.0, 1.0, 0.0, 0.0, 0.0),
+    palm_reach=0.0,
+    clear=(True, False, True, True, True),
+    required=(False, True, False, False, False),
+    min_others=1,
+    palm_gap=None,
+    max_flexion=None,
+    preshape=(0.5, -0.2, 0.9, 0.9, 0.9),  # a pointing hand: the index straight, the others curled
+    palm_contact=False,
+    placement="touch",
+    squeeze=0.0,
+    cage=False,
+    hands=(1,),
+    holds=False,
+)
+GRASP_TYPES: dict[str, GraspType] = {t.name: t for t in (POWER, PRECISION, FLAT, TOUCH)}
 
 
 def grasp_type(name: str) -> GraspType:
@@ -151,10 +174,10 @@ def draw_type(shares: dict[str, float], hands: int, rng: np.random.Generator) ->
 def measured_type(pads: np.ndarray, palm: np.ndarray, flexion: np.ndarray) -> str:
     """The type one grasp's contacts show: (5,) pad contacts, palm contact, (15,) finger flexions (rad).
 
-    The first of flat, precision, power whose contact requirements hold (flexion bound included);
+    The first of flat, precision, power, touch whose contact requirements hold (flexion bound included);
     "other" when none does.
     """
-    for kind in (FLAT, PRECISION, POWER):
+    for kind in (FLAT, PRECISION, POWER, TOUCH):
         if kind.max_flexion is not None and float(np.max(flexion[3:])) > kind.max_flexion + 1e-6:
             continue
         if kind.contact_ok(pads, palm):

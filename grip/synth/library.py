@@ -28,6 +28,7 @@ from grip.synth.hand import GraspHand
 from grip.synth.sdf import GridSDF
 
 GRAVITY_DOWN = (0.0, 0.0, -1.0)  # in the frame of an object resting upright
+TURN_ITERATIONS = 60  # optimiser steps refitting the fingers to each step of an in-hand turn
 
 
 @dataclass
@@ -40,6 +41,7 @@ class GateStats:
     passed_contact: int = 0
     passed_rule: int = 0
     passed_hold: int = 0
+    touches: int = 0  # accepted without physics: touches, which hold nothing (grip.synth.grasp_types.TOUCH)
     volume_cm3: list[float] = field(default_factory=list)  # per accepted hand
     depth_mm: list[float] = field(default_factory=list)
     fingers: list[int] = field(default_factory=list)
@@ -53,6 +55,7 @@ class GateStats:
             "passed_contact",
             "passed_rule",
             "passed_hold",
+            "touches",
             "seconds",
         ):
             setattr(self, name, getattr(self, name) + getattr(other, name))
@@ -134,20 +137,42 @@ class GraspSource:
     def accept(
         self, key: tuple, grasps: dict[str, GraspCandidate], meshes: list[tuple[np.ndarray, np.ndarray]]
     ) -> bool:
-        """Physics gates (rule, then 1 s hold), gravity down in the resting object's frame; hands static."""
-        rule, hold = self._physics(meshes, GRAVITY_DOWN)
-        self.stats.passed_rule += int(rule)
-        for candidate in grasps.values():
-            candidate.rule[GRAVITY_DOWN], candidate.hold[GRAVITY_DOWN] = rule, hold
-        if not (rule and hold):
-            return False
-        self.stats.passed_hold += 1
+        """Physics gates (rule, then 1 s hold), gravity down in the resting object's frame; hands static. A type
+        that holds nothing (a touch) is accepted without them."""
+        if all(grasp_type(c.kind).holds for c in grasps.values()):
+            rule, hold = self._physics(meshes, GRAVITY_DOWN)
+            self.stats.passed_rule += int(rule)
+            for candidate in grasps.values():
+                candidate.rule[GRAVITY_DOWN], candidate.hold[GRAVITY_DOWN] = rule, hold
+            if not (rule and hold):
+                return False
+            self.stats.passed_hold += 1
+        else:
+            self.stats.touches += 1
         for candidate in grasps.values():
             self.stats.volume_cm3.append(candidate.volume_cm3)
             self.stats.depth_mm.append(candidate.depth * 1000)
             self.stats.fingers.append(int(candidate.fingers_in_contact.sum()))
         self.library[key].append(grasps)
         return True
+
+    def refit(self, hand: GraspHand, wrist: np.ndarray, angles: np.ndarray, kind: GraspType) -> np.ndarray | None:
+        """(15, 3) finger angles refitted from ``angles`` to the object with the wrist fixed at ``wrist`` (4, 4,
+        object frame; an in-hand turn's next step), or None when they fail the geometric gates (depth,
+        volume, the type's contacts). Not counted in ``stats``: no new grasp is accepted."""
+        start = time.perf_counter()
+        start_angles = torch.as_tensor(angles)
+        _, out = optimise(
+            hand, wrist[None], self.sdf, -1e3, self.config, start_angles, TURN_ITERATIONS, move_wrist=False, kind=kind
+        )  # no table below a carried object
+        self.stats.seconds += time.perf_counter() - start
+        candidate = GraspCandidate(hand.side, wrist, out[0], kind=kind.name)
+        verts = contact_gates(hand, candidate, self.distance, self.config)
+        if candidate.depth > self.config.max_depth or not candidate.contact_ok(self.config.min_fingers):
+            return None
+        if intersection_volume(solid(verts, hand.faces, f"{hand.side} hand"), self.solid) > self.config.max_volume_cm3:
+            return None
+        return out[0]
 
     def transfer(self, hands: dict[str, GraspHand], key: tuple, donors: int = 3, iterations: int = 60) -> None:
         """Refit grasps accepted for other subjects (same hands, axis and type) to this subject's hands."""

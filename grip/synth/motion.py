@@ -29,9 +29,10 @@ from grip.geometry.rotations import matrix_to_axis_angle
 from grip.geometry.trajectory import min_jerk
 from grip.synth.adjust import AdjustmentRequest, FingerAdjustment, apply_adjustment, draw_adjustment
 from grip.synth.grasp import GraspCandidate, preshape_angles
+from grip.synth.grasp_types import grasp_type
 from grip.synth.hand import GraspHand
 from grip.synth.ik import ArmIK
-from grip.synth.use import UseRequest, axis_rotation, inspect_poses, pour_poses
+from grip.synth.use import UseRequest, about, axis_rotation, inspect_poses, pour_poses, turn_wrists
 
 
 class CompositionError(RuntimeError):
@@ -71,6 +72,13 @@ class MotionConfig:
     inspect_height: tuple[float, float] = (0.45, 0.6)  # m above the table top, the object's centre: chest to face
     inspect_distance: tuple[float, float] = (0.15, 0.22)  # m from the pelvis to the object's near side
     inspect_angle: tuple[float, float] = (0.7, 1.3)  # rad the object turns to show another side
+    # an in-hand turn (use motion "turn"): rad per step, how many steps, the seconds of the hold it takes
+    turn_step: tuple[float, float] = (0.15, 0.3)
+    turn_steps: tuple[int, int] = (2, 3)
+    turn_hold: tuple[float, float] = (1.6, 2.4)
+    # a touch (grip.synth.grasp_types.TOUCH): the seconds of its press and release, and of its hold between
+    touch_press: tuple[float, float] = (0.1, 0.2)
+    touch_hold: tuple[float, float] = (0.2, 0.6)
 
 
 @dataclass
@@ -404,6 +412,52 @@ def _follow_second_hand(
     return out
 
 
+def _turn_in_hand(
+    scene: Scene,
+    use: UseRequest,
+    config: MotionConfig,
+    timeline: Timeline,
+    wrists: np.ndarray,
+    objects: np.ndarray,
+    angles: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, str]:
+    """Objects (T, 4, 4) and finger angles (T, 2, 15, 3) with the object turned in the (one) grasping hand in
+    small steps between the ``lifted`` and ``untilted`` keys (``grip.synth.use.turn_wrists``), the fingers
+    refitted at each step (``use.refit``) and interpolated between; the last turn is kept until the object
+    is down, the fingers' change fading out as they open. Raises ``CompositionError`` when not even one
+    step's fingers pass the geometric gates. Returns also the turn in words."""
+    side = next(iter(scene.grasps))
+    h, grasp, rng = HANDS.index(side), scene.grasps[side], use.rng
+    step = _u(rng, config.turn_step) * float(rng.choice([-1.0, 1.0]))
+    steps = int(rng.integers(config.turn_steps[0], config.turn_steps[1] + 1))
+    fitted = [grasp.angles]
+    for wrist in turn_wrists(scene.object_vertices, grasp.wrist, step, steps)[1:]:
+        refitted = use.refit(side, wrist, fitted[-1])
+        if refitted is None:
+            break
+        fitted.append(refitted)
+    done = len(fitted) - 1
+    if done == 0:
+        raise CompositionError("the fingers cannot follow the object's first turn in the hand")
+    f = timeline.frames
+    first, down, released = f["lifted"], f["down"], f["released"]
+    slot = (f["untilted"] - first) / done
+    objects, angles = objects.copy(), angles.copy()
+    centre = scene.object_vertices.mean(0)
+    for t in range(first, len(objects)):
+        k = min(int((t - first) // slot), done - 1)
+        u = float(min_jerk(np.clip(((t - first) - k * slot - 0.2 * slot) / (0.6 * slot), 0.0, 1.0)))
+        turn = about(np.eye(4), axis_rotation(np.array([0.0, 0.0, 1.0]), (k + u) * step), centre)
+        if t <= down:
+            objects[t] = wrists[t, h] @ np.linalg.inv(grasp.wrist) @ turn
+            angles[t, h] = (1.0 - u) * fitted[k] + u * fitted[k + 1]
+        else:
+            objects[t] = objects[down]
+            fade = max(0.0, 1.0 - (t - down) / max(released - down, 1))
+            angles[t, h] += fade * (fitted[done] - grasp.angles)
+    return objects, angles, f"{done} x {step:.2f} rad about the object's vertical ({steps} planned)"
+
+
 def compose(
     scene: Scene,
     rng: np.random.Generator,
@@ -423,7 +477,17 @@ def compose(
     place = _placement(scene, rng, config, table)
     keys = _key_targets(scene, place, rng, config, tilt)
     timing = config
-    if use is not None:
+    if not grasp_type(next(iter(scene.grasps.values())).kind).holds:  # a touch: the object stays where it is
+        tilt = 0.0
+        keys = _wrist_keys(scene, dict.fromkeys(("contact", "lifted", "tilted", "down"), place), config)
+        timing = dataclasses.replace(
+            config, lift=config.touch_press, hold=config.touch_hold, put_down=config.touch_press
+        )
+    elif use is not None and use.kind == "turn":  # carried level; the object turns in the hand instead
+        tilt = 0.0
+        keys = _wrist_keys(scene, keys["object"] | {"tilted": keys["object"]["lifted"]}, config)
+        timing = dataclasses.replace(config, hold=config.turn_hold)
+    elif use is not None:
         keys, tilt = _use_keys(scene, keys, use, config, table)
         timing = dataclasses.replace(config, lift=config.use_lift, tilt=config.use_tilt)
     _check_natural(scene, keys, rest, transl)
@@ -444,6 +508,9 @@ def compose(
     if len(scene.grasps) == 2:
         rotations = _follow_second_hand(scene, rotations, transl_t, objects, held, config)
     angles = _interpolate_angles(key_frames, _finger_keys(scene, rng, config), T)
+    turned = ""
+    if use is not None and use.kind == "turn":
+        objects, angles, turned = _turn_in_hand(scene, use, config, timeline, wrists, objects, angles)
     adjustment = None
     if adjust is not None:
         window = (timeline.frames["lifted"], timeline.frames["untilted"])
@@ -464,6 +531,8 @@ def compose(
         sequence.provenance["finger_adjustment"] = adjustment.describe()
     if use is not None:
         sequence.provenance["use_motion"] = use.kind
+    if turned:
+        sequence.provenance["in_hand_turn"] = turned
     return Composed(sequence, table, carried, dict(timeline.frames), tilt, adjustment)
 
 

@@ -9,6 +9,10 @@ the timeline stay as they are. Kinds:
   hand) or away from the body (two hands). The axis is the object's own: of its principal axes (its
   vertices' inertia in the placed pose) the horizontal one closest to the ideal axis, so a box tips over
   one of its edges and a bottle about any horizontal line;
+- ``turn``: carried level while the object turns in the hand in ``MotionConfig.turn_steps`` small steps of
+  ``turn_step`` about its own vertical axis through its centre (``turn_wrists``), the fingers refitted to
+  the turned object at each step (``UseRequest.refit``) and sliding between them; an object put down
+  turned about its vertical still rests flat. One-handed jobs;
 - ``inspect``: lifted to ``MotionConfig.inspect_height`` above the table, its near side
   ``inspect_distance`` in front of the pelvis, then turned by ``inspect_angle`` to see another side: about
   the forearm through the wrist (one hand), tipped towards or away from the face about the across-body
@@ -17,22 +21,26 @@ the timeline stay as they are. Kinds:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import roma
 import torch
 
-USE_MOTIONS = ("pour", "inspect")
+USE_MOTIONS = ("pour", "inspect", "turn")
 TWO_HAND_SHARE = 0.6  # of the inspection's angle, tipping an object held with both hands
 
 
 @dataclass(frozen=True)
 class UseRequest:
-    """A job's use motion (``kind``) and the generator its details are drawn from (its own)."""
+    """A job's use motion (``kind``) and the generator its details are drawn from (its own); a ``turn`` also
+    needs ``refit(side, wrist (4, 4) object frame, angles (15, 3)) -> angles or None``, the fingers refitted to
+    the object with the wrist fixed (``grip.synth.library.GraspSource.refit``)."""
 
     kind: str
     rng: np.random.Generator
+    refit: Callable[[str, np.ndarray, np.ndarray], np.ndarray | None] | None = None
 
 
 def axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -111,3 +119,14 @@ def inspect_poses(
         return lifted, about(lifted, axis_rotation(axis, angle), grasp[:3, 3])
     tip = axis_rotation(np.array([1.0, 0.0, 0.0]), TWO_HAND_SHARE * angle)
     return lifted, about(lifted, tip, lifted[:3, :3] @ centre + lifted[:3, 3])
+
+
+def turn_wrists(vertices: np.ndarray, wrist: np.ndarray, step: float, steps: int) -> list[np.ndarray]:
+    """The grasp's wrist (4, 4, object frame) after each of ``steps`` turns of the object by ``step`` rad about
+    its own z axis through the centre of ``vertices`` (V, 3): [(4, 4)] * (steps + 1), the grasp first."""
+    centre = vertices.mean(0)
+    out = [wrist]
+    for k in range(1, steps + 1):
+        turned = about(np.eye(4), axis_rotation(np.array([0.0, 0.0, 1.0]), k * step), centre)
+        out.append(np.linalg.inv(turned) @ wrist)  # the hand, seen from the turned object
+    return out

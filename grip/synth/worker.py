@@ -8,6 +8,7 @@ each job is composed (``grip.synth.motion``), gated on its own frames (``grip.sy
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import logging
 import os
@@ -153,7 +154,9 @@ class ObjectWorker:
                 adjust = AdjustmentRequest(job.finger_adjustment, self.config.grasp.min_fingers, adjust_rng)
             use = None
             if job.use_motion:
-                use = UseRequest(job.use_motion, np.random.default_rng([self.config.seed, 7, job.index, attempt]))
+                use_rng = np.random.default_rng([self.config.seed, 7, job.index, attempt])
+                refit = functools.partial(self._refit, hands, kind)
+                use = UseRequest(job.use_motion, use_rng, refit)
             try:
                 composed = compose(scene, rng, motion, adjust, use)
             except CompositionError as exc:
@@ -203,6 +206,10 @@ class ObjectWorker:
         result.moved_without_contact = int((moved & ~contact.any(1)).sum())
         result.seconds = time.perf_counter() - start
         return result
+
+    def _refit(self, hands: dict, kind, side: str, wrist: np.ndarray, angles: np.ndarray) -> np.ndarray | None:
+        """``UseRequest.refit`` for this object and subject: ``GraspSource.refit`` of ``side``'s hand."""
+        return self.source.refit(hands[side], wrist, angles, kind)
 
     def _axes(self, job: Job, rng: np.random.Generator) -> tuple[np.ndarray | None, np.ndarray | None]:
         """Two hands: the object-frame axis from the right palm to the left, and the fingers' forward."""

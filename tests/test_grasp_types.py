@@ -17,6 +17,7 @@ from grip.synth.engine import generate
 from grip.synth.gates import check_sequence
 from grip.synth.grasp import (
     PAD_DEPTH,
+    SIDE_TILT,
     TOUCH_DOWN,
     TOUCH_GAP,
     GraspConfig,
@@ -26,7 +27,7 @@ from grip.synth.grasp import (
     preshape_angles,
     world_surface,
 )
-from grip.synth.grasp_types import FLAT, POWER, PRECISION, TOUCH, draw_type, measured_type
+from grip.synth.grasp_types import FLAT, POWER, PRECISION, PUSH, TOUCH, draw_type, measured_type
 from grip.synth.hand import GraspHand
 from grip.synth.sdf import GridSDF
 
@@ -206,31 +207,50 @@ def test_a_touch_points_the_index_down_at_the_top(anny, box):
         place_candidates(hand, tipped, sdf, config, np.random.default_rng(2), kind=TOUCH)
 
 
-def test_a_touch_sequence_leaves_the_object_where_it_is(tmp_path):
-    """A touch job: written with the index pad on the object on every held frame, the object never moving,
-    no physics gate (nothing is carried), and the gates read from the file pass with its type."""
+def test_touches_leave_the_object_where_it_is_and_pushes_slide_it_on_the_table(tmp_path):
+    """Touch and push jobs: written with their contacts on every held frame and no physics gate (nothing is
+    carried); a touch leaves the object where it is, a push slides it along the table (upright, at the same
+    height, only while the hand is on it); the gates read from the files pass with their types."""
     config = SynthConfig(
         name="touch",
         seed=7,
-        sequences=2,
+        sequences=4,
         subjects=1,
-        objects=("toy_cube", "mug"),
+        objects=("toy_cube", "box_small"),
         test_objects=(),
         validation_objects=(),
         left_share=0.5,
         bimanual_small_share=0.0,
-        grasp_types=(("touch", 1.0),),
+        grasp_types=(("push", 1.0), ("touch", 1.0)),
         workers=1,
         card_examples=0,
     )
     card = generate(config, tmp_path, progress=False)
-    assert card["grasp_types"]["touch"]["written"] >= 1, card["failed_sequences"]
+    assert card["grasp_types"]["touch"]["written"] >= 1 and card["grasp_types"]["push"]["written"] >= 1, card
     for path in sorted((tmp_path / "sequences").rglob("*.h5")):
         seq = read_sequence(path)
-        assert seq.provenance["grasp_type"] == "touch"
-        np.testing.assert_array_equal(seq.object_transl, np.broadcast_to(seq.object_transl[0], seq.object_transl.shape))
+        kind = seq.provenance["grasp_type"]
         held = seq.phase == PHASES.index("manipulation")
         assert held.sum() >= 8 and seq.contact[held].any(1).all()
+        travel = np.linalg.norm(seq.object_transl - seq.object_transl[0], axis=1)
+        if kind == "touch":
+            assert travel.max() == 0.0
+        else:
+            assert kind == "push" and 0.05 < travel.max() < 0.16  # MotionConfig.push_distance, the IK's slack
+            np.testing.assert_allclose(seq.object_transl[:, 2], seq.object_transl[0, 2])
+            np.testing.assert_allclose(seq.object_rotation, np.broadcast_to(seq.object_rotation[0], (len(held), 3, 3)))
+            moving = np.flatnonzero(np.diff(travel) > 1e-6) + 1
+            assert held[moving].all()
         reading = check_sequence(seq, path.parent / seq.object_mesh)
         assert reading.ok and reading.carried_checked == 0, reading.failures
-    assert card["gates"]["touches"] >= 1 and card["carried_physics"]["checked_frames"] == 0
+    assert card["gates"]["touches"] >= 2 and card["carried_physics"]["checked_frames"] == 0
+    assert card["moved_without_contact_frames"] == 0
+
+
+def test_a_push_is_placed_with_the_palm_on_a_side(anny, box):
+    mesh, sdf = box
+    hand = GraspHand(anny, torch.full((6,), 0.5, dtype=torch.float64), "left")
+    frames = place_candidates(hand, mesh, sdf, GraspConfig(), np.random.default_rng(4), kind=PUSH)
+    palms = np.einsum("kij,j->ki", frames[:, :3, :3], hand.volar)
+    assert len(frames) and np.all(np.abs(palms[:, 2]) < np.sin(SIDE_TILT) + 1e-9)  # facing a side, not the top
+    assert not PUSH.holds and not TOUCH.holds and POWER.holds

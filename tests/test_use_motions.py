@@ -15,7 +15,17 @@ from grip.data.sequence import PHASES, read_sequence
 from grip.synth.config import SynthConfig, SynthConfigError, plan, validate
 from grip.synth.engine import generate
 from grip.synth.gates import check_sequence
-from grip.synth.use import TWO_HAND_SHARE, about, axis_rotation, inspect_poses, pour_poses, shape_axis, turn_wrists
+from grip.synth.use import (
+    TWO_HAND_SHARE,
+    about,
+    axis_rotation,
+    inspect_poses,
+    pass_pose,
+    placed_pose,
+    pour_poses,
+    shape_axis,
+    turn_wrists,
+)
 
 
 def _pose(yaw: float, at) -> np.ndarray:
@@ -151,3 +161,26 @@ def test_an_in_hand_turn_turns_the_object_in_the_hand_and_sets_it_down_flat(tmp_
         assert np.allclose(seq.object_rotation[-1][:, 2], [0.0, 0.0, 1.0], atol=0.02)  # set down upright
         reading = check_sequence(seq, path.parent / seq.object_mesh)
         assert reading.ok and reading.adjusted_checked >= 1, reading.failures
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(0.1, 0.35), st.floats(-np.pi, 0.0), st.floats(-0.8, 0.8))
+def test_a_placement_moves_the_centre_across_the_table_and_turns_it_upright(distance, heading, turn):
+    box = _box() + np.array([0.02, 0.0, 0.05])
+    place = _pose(0.3, [-0.2, -0.35, 0.8])
+    moved = placed_pose(place, box, distance, heading, turn)
+    centre = lambda pose: pose[:3, :3] @ box.mean(0) + pose[:3, 3]  # noqa: E731
+    expected = distance * np.array([np.cos(heading), np.sin(heading), 0.0])
+    np.testing.assert_allclose(centre(moved) - centre(place), expected, atol=1e-12)
+    np.testing.assert_allclose(moved[:3, 2], place[:3, 2], atol=1e-12)  # still upright: it rests as before
+    assert _angle(place[:3, :3], moved[:3, :3]) == pytest.approx(abs(turn), abs=1e-6)
+
+
+def test_a_pass_holds_the_centre_out_in_front_of_the_chest():
+    box = _box() + np.array([0.0, 0.01, 0.05])
+    place = _pose(-0.5, [0.2, -0.33, 0.78])
+    held = pass_pose(place, box, 0.75, 0.3, 0.5)
+    centre = held[:3, :3] @ box.mean(0) + held[:3, 3]
+    before = place[:3, :3] @ box.mean(0) + place[:3, 3]
+    np.testing.assert_allclose(centre, [0.25 * before[0], -0.5, 1.05], atol=1e-12)
+    np.testing.assert_allclose(held[:3, :3], place[:3, :3])

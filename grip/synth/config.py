@@ -52,7 +52,8 @@ LATER_SECTION_KEYS = (
         MotionConfig,
         (
             *("use_lift", "use_tilt", "pour_angle", "inspect_height", "inspect_distance", "inspect_angle"),
-            *("touch_press", "touch_hold", "turn_step", "turn_steps", "turn_hold"),
+            *("touch_press", "touch_hold", "turn_step", "turn_steps", "turn_hold", "push_distance", "push_time"),
+            *("pass_reach", "pass_height", "place_distance", "place_turn"),
         ),
     ),
 )
@@ -340,7 +341,7 @@ def plan(config: SynthConfig) -> list[Job]:
         kind = draw_type(dict(config.grasp_types), len(sides), np.random.default_rng([config.seed, 5, i]))
         adjust = draw_share(dict(config.finger_adjustments), np.random.default_rng([config.seed, 6, i]))
         use = draw_share(dict(config.use_motions), np.random.default_rng([config.seed, 7, i]))
-        if not grasp_type(kind).holds:  # a touch carries nothing: no use of the object, no fingers adjusting
+        if not grasp_type(kind).holds:  # a touch or a push carries nothing: no use, no fingers adjusting
             adjust = use = ""
         if use == "turn" and len(sides) == 2:  # a turn in the hand is one hand's
             use = ""

@@ -194,7 +194,7 @@ class SequenceGates:
             reading.min_fingers = min(reading.min_fingers, int(pads.sum(1).min()))
             ok = kind.contact_ok(pads, palm, self.grasp.min_fingers)
             if not ok.all():
-                needs = kind.describe(self.grasp.min_fingers)
+                needs = kind.describe(self.grasp.min_fingers).replace("; ", ", ")  # one failure, one "; " apart
                 reading.failures.append(
                     f"{HANDS[h]} hand: {kind.name} grasp ({needs}) fingers in contact on "
                     f"{int(ok.sum())}/{len(held)} held frames"

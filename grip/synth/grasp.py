@@ -167,13 +167,15 @@ def place_candidates(
     45 degrees of it are used (the sides of a large object that two hands hold);
     ``distal_towards``: optional (3,) direction the fingers should roughly point along.
     ``kind.placement`` "pinch" places the hand across the object instead (``place_pinches``), "touch" with
-    the index pointing down at a point of the top (``place_touches``).
+    the index pointing down at a point of the top (``place_touches``), "side" as "palm" on a side.
     """
     points, face = trimesh.sample.sample_surface(mesh, config.candidates * 8, seed=int(rng.integers(2**31)))
     normals = mesh.face_normals[face]
     keep = normals[:, 2] > -0.2  # not from below: the object rests on a table
     if facing is not None:
         keep &= normals @ facing > 0.7
+    if kind.placement == "side":  # a side to push against
+        keep &= np.abs(normals[:, 2]) < np.sin(SIDE_TILT)
     if not keep.any():
         raise ValueError("no surface point of the object faces the requested direction")
     with torch.no_grad():
@@ -201,6 +203,7 @@ def place_candidates(
     return frames[order]
 
 
+SIDE_TILT = np.radians(20.0)  # a pushed side's normal is within this of horizontal
 TOUCH_UP = 0.7  # a touched surface point's normal has at least this upward component (the object's top)
 TOUCH_DOWN = np.radians(50.0)  # the pointing finger's angle below the horizontal
 TOUCH_GAP = 0.004  # m from the index pad's skin to the surface at placement; the optimiser closes it

@@ -19,12 +19,16 @@ the written frames show, not what was asked for.
   (two-handed jobs only: a large object, or a small one carried with both hands).
 
 - ``touch``: no grasp: the index pad touches the object's top (a tap) with the other pads and the palm
-  off it, the object staying on the table (``holds`` False: no physics gate; the composed sequence
-  does not lift it). Placed with the index pointing down at a surface point facing up
-  (``grip.synth.grasp.place_touches``); one-handed jobs.
+  off it, the object staying where it is (``motion`` "touch": no physics gate, nothing is held). Placed
+  with the index pointing down at a surface point facing up (``grip.synth.grasp.place_touches``);
+  one-handed jobs.
+- ``push``: no grasp: the palm and >= 2 nearly straight fingers against a side of the object, which the
+  hand then slides along the table (``motion`` "push": no physics gate). Placed with the palm facing a
+  surface point whose normal is within ``SIDE_TILT`` of horizontal; one-handed jobs. Its contacts read
+  as ``flat`` (the same hand shape on the surface: the motion tells them apart).
 
 A job's type is drawn (``draw_type``) by the config's shares among the types that fit its hands:
-power fits both, precision and touch one hand, flat two.
+power fits both, precision, touch and push one hand, flat two.
 
 The pads are in ``grip.body.base.FINGERS`` order (thumb, index, middle, ring, little).
 """
@@ -57,7 +61,12 @@ class GraspType:
     squeeze: float | None = None  # m the pads aim into the surface (None: GraspConfig.squeeze)
     cage: bool = True  # the pads are pulled below the centre of mass (GraspConfig.cage_weight)
     hands: tuple[int, ...] = (1, 2)  # the jobs it is drawn for: one-handed, two-handed
-    holds: bool = True  # False: a touch without grasping (the object stays on the table; no physics gates)
+    motion: str = "carry"  # "carry": held and lifted; "touch": the object stays; "push": it slides on the table
+
+    @property
+    def holds(self) -> bool:
+        """Whether its grasps hold the object up (a carry): only those go through the physics gates."""
+        return self.motion == "carry"
 
     def others(self, min_fingers: int) -> int:
         """Non-thumb pads it needs in contact, given ``GraspConfig.min_fingers``."""
@@ -148,9 +157,26 @@ TOUCH = GraspType(
     squeeze=0.0,
     cage=False,
     hands=(1,),
-    holds=False,
+    motion="touch",
 )
-GRASP_TYPES: dict[str, GraspType] = {t.name: t for t in (POWER, PRECISION, FLAT, TOUCH)}
+PUSH = GraspType(
+    name="push",
+    reach=(0.0, 1.0, 1.0, 1.0, 1.0),
+    palm_reach=1.0,
+    clear=(False,) * 5,
+    required=(False,) * 5,
+    min_others=2,
+    palm_gap=None,
+    max_flexion=0.35,
+    preshape=(0.0, -0.15, -0.15, -0.15, -0.15),
+    palm_contact=True,
+    placement="side",
+    squeeze=0.0,
+    cage=False,
+    hands=(1,),
+    motion="push",
+)
+GRASP_TYPES: dict[str, GraspType] = {t.name: t for t in (POWER, PRECISION, FLAT, TOUCH, PUSH)}
 
 
 def grasp_type(name: str) -> GraspType:

@@ -41,7 +41,7 @@ class GateStats:
     passed_contact: int = 0
     passed_rule: int = 0
     passed_hold: int = 0
-    touches: int = 0  # accepted without physics: touches, which hold nothing (grip.synth.grasp_types.TOUCH)
+    touches: int = 0  # accepted without physics: touches and pushes, which hold nothing (GraspType.holds)
     volume_cm3: list[float] = field(default_factory=list)  # per accepted hand
     depth_mm: list[float] = field(default_factory=list)
     fingers: list[int] = field(default_factory=list)
@@ -138,7 +138,7 @@ class GraspSource:
         self, key: tuple, grasps: dict[str, GraspCandidate], meshes: list[tuple[np.ndarray, np.ndarray]]
     ) -> bool:
         """Physics gates (rule, then 1 s hold), gravity down in the resting object's frame; hands static. A type
-        that holds nothing (a touch) is accepted without them."""
+        that holds nothing (a touch, a push) is accepted without them."""
         if all(grasp_type(c.kind).holds for c in grasps.values()):
             rule, hold = self._physics(meshes, GRAVITY_DOWN)
             self.stats.passed_rule += int(rule)

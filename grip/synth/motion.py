@@ -32,7 +32,16 @@ from grip.synth.grasp import GraspCandidate, preshape_angles
 from grip.synth.grasp_types import grasp_type
 from grip.synth.hand import GraspHand
 from grip.synth.ik import ArmIK
-from grip.synth.use import UseRequest, about, axis_rotation, inspect_poses, pour_poses, turn_wrists
+from grip.synth.use import (
+    UseRequest,
+    about,
+    axis_rotation,
+    inspect_poses,
+    pass_pose,
+    placed_pose,
+    pour_poses,
+    turn_wrists,
+)
 
 
 class CompositionError(RuntimeError):
@@ -76,9 +85,17 @@ class MotionConfig:
     turn_step: tuple[float, float] = (0.15, 0.3)
     turn_steps: tuple[int, int] = (2, 3)
     turn_hold: tuple[float, float] = (1.6, 2.4)
+    # passing (held out to a point) and placing (set down elsewhere): use motions "pass" and "place"
+    pass_reach: tuple[float, float] = (0.45, 0.55)  # m from the pelvis to the object's centre, in front
+    pass_height: tuple[float, float] = (0.25, 0.4)  # m above the table top
+    place_distance: tuple[float, float] = (0.15, 0.3)  # m across the table
+    place_turn: tuple[float, float] = (0.0, 0.8)  # rad about its vertical, either way
     # a touch (grip.synth.grasp_types.TOUCH): the seconds of its press and release, and of its hold between
     touch_press: tuple[float, float] = (0.1, 0.2)
     touch_hold: tuple[float, float] = (0.2, 0.6)
+    # a push (grip.synth.grasp_types.PUSH): how far the object slides, in how many seconds
+    push_distance: tuple[float, float] = (0.06, 0.15)
+    push_time: tuple[float, float] = (0.6, 1.0)
 
 
 @dataclass
@@ -298,6 +315,15 @@ def _wrist_keys(scene: Scene, objects: dict[str, np.ndarray], config: MotionConf
     return keys
 
 
+def _pushed(scene: Scene, place: np.ndarray, rng: np.random.Generator, config: MotionConfig) -> np.ndarray:
+    """The object's pose once pushed: ``place`` moved ``config.push_distance`` along the table, the way the
+    (one) grasping palm faces."""
+    side = next(iter(scene.grasps))
+    palm = (place @ scene.grasps[side].wrist)[:3, :3] @ scene.hands[side].volar
+    along = np.array([palm[0], palm[1], 0.0])
+    return _translate(place, along / max(np.linalg.norm(along), 1e-9) * _u(rng, config.push_distance))
+
+
 def _use_keys(
     scene: Scene, keys: dict, use: UseRequest, config: MotionConfig, table: float
 ) -> tuple[dict[str, dict[str, np.ndarray]], float]:
@@ -310,6 +336,15 @@ def _use_keys(
     if use.kind == "pour":
         angle = _u(rng, config.pour_angle)
         lifted, tilted = pour_poses(place, wrist, scene.object_vertices, sides, _u(rng, config.lift_height), angle)
+    elif use.kind == "pass":
+        angle = 0.0
+        height, reach = _u(rng, config.pass_height), _u(rng, config.pass_reach)
+        lifted = tilted = pass_pose(place, scene.object_vertices, table, height, reach)
+    elif use.kind == "place":
+        angle, lifted = 0.0, keys["object"]["lifted"]
+        heading, turn = rng.uniform(-np.pi, 0.0), sign * _u(rng, config.place_turn)  # away from the body, or aside
+        down = placed_pose(place, scene.object_vertices, _u(rng, config.place_distance), heading, turn)
+        return _wrist_keys(scene, keys["object"] | {"tilted": lifted, "down": down}, config), angle
     else:
         angle = sign * _u(rng, config.inspect_angle)
         height, distance = _u(rng, config.inspect_height), _u(rng, config.inspect_distance)
@@ -477,12 +512,14 @@ def compose(
     place = _placement(scene, rng, config, table)
     keys = _key_targets(scene, place, rng, config, tilt)
     timing = config
-    if not grasp_type(next(iter(scene.grasps.values())).kind).holds:  # a touch: the object stays where it is
+    motion = grasp_type(next(iter(scene.grasps.values())).kind).motion
+    if motion != "carry":  # a touch or a push: the object stays on the table
         tilt = 0.0
-        keys = _wrist_keys(scene, dict.fromkeys(("contact", "lifted", "tilted", "down"), place), config)
-        timing = dataclasses.replace(
-            config, lift=config.touch_press, hold=config.touch_hold, put_down=config.touch_press
-        )
+        moved = _pushed(scene, place, rng, config) if motion == "push" else place
+        keys = _wrist_keys(scene, {"contact": place} | dict.fromkeys(("lifted", "tilted", "down"), moved), config)
+        press, hold = config.touch_press, config.touch_hold
+        timing = dataclasses.replace(config, lift=config.push_time if motion == "push" else press, hold=hold)
+        timing = dataclasses.replace(timing, put_down=press)
     elif use is not None and use.kind == "turn":  # carried level; the object turns in the hand instead
         tilt = 0.0
         keys = _wrist_keys(scene, keys["object"] | {"tilted": keys["object"]["lifted"]}, config)
@@ -505,6 +542,9 @@ def compose(
     objects[list(held)] = wrists[list(held), HANDS.index(primary)] @ grasp_inv
     objects[: held.start] = objects[held.start]
     objects[held.stop :] = objects[held.stop - 1]
+    if motion == "push":  # it slides on the table: upright and at the table's height, only moved across it
+        objects[:, :3, :3] = place[:3, :3]
+        objects[:, 2, 3] = place[2, 3]
     if len(scene.grasps) == 2:
         rotations = _follow_second_hand(scene, rotations, transl_t, objects, held, config)
     angles = _interpolate_angles(key_frames, _finger_keys(scene, rng, config), T)

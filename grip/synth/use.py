@@ -13,6 +13,10 @@ the timeline stay as they are. Kinds:
   ``turn_step`` about its own vertical axis through its centre (``turn_wrists``), the fingers refitted to
   the turned object at each step (``UseRequest.refit``) and sliding between them; an object put down
   turned about its vertical still rests flat. One-handed jobs;
+- ``pass``: held out at a point in front of the chest (``MotionConfig.pass_reach`` from the pelvis,
+  ``pass_height`` above the table), as when handing it to someone, then put back down;
+- ``place``: put down somewhere else: ``place_distance`` across the table, away from the body or
+  sideways, turned by up to ``place_turn`` about its vertical through its centre (set in place);
 - ``inspect``: lifted to ``MotionConfig.inspect_height`` above the table, its near side
   ``inspect_distance`` in front of the pelvis, then turned by ``inspect_angle`` to see another side: about
   the forearm through the wrist (one hand), tipped towards or away from the face about the across-body
@@ -28,7 +32,7 @@ import numpy as np
 import roma
 import torch
 
-USE_MOTIONS = ("pour", "inspect", "turn")
+USE_MOTIONS = ("pour", "inspect", "turn", "pass", "place")
 TWO_HAND_SHARE = 0.6  # of the inspection's angle, tipping an object held with both hands
 
 
@@ -129,4 +133,22 @@ def turn_wrists(vertices: np.ndarray, wrist: np.ndarray, step: float, steps: int
     for k in range(1, steps + 1):
         turned = about(np.eye(4), axis_rotation(np.array([0.0, 0.0, 1.0]), k * step), centre)
         out.append(np.linalg.inv(turned) @ wrist)  # the hand, seen from the turned object
+    return out
+
+
+def pass_pose(place: np.ndarray, vertices: np.ndarray, table: float, height: float, reach: float) -> np.ndarray:
+    """(4, 4) ``place`` moved so the centre of ``vertices`` (V, 3, object frame) is ``reach`` m in front of the
+    pelvis, ``height`` m above the ``table`` top and a quarter of the way from the midline to where it was."""
+    centre = place[:3, :3] @ vertices.mean(0) + place[:3, 3]
+    out = place.copy()
+    out[:3, 3] += np.array([0.25 * centre[0], -reach, table + height]) - centre
+    return out
+
+
+def placed_pose(place: np.ndarray, vertices: np.ndarray, distance: float, heading: float, turn: float) -> np.ndarray:
+    """(4, 4) ``place`` moved ``distance`` m along the table in the direction ``heading`` (rad about the vertical,
+    from +x) and turned by ``turn`` about its vertical through the centre of ``vertices`` (V, 3)."""
+    centre = place[:3, :3] @ vertices.mean(0) + place[:3, 3]
+    out = about(place, axis_rotation(np.array([0.0, 0.0, 1.0]), turn), centre) if turn else place.copy()
+    out[:3, 3] += distance * np.array([np.cos(heading), np.sin(heading), 0.0])
     return out

@@ -229,6 +229,14 @@ def test_a_stopped_run_resumes_after_its_finished_objects(tiny, tmp_path, monkey
         assert a.read_bytes() == b.read_bytes(), a.name
 
 
+def test_a_finished_run_resumed_generates_nothing_and_says_so(tiny, tmp_path):
+    out, card = tiny
+    shutil.copytree(out, tmp_path / "run")
+    again = generate(TINY, tmp_path / "run", progress=False)
+    assert again["resumed_sequences"] == len(card["sequences_list"]) and again["frames"] == card["frames"]
+    assert again["frames_per_second_generated"] == 0.0 and card["resumed_sequences"] == 0
+
+
 def test_bad_configs_are_refused_clearly(tmp_path):
     with pytest.raises(SynthConfigError, match=r"unknown object.*no_such_thing"):
         generate(dataclasses.replace(TINY, objects=("no_such_thing",)), tmp_path, progress=False)

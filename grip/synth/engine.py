@@ -88,6 +88,7 @@ def generate(config: SynthConfig, out_dir: str | Path, progress: bool = True, re
         stats[object_id] = done[1]
         if done[2]:
             object_errors[object_id] = done[2]
+    resumed = [r.sequence_id for r in results]
     bar = tqdm(total=len(jobs), initial=len(results), desc="synth", unit="seq", disable=not progress)
     for object_id, done, gate, error in _map(run_object, tasks, config.workers):
         _save_progress(out, config, object_id, done, gate, error)
@@ -100,7 +101,7 @@ def generate(config: SynthConfig, out_dir: str | Path, progress: bool = True, re
     results.sort(key=lambda r: r.sequence_id)
     seconds = time.perf_counter() - start  # of the sequences: the examples below are the card's
     examples = write_examples(out, results, config.card_examples, progress) if config.card_examples else {}
-    card = dataset_card(config, results, stats, object_errors, seconds, examples)
+    card = dataset_card(config, results, stats, object_errors, seconds, examples, resumed)
     write_card(card, out)
     return card
 

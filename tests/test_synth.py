@@ -104,6 +104,23 @@ def test_the_card_shows_a_contact_sheet_of_each_written_type(tiny):
         validate(dataclasses.replace(TINY, card_examples=-1))
 
 
+def test_the_card_gives_each_types_acceptance_and_contact_and_phase_statistics(tiny):
+    """Per type: candidates and accepted grasps add up to the gate counts; mean phase seconds add up to the mean
+    sequence length; the contact share is the written sequences' contact frames over their frames."""
+    _, card = tiny
+    types = card["grasp_types"]
+    assert sum(v["candidates"] for v in types.values()) == card["gates"]["candidates"]
+    written = [r for r in card["sequences_list"] if r["ok"]]
+    for name, v in types.items():
+        mine = [r for r in written if r["grasp_type"] == name]
+        assert v["acceptance_rate"] == v["accepted"] / v["candidates"] and v["accepted"] >= 1  # a grasp serves many
+        mean_seconds = np.mean([r["frames"] for r in mine]) / 30.0
+        assert sum(v["mean_phase_seconds"].values()) == pytest.approx(mean_seconds, abs=0.01)
+        contact = sum(r["contact_frames"] for r in mine) / sum(r["frames"] for r in mine)
+        assert v["contact_share"] == pytest.approx(contact) and 0.2 < contact < 1.0
+        assert v["carried_hold_share"] >= TINY.min_hold_share
+
+
 def test_grasps_in_the_library_passed_the_gates(tiny):
     out, card = tiny
     grasps = [g for f in (out / "grasp_library").glob("*.json") for g in json.loads(f.read_text())["grasps"]]

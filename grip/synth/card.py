@@ -86,7 +86,7 @@ def dataset_card(
         "objects_used": objects_used,
         "per_object": per_object(config, results, stats),
         "hands": dict(Counter("+".join(r.sides) for r in ok)),
-        "grasp_types": grasp_types(config, results, examples.get("grasp_types", {})),
+        "grasp_types": grasp_types(config, results, examples.get("grasp_types", {}), stats),
         "finger_adjustments": finger_adjustments(results, examples.get("finger_adjustments", {})),
         "use_motions": use_motions(results, examples.get("use_motions", {})),
         "gates": {
@@ -133,24 +133,53 @@ def per_object(config: SynthConfig, results: list[SequenceResult], stats: dict[s
     return out
 
 
-def grasp_types(config: SynthConfig, results: list[SequenceResult], examples: dict[str, list[dict]]) -> dict[str, dict]:
-    """type -> planned and written sequences, their share of all written ones, what the contacts of the written
-    sequences' accepted grasps show (``grip.synth.grasp_types.measured_type``, per grasping hand), the
-    requirement in words and the type's contact-sheet examples."""
+def grasp_types(
+    config: SynthConfig, results: list[SequenceResult], examples: dict[str, list[dict]], stats: dict[str, dict]
+) -> dict[str, dict]:
+    """type -> planned and written sequences, their share of all written ones, its grasp candidates and those
+    accepted (per hand, all objects), what the written sequences' accepted grasps show
+    (``grip.synth.grasp_types.measured_type``, per grasping hand), their contact and phase statistics
+    (``kind_statistics``), the requirement in words and the type's contact-sheet examples."""
     written = sum(r.ok for r in results)
     out = {}
     for name in sorted({r.grasp_type for r in results}):
         mine = [r for r in results if r.grasp_type == name]
         done = [r for r in mine if r.ok]
+        candidates = sum(s.get("per_type", {}).get(name, {}).get("candidates", 0) for s in stats.values())
+        accepted = sum(s.get("per_type", {}).get(name, {}).get("accepted", 0) for s in stats.values())
         out[name] = {
             "planned": len(mine),
             "written": len(done),
             "share_of_written": len(done) / written if written else None,
+            "candidates": candidates,
+            "accepted": accepted,
+            "acceptance_rate": accepted / candidates if candidates else None,
             "measured_hands": dict(Counter(m for r in done for m in r.measured_types)),
+            **kind_statistics(done, config.motion.fps),
             "requires": grasp_type(name).describe(config.grasp.min_fingers),
             "examples": examples.get(name, []),
         }
     return out
+
+
+def kind_statistics(done: list[SequenceResult], fps: float) -> dict:
+    """Contact and phase statistics of written sequences: mean seconds of each phase, the share of frames with a
+    hand in contact, mean depth and penetration volume of the held frames, the 1 s hold share of the carried
+    frames checked."""
+    frames = sum(r.frames for r in done)
+    checked = sum(r.carried_checked for r in done)
+    phases = sorted({p for r in done for p in r.phase_frames})
+    return {
+        "mean_phase_seconds": {
+            p: round(float(np.mean([r.phase_frames.get(p, 0) for r in done])) / fps, 3) for p in phases
+        }
+        if done
+        else {},
+        "contact_share": sum(r.contact_frames for r in done) / frames if frames else None,
+        "mean_depth_mm": float(np.mean([r.depth_mm for r in done])) if done else None,
+        "mean_volume_cm3": float(np.mean([r.volume_cm3 for r in done])) if done else None,
+        "carried_hold_share": sum(r.carried_held for r in done) / checked if checked else None,
+    }
 
 
 def finger_adjustments(results: list[SequenceResult], examples: dict[str, list[dict]]) -> dict[str, dict]:
@@ -262,6 +291,22 @@ def _examples_markdown(types: dict) -> list[str]:
     return lines
 
 
+def _share(value: float | None) -> str:
+    return "-" if value is None else f"{value:.0%}"
+
+
+def _type_row(name: str, v: dict) -> str:
+    seconds = v.get("mean_phase_seconds", {})
+    phases = " / ".join(
+        f"{seconds[p]:.2f}" if p in seconds else "-" for p in ("approach", "grasp", "manipulation", "release")
+    )
+    accepted = f"{v.get('candidates', '-')} -> {v.get('accepted', '-')}"
+    return (
+        f"| {name} | {v['planned']} | {v['written']} | {_share(v['share_of_written'])} | {accepted} | "
+        f"{v['measured_hands']} | {_share(v.get('contact_share'))} | {phases} | {v['requires']} |"
+    )
+
+
 def _adjustments_markdown(kinds: dict) -> list[str]:
     if not kinds:
         return []
@@ -314,14 +359,10 @@ def card_markdown(card: dict) -> str:
         f"Unusable objects: {len(card['unusable_objects'])}.",
         "",
         "## Grasp types",
-        "| type | planned | written | share of written | hands whose contacts show | requires |",
-        "|---|---|---|---|---|---|",
-        *(
-            f"| {k} | {v['planned']} | {v['written']} | "
-            + (f"{v['share_of_written']:.0%}" if v["share_of_written"] is not None else "-")
-            + f" | {v['measured_hands']} | {v['requires']} |"
-            for k, v in card["grasp_types"].items()
-        ),
+        "| type | planned | written | share of written | candidates -> accepted | hands whose contacts show "
+        "| contact share | mean s approach / grasp / manipulation / release | requires |",
+        "|---|---|---|---|---|---|---|---|---|",
+        *(_type_row(k, v) for k, v in card["grasp_types"].items()),
         *_examples_markdown(card["grasp_types"]),
         *_adjustments_markdown(card.get("finger_adjustments", {})),
         *_uses_markdown(card.get("use_motions", {})),

@@ -42,6 +42,7 @@ class GateStats:
     passed_rule: int = 0
     passed_hold: int = 0
     touches: int = 0  # accepted without physics: touches and pushes, which hold nothing (GraspType.holds)
+    per_type: dict[str, dict[str, int]] = field(default_factory=dict)  # type -> candidates, accepted
     volume_cm3: list[float] = field(default_factory=list)  # per accepted hand
     depth_mm: list[float] = field(default_factory=list)
     fingers: list[int] = field(default_factory=list)
@@ -62,6 +63,14 @@ class GateStats:
         self.volume_cm3 += other.volume_cm3
         self.depth_mm += other.depth_mm
         self.fingers += other.fingers
+        for kind, counts in other.per_type.items():
+            for key, n in counts.items():
+                self.count(kind, key, n)
+
+    def count(self, kind: str, key: str, n: int = 1) -> None:
+        """Add ``n`` to the type ``kind``'s ``key`` ("candidates" or "accepted")."""
+        mine = self.per_type.setdefault(kind, {"candidates": 0, "accepted": 0})
+        mine[key] += n
 
 
 class GraspSource:
@@ -129,6 +138,7 @@ class GraspSource:
         for k in range(len(frames)):
             candidate = GraspCandidate(hand.side, frames[k], angles[k], kind=kind.name)
             self.stats.candidates += 1
+            self.stats.count(kind.name, "candidates")
             ok, verts = self._gate(hand, candidate)
             if ok:
                 passed.append((candidate, verts))
@@ -150,6 +160,7 @@ class GraspSource:
         else:
             self.stats.touches += 1
         for candidate in grasps.values():
+            self.stats.count(candidate.kind, "accepted")
             self.stats.volume_cm3.append(candidate.volume_cm3)
             self.stats.depth_mm.append(candidate.depth * 1000)
             self.stats.fingers.append(int(candidate.fingers_in_contact.sum()))
@@ -201,6 +212,7 @@ class GraspSource:
                 self.stats.seconds += time.perf_counter() - start
                 candidate = GraspCandidate(side, frames[0], angles[0], kind=donor.kind)
                 self.stats.candidates += 1
+                self.stats.count(donor.kind, "candidates")
                 ok, verts = self._gate(hands[side], candidate)
                 if not ok:
                     break

@@ -21,7 +21,7 @@ import torch
 
 from grip.body import load_body_model
 from grip.body.base import HANDS
-from grip.data.sequence import write_sequence
+from grip.data.sequence import PHASES, write_sequence
 from grip.files import sha256_file
 from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
 from grip.synth.adjust import AdjustmentRequest
@@ -81,6 +81,7 @@ class SequenceResult:
     adjusted_checked: int = 0  # carried frames where the fingers change most, through the 1 s hold
     adjusted_held: int = 0
     use_motion: str = ""  # the job's use motion (grip.synth.use), "" for a plain carry
+    phase_frames: dict[str, int] = field(default_factory=dict)  # frames of each phase (grip.data.sequence.PHASES)
 
     @property
     def adjusted_kind(self) -> str:
@@ -203,6 +204,7 @@ class ObjectWorker:
         result.adjusted_checked, result.adjusted_held = reading.adjusted_checked, reading.adjusted_held
         result.depth_mm, result.volume_cm3 = round(reading.depth_mm, 3), round(reading.volume_cm3, 4)
         result.contact_frames = int(contact.any(1).sum())
+        result.phase_frames = {name: int((seq.phase == k).sum()) for k, name in enumerate(PHASES)}
         result.moved_without_contact = int((moved & ~contact.any(1)).sum())
         result.seconds = time.perf_counter() - start
         return result

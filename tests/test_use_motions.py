@@ -184,3 +184,37 @@ def test_a_pass_holds_the_centre_out_in_front_of_the_chest():
     before = place[:3, :3] @ box.mean(0) + place[:3, 3]
     np.testing.assert_allclose(centre, [0.25 * before[0], -0.5, 1.05], atol=1e-12)
     np.testing.assert_allclose(held[:3, :3], place[:3, :3])
+
+
+@pytest.mark.slow  # two grasps per sequence (about 60 s)
+def test_a_regrasp_puts_the_object_down_and_takes_it_up_again_with_another_grasp(tmp_path):
+    config = SynthConfig(
+        name="regrasp",
+        seed=7,
+        sequences=2,
+        subjects=1,
+        objects=("toy_cube",),
+        test_objects=(),
+        validation_objects=(),
+        left_share=0.0,
+        bimanual_small_share=0.0,
+        use_motions=(("regrasp", 1.0),),
+        workers=1,
+        card_examples=0,
+    )
+    card = generate(config, tmp_path, progress=False)
+    assert card["use_motions"]["regrasp"]["written"] >= 1, card["failed_sequences"]
+    assert card["moved_without_contact_frames"] == 0
+    for path in sorted((tmp_path / "sequences").rglob("*.h5")):
+        seq = read_sequence(path)
+        held = seq.phase == PHASES.index("manipulation")
+        runs = np.flatnonzero(np.diff(held.astype(int)) == 1)
+        assert len(runs) == 2  # two holds
+        junction = int(seq.provenance["second_grasp_frame"])
+        between = slice(np.flatnonzero(held[:junction])[-1] + 1, runs[1] + 1)
+        still = seq.object_transl[between]
+        np.testing.assert_allclose(still, np.broadcast_to(still[0], still.shape), atol=1e-9)  # resting, untouched
+        first, second = seq.hands_gt[runs[0] + 1], seq.hands_gt[runs[1] + 1]
+        assert np.abs(first - second).max() > 0.02  # another grasp
+        reading = check_sequence(seq, path.parent / seq.object_mesh)
+        assert reading.ok and reading.adjusted_checked >= 1, reading.failures

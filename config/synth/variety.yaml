@@ -1,5 +1,5 @@
 # Variety on the demo's objects and a mug: grasp types (power, flat, touch, push), fingers that adjust
-# while held (lift, tap, loosen) and use motions (pour, inspect, turn, pass, place), each a share of the
+# while held (lift, tap, loosen) and use motions (pour, inspect, turn, pass, place, regrasp), each a share of the
 # plan; the card counts each kind and shows a contact sheet of each (examples/). Run with:
 #   grip synth config/synth/variety.yaml --out results/synth_variety
 name: variety
@@ -13,7 +13,7 @@ left_share: 0.3
 bimanual_small_share: 0.3
 grasp_types: {power: 1.0, flat: 1.0, touch: 0.3, push: 0.3}
 finger_adjustments: {lift: 0.2, tap: 0.15, loosen: 0.15}
-use_motions: {pour: 0.15, inspect: 0.15, turn: 0.15, pass: 0.1, place: 0.1}
+use_motions: {pour: 0.15, inspect: 0.15, turn: 0.15, pass: 0.1, place: 0.1, regrasp: 0.1}
 input_hands: flat
 workers: 2
 motion:

@@ -16,8 +16,9 @@ arrays (the ground-truth hands posed by the body model in float64), before it is
 * physics: on ``carried_checks`` evenly spaced carried frames (the object off the table) the
   object, among the static hands, passes the 5-step rule and the 1 s hold with the world's
   gravity on at least ``min_rule_share`` and ``min_hold_share`` of them; and the 1 s hold on each
-  carried frame where the fingers are farthest from the grasp (``finger_change_frames``: one frame
-  per excursion of fingers that adjust while held, ``grip.synth.adjust``; a static hold has none).
+  carried frame where the fingers are farthest from those of the first carried frame
+  (``finger_change_frames``: one frame per excursion of fingers that adjust while held,
+  ``grip.synth.adjust``, per in-hand turn or second grasp; a static hold has none).
   A touch (``grip.synth.grasp_types.TOUCH``: it holds nothing, the object stays on the table) has no
   physics gate.
 
@@ -138,8 +139,9 @@ def grasping_hands(seq: Sequence, held: np.ndarray) -> list[int]:
 
 
 def finger_change_frames(seq: Sequence, held: np.ndarray, hands: list[int]) -> np.ndarray:
-    """(K,) held frames where the ``hands``' ground-truth fingers are farthest from the grasp (their pose at the
-    first held frame): one frame per run of frames that differ from it by more than ``FINGER_CHANGE``."""
+    """(K,) of the frames ``held`` (held or carried ones, in order), those where the ``hands``' ground-truth fingers
+    are farthest from their pose at the first of them: one frame per run of frames that differ from it by more
+    than ``FINGER_CHANGE`` (an adjustment's excursion, an in-hand turn, a regrasp's second grasp)."""
     if not len(held) or not hands:
         return held[:0]
     fingers = seq.hands_gt[held][:, hands]  # (H, G, 15, 3) axis-angle
@@ -225,7 +227,7 @@ class SequenceGates:
             reading.failures.append("the object is never lifted off the table")
             return
         grasping = grasping_hands(seq, held)
-        changed = np.intersect1d(finger_change_frames(seq, held, grasping), carried)
+        changed = finger_change_frames(seq, carried, grasping)  # against the fingers of the first carried frame
         readings = self._simulate(seq, hands, grasping, np.r_[frames, changed], cached=len(frames))
         for t, found in zip(frames, readings, strict=False):
             reading.rule_passed += int(found.rule_stable)

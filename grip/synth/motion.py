@@ -493,23 +493,51 @@ def _turn_in_hand(
     return objects, angles, f"{done} x {step:.2f} rad about the object's vertical ({steps} planned)"
 
 
+def _regrasp(scene: Scene, rng: np.random.Generator, config: MotionConfig, use: UseRequest) -> Composed:
+    """A regrasp: the object carried with ``scene.grasps`` and put down, then taken up again with the other grasp
+    ``use.second`` (same hands) from where it rests, carried and put down; the two compositions joined, the
+    fingers blended from the first's last pose through the second's rest."""
+    first = compose(scene, rng, config)
+    a = first.sequence
+    resting = (first.table_height, np.r_[np.c_[a.object_rotation[-1], a.object_transl[-1]], [[0.0, 0.0, 0.0, 1.0]]])
+    again = dataclasses.replace(scene, grasps=use.second)
+    second = compose(
+        again, use.rng, dataclasses.replace(config, rest=(0.2, 0.4), tilt_probability=0.0), resting=resting
+    )
+    b = second.sequence
+    rest_frames = int(np.flatnonzero(b.phase != PHASES.index("rest"))[0])
+    blend = np.linspace(1.0, 0.0, rest_frames + 1)[:-1, None, None, None]
+    b.hands_gt[:rest_frames] = blend * a.hands_gt[-1] + (1.0 - blend) * b.hands_gt[:rest_frames]
+    joined = dataclasses.replace(a)
+    for name in ("root_orient", "root_transl", "pose", "object_rotation", "object_transl", "hands_gt", "phase"):
+        setattr(joined, name, np.concatenate([getattr(a, name), getattr(b, name)]))
+    joined.provenance = a.provenance | {"use_motion": "regrasp", "second_grasp_frame": str(a.n_frames)}
+    carried = np.concatenate([first.carried, second.carried])
+    return Composed(joined, first.table_height, carried, first.keys, first.tilt)
+
+
 def compose(
     scene: Scene,
     rng: np.random.Generator,
     config: MotionConfig = MotionConfig(),
     adjust: AdjustmentRequest | None = None,
     use: UseRequest | None = None,
+    resting: tuple[float, np.ndarray] | None = None,
 ) -> Composed:
     """One sequence of ``scene``; raises ``CompositionError`` when a key is out of reach. With ``adjust``, the
     fingers of one grasping hand adjust while the object is carried (``grip.synth.adjust``; none where no
     finger is spare); with ``use``, the carried part is a use motion (``grip.synth.use``: pour, inspect). Either
-    draws from its own generator: every other draw is as without."""
+    draws from its own generator: every other draw is as without. ``resting`` (table height, (4, 4) object pose)
+    starts from an object already on that table at that pose (the second grasp of a regrasp); a ``regrasp``
+    use is two compositions, joined (``_regrasp``)."""
+    if use is not None and use.kind == "regrasp":
+        return _regrasp(scene, rng, config, use)
     body = scene.body
-    table = _u(rng, config.table_height)
+    table = _u(rng, config.table_height) if resting is None else resting[0]
     transl = torch.tensor([0.0, 0.0, stand_height(body, scene.shape)], dtype=torch.float64)
     rest = rest_pose(scene.ik, body, transl)
     tilt = _u(rng, config.tilt_angle) * rng.choice([-1.0, 1.0]) if rng.uniform() < config.tilt_probability else 0.0
-    place = _placement(scene, rng, config, table)
+    place = _placement(scene, rng, config, table) if resting is None else resting[1]
     keys = _key_targets(scene, place, rng, config, tilt)
     timing = config
     motion = grasp_type(next(iter(scene.grasps.values())).kind).motion
@@ -540,6 +568,8 @@ def compose(
     wrists = scene.ik.wrist_frames(rotations, transl_t).numpy()
     objects = np.empty((T, 4, 4))
     objects[list(held)] = wrists[list(held), HANDS.index(primary)] @ grasp_inv
+    if resting is not None:  # the object starts exactly where it rests; the hand's IK slack goes into the grasp
+        objects[list(held)] = objects[list(held)] @ (np.linalg.inv(objects[held.start]) @ resting[1])
     objects[: held.start] = objects[held.start]
     objects[held.stop :] = objects[held.stop - 1]
     if motion == "push":  # it slides on the table: upright and at the table's height, only moved across it

@@ -17,6 +17,8 @@ the timeline stay as they are. Kinds:
   ``pass_height`` above the table), as when handing it to someone, then put back down;
 - ``place``: put down somewhere else: ``place_distance`` across the table, away from the body or
   sideways, turned by up to ``place_turn`` about its vertical through its centre (set in place);
+- ``regrasp``: carried and put down, then taken up again with another grasp of the library from where it
+  rests, carried and put down (``grip.synth.motion._regrasp``: two compositions joined);
 - ``inspect``: lifted to ``MotionConfig.inspect_height`` above the table, its near side
   ``inspect_distance`` in front of the pelvis, then turned by ``inspect_angle`` to see another side: about
   the forearm through the wrist (one hand), tipped towards or away from the face about the across-body
@@ -32,7 +34,7 @@ import numpy as np
 import roma
 import torch
 
-USE_MOTIONS = ("pour", "inspect", "turn", "pass", "place")
+USE_MOTIONS = ("pour", "inspect", "turn", "pass", "place", "regrasp")
 TWO_HAND_SHARE = 0.6  # of the inspection's angle, tipping an object held with both hands
 
 
@@ -45,6 +47,7 @@ class UseRequest:
     kind: str
     rng: np.random.Generator
     refit: Callable[[str, np.ndarray, np.ndarray], np.ndarray | None] | None = None
+    second: dict | None = None  # a regrasp's second grasp set: side -> GraspCandidate (same hands)
 
 
 def axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:

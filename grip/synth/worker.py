@@ -157,7 +157,17 @@ class ObjectWorker:
             if job.use_motion:
                 use_rng = np.random.default_rng([self.config.seed, 7, job.index, attempt])
                 refit = functools.partial(self._refit, hands, kind)
-                use = UseRequest(job.use_motion, use_rng, refit)
+                second = None
+                if job.use_motion == "regrasp":  # another accepted grasp of the same hands
+                    other = self.source.request(
+                        hands, job.subject, job.sides, rng, across, forward, tried | {position}, kind=kind
+                    )
+                    if other is None:
+                        error = "no second grasp for the regrasp"
+                        result.rejected.append(f"composition: {error}")
+                        break
+                    second = other[1]
+                use = UseRequest(job.use_motion, use_rng, refit, second)
             try:
                 composed = compose(scene, rng, motion, adjust, use)
             except CompositionError as exc:

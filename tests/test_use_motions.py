@@ -129,22 +129,27 @@ def test_each_turn_step_turns_the_object_about_its_vertical_through_its_centre(s
         assert _angle(np.eye(3), move[:3, :3]) == pytest.approx(abs(k * step), abs=1e-9)
 
 
-def test_an_in_hand_turn_turns_the_object_in_the_hand_and_sets_it_down_flat(tmp_path):
+def _right_hand_run(out, use: str, sequences: int) -> dict:
+    """``grip synth`` of toy_cube, right hand, every job asking for the use motion ``use``; returns the card."""
     config = SynthConfig(
-        name="turn",
+        name=use,
         seed=7,
-        sequences=3,
+        sequences=sequences,
         subjects=1,
         objects=("toy_cube",),
         test_objects=(),
         validation_objects=(),
         left_share=0.0,
         bimanual_small_share=0.0,
-        use_motions=(("turn", 1.0),),
+        use_motions=((use, 1.0),),
         workers=1,
         card_examples=0,
     )
-    card = generate(config, tmp_path, progress=False)
+    return generate(config, out, progress=False)
+
+
+def test_an_in_hand_turn_turns_the_object_in_the_hand_and_sets_it_down_flat(tmp_path):
+    card = _right_hand_run(tmp_path, "turn", 3)
     assert card["use_motions"]["turn"]["written"] >= 1, card["failed_sequences"]
     body = load_body_model("anny", dtype=torch.float64)
     for path in sorted((tmp_path / "sequences").rglob("*.h5")):
@@ -188,21 +193,7 @@ def test_a_pass_holds_the_centre_out_in_front_of_the_chest():
 
 @pytest.mark.slow  # two grasps per sequence (about 60 s)
 def test_a_regrasp_puts_the_object_down_and_takes_it_up_again_with_another_grasp(tmp_path):
-    config = SynthConfig(
-        name="regrasp",
-        seed=7,
-        sequences=2,
-        subjects=1,
-        objects=("toy_cube",),
-        test_objects=(),
-        validation_objects=(),
-        left_share=0.0,
-        bimanual_small_share=0.0,
-        use_motions=(("regrasp", 1.0),),
-        workers=1,
-        card_examples=0,
-    )
-    card = generate(config, tmp_path, progress=False)
+    card = _right_hand_run(tmp_path, "regrasp", 2)
     assert card["use_motions"]["regrasp"]["written"] >= 1, card["failed_sequences"]
     assert card["moved_without_contact_frames"] == 0
     for path in sorted((tmp_path / "sequences").rglob("*.h5")):

@@ -57,15 +57,25 @@ def test_only_the_chosen_fingers_open_by_the_amount_and_never_past_their_limit()
     rng = np.random.default_rng(0)
     angles = rng.uniform(0.2, 1.0, (60, 2, 15, 3))
     adj = _adjustment(1)
-    lowest = np.full((2, 15), -0.1)
-    lowest[1, 11] = 0.5  # the ring's distal joint (index 3 * 3 + 2) cannot open far
-    out = apply_adjustment(angles, adj, lowest)
+    limits = np.stack([np.full((2, 15, 3), -0.1), np.full((2, 15, 3), 2.0)], -1)
+    limits[1, 11, 0, 0] = 0.5  # the ring's distal joint (index 3 * 3 + 2) cannot open far
+    out = apply_adjustment(angles, adj, limits)
     changed = np.argwhere(np.abs(out - angles) > 0)
     assert set(map(tuple, changed[:, 1:])) <= {(1, 9, 0), (1, 10, 0), (1, 11, 0)}
     peak = int(np.argmax(profile(adj, 60)))
     for k, scale in enumerate(JOINT_SCALE[:2]):
         assert out[peak, 1, 9 + k, 0] == pytest.approx(max(angles[peak, 1, 9 + k, 0] - 0.5 * scale, -0.1))
     assert np.all(out[:, 1, 11, 0] >= np.minimum(angles[:, 1, 11, 0], 0.5))
+    # a slide spreads the knuckle only, either way, within its limits
+    slide = FingerAdjustment("slide", "left", (2,), -0.2, 10, 40, 1, axis=2)
+    limits[0, 6, 2, 0] = angles[:, 0, 6, 2].min() - 0.05
+    out = apply_adjustment(angles, slide, limits)
+    changed = np.argwhere(np.abs(out - angles) > 0)
+    assert set(map(tuple, changed[:, 1:])) == {(0, 6, 2)}
+    expected = np.maximum(
+        angles[:, 0, 6, 2] - 0.2 * profile(slide, 60), np.minimum(angles[:, 0, 6, 2], limits[0, 6, 2, 0])
+    )
+    np.testing.assert_allclose(out[:, 0, 6, 2], expected)
 
 
 def _grasp(side: str, pads, kind: str = "power") -> GraspCandidate:
@@ -79,9 +89,11 @@ def test_a_drawn_adjustment_stays_inside_its_window_on_a_spare_finger():
             adj = draw_adjustment(name, grasps, (30, 80), 30.0, 2, np.random.default_rng(seed))
             assert adj.side == "right" and adj.start >= 30 and adj.start + adj.length - 1 <= 80
             low, high = ADJUSTMENTS[name][0]
-            assert low <= adj.amount <= high and adj.cycles == ADJUSTMENTS[name][1]
+            assert low <= abs(adj.amount) <= high and adj.cycles == ADJUSTMENTS[name][1]
             if name == "loosen":  # as many spare fingers as can leave together, little finger first
                 assert adj.fingers == (3, 4)
+            elif name == "slide":  # a knuckle's spread, either way
+                assert adj.axis == 2 and set(adj.fingers) <= {1, 2, 3, 4} and low <= abs(adj.amount) <= high
             else:
                 assert set(adj.fingers) <= {1, 2, 3, 4} and len(adj.fingers) == 1
     assert draw_adjustment("lift", grasps, (30, 40), 30.0, 2, np.random.default_rng(0)) is None  # 0.37 s
@@ -115,7 +127,7 @@ def test_jobs_draw_their_adjustment_on_their_own_and_configs_are_checked():
     assert base.digest() != typed.digest()
     assert draw_share({}, np.random.default_rng(0)) == ""
     for bad, match in (
-        ((("slide", 0.2),), "unknown kind 'slide'"),
+        ((("squeeze", 0.2),), "unknown kind 'squeeze'"),
         ((("lift", 0.7), ("tap", 0.5)), "add up to <= 1"),
         ((("lift", -0.1),), r"finger_adjustments\.lift"),
     ):

@@ -10,6 +10,8 @@ back to the grasp. Kinds:
 
 - ``lift``: one spare finger lifts clearly off the surface (0.35-0.6 rad) and comes back;
 - ``tap``: one spare finger lifts a little (0.25-0.45 rad) twice, tapping the surface;
+- ``slide``: one spare finger (not the thumb) spreads sideways at its knuckle by 0.12-0.25 rad, either way,
+  its pad sliding along the surface, and comes back;
 - ``loosen``: the spare fingers that can leave together (little finger first) open slightly (0.04-0.1 rad)
   and close again.
 
@@ -28,10 +30,11 @@ from grip.body.base import HANDS
 from grip.geometry.trajectory import min_jerk
 from grip.synth.grasp_types import grasp_type
 
-ADJUSTMENTS = {  # kind -> (amount range in rad, cycles, every spare finger)
-    "lift": ((0.35, 0.6), 1, False),
-    "tap": ((0.25, 0.45), 2, False),
-    "loosen": ((0.04, 0.1), 1, True),
+ADJUSTMENTS = {  # kind -> (amount range in rad, cycles, every spare finger, the angle it moves: 0 flexion, 2 spread)
+    "lift": ((0.35, 0.6), 1, False, 0),
+    "tap": ((0.25, 0.45), 2, False, 0),
+    "loosen": ((0.04, 0.1), 1, True, 0),
+    "slide": ((0.12, 0.25), 1, False, 2),
 }
 JOINT_SCALE = (1.0, 0.7, 0.5)  # flexion taken off each joint of a moving finger, proximal to distal, x amount
 MIN_WINDOW_S = 0.5  # s of carried hold an adjustment needs
@@ -41,7 +44,8 @@ RAMP_SHARE = 0.35  # of a cycle spent moving away, the same coming back; the res
 @dataclass(frozen=True)
 class FingerAdjustment:
     """One adjustment: which hand's which fingers (``grip.body.base.FINGERS`` indices) lose how much flexion
-    (rad, at the proximal joint) over frames ``start`` .. ``start + length - 1`` in ``cycles`` excursions."""
+    (rad, at the proximal joint; ``axis`` 2: how much spread at the knuckle, signed) over frames ``start`` ..
+    ``start + length - 1`` in ``cycles`` excursions."""
 
     kind: str
     side: str
@@ -50,6 +54,7 @@ class FingerAdjustment:
     start: int
     length: int
     cycles: int
+    axis: int = 0
 
     def describe(self) -> str:
         names = ("thumb", "index", "middle", "ring", "little")
@@ -80,7 +85,7 @@ def draw_adjustment(
     """An adjustment of kind ``name`` on one of ``grasps`` (side -> ``GraspCandidate``) within frames
     ``window`` (first, last); None when no grasping hand has a spare finger or the window is under
     ``MIN_WINDOW_S``. ``loosen`` moves the spare fingers that can leave together, little finger first."""
-    (low, high), cycles, every = ADJUSTMENTS[name]
+    (low, high), cycles, every, axis = ADJUSTMENTS[name]
     first, last = window
     span = last - first + 1
     if span < MIN_WINDOW_S * fps:
@@ -90,6 +95,8 @@ def draw_adjustment(
         spare = spare_fingers(g.kind, g.fingers_in_contact, g.palm_in_contact, min_fingers)
         if every:
             spare = _spare_together(g, spare, min_fingers)
+        if axis == 2:  # a knuckle's spread: the fingers, not the thumb
+            spare = [f for f in spare if f != 0]
         if spare:
             options[side] = spare
     if not options:
@@ -99,7 +106,8 @@ def draw_adjustment(
     fingers = tuple(spare) if every else (spare[int(rng.integers(len(spare)))],)
     length = round(rng.uniform(0.6, 0.9) * span)
     start = first + int(rng.integers(span - length + 1))
-    return FingerAdjustment(name, side, fingers, float(rng.uniform(low, high)), start, length, cycles)
+    amount = float(rng.uniform(low, high)) * (float(rng.choice([-1.0, 1.0])) if axis == 2 else 1.0)
+    return FingerAdjustment(name, side, fingers, amount, start, length, cycles, axis)
 
 
 def _spare_together(grasp, spare: list[int], min_fingers: int) -> list[int]:
@@ -127,17 +135,20 @@ def profile(adjustment: FingerAdjustment, n_frames: int) -> np.ndarray:
     return out
 
 
-def apply_adjustment(angles: np.ndarray, adjustment: FingerAdjustment, lowest: np.ndarray) -> np.ndarray:
-    """(T, 2, 15, 3) finger angles (``HANDS`` order) with the adjustment's flexion taken off, never below the
-    flexion limits ``lowest`` (2, 15) (a joint already below stays where it is)."""
+def apply_adjustment(angles: np.ndarray, adjustment: FingerAdjustment, limits: np.ndarray) -> np.ndarray:
+    """(T, 2, 15, 3) finger angles (``HANDS`` order) with the adjustment laid on: flexion taken off each joint of
+    the moving fingers (``JOINT_SCALE``), or the knuckle's spread changed (``axis`` 2); never past the body's
+    ``limits`` (2, 15, 3, 2) [min, max] (a joint already past one stays where it is)."""
     out = angles.copy()
     h = HANDS.index(adjustment.side)
     share = profile(adjustment, len(angles))
+    moves = [(k, -scale) for k, scale in enumerate(JOINT_SCALE)] if adjustment.axis == 0 else [(0, 1.0)]
     for f in adjustment.fingers:
-        for k, scale in enumerate(JOINT_SCALE):
-            j = 3 * f + k
-            floor = np.minimum(angles[:, h, j, 0], lowest[h, j])
-            out[:, h, j, 0] = np.maximum(angles[:, h, j, 0] - adjustment.amount * scale * share, floor)
+        for k, sign in moves:
+            j, a = 3 * f + k, adjustment.axis
+            low = np.minimum(angles[:, h, j, a], limits[h, j, a, 0])
+            high = np.maximum(angles[:, h, j, a], limits[h, j, a, 1])
+            out[:, h, j, a] = np.clip(angles[:, h, j, a] + sign * adjustment.amount * share, low, high)
     return out
 
 

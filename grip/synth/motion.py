@@ -586,7 +586,7 @@ def compose(
         window = (timeline.frames["lifted"], timeline.frames["untilted"])
         adjustment = draw_adjustment(adjust.kind, scene.grasps, window, config.fps, adjust.min_fingers, adjust.rng)
         if adjustment is not None:
-            angles = apply_adjustment(angles, adjustment, body.finger_limits[..., 0, 0].double().numpy())
+            angles = apply_adjustment(angles, adjustment, body.finger_limits.double().numpy())
     fingers = body.fingers_from_angles(torch.as_tensor(angles, dtype=torch.float64))
     rotations = body.set_fingers(rotations, fingers)
     lowest = np.einsum("tij,vj->tvi", objects[:, :3, :3], scene.object_vertices)[..., 2].min(1) + objects[:, 2, 3]

@@ -148,6 +148,7 @@ def _right_hand_run(out, use: str, sequences: int) -> dict:
     return generate(config, out, progress=False)
 
 
+@pytest.mark.slow  # refits the fingers at every step of three turns (about 30 s)
 def test_an_in_hand_turn_turns_the_object_in_the_hand_and_sets_it_down_flat(tmp_path):
     card = _right_hand_run(tmp_path, "turn", 3)
     assert card["use_motions"]["turn"]["written"] >= 1, card["failed_sequences"]
@@ -191,7 +192,7 @@ def test_a_pass_holds_the_centre_out_in_front_of_the_chest():
     np.testing.assert_allclose(held[:3, :3], place[:3, :3])
 
 
-@pytest.mark.slow  # two grasps per sequence (about 60 s)
+@pytest.mark.slow  # two grasps per sequence (about 35 s)
 def test_a_regrasp_puts_the_object_down_and_takes_it_up_again_with_another_grasp(tmp_path):
     card = _right_hand_run(tmp_path, "regrasp", 2)
     assert card["use_motions"]["regrasp"]["written"] >= 1, card["failed_sequences"]

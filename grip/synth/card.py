@@ -142,9 +142,7 @@ def grasp_types(
     (``kind_statistics``), the requirement in words and the type's contact-sheet examples."""
     written = sum(r.ok for r in results)
     out = {}
-    for name in sorted({r.grasp_type for r in results}):
-        mine = [r for r in results if r.grasp_type == name]
-        done = [r for r in mine if r.ok]
+    for name, (mine, done) in _kinds(results, "grasp_type").items():
         candidates = sum(s.get("per_type", {}).get(name, {}).get("candidates", 0) for s in stats.values())
         accepted = sum(s.get("per_type", {}).get(name, {}).get("accepted", 0) for s in stats.values())
         out[name] = {
@@ -159,6 +157,15 @@ def grasp_types(
             "requires": grasp_type(name).describe(config.grasp.min_fingers),
             "examples": examples.get(name, []),
         }
+    return out
+
+
+def _kinds(results: list[SequenceResult], field: str) -> dict[str, tuple[list, list]]:
+    """kind (the results' ``field``; "" left out) -> (its results, the written ones), kinds in order."""
+    out = {}
+    for name in sorted({getattr(r, field) for r in results} - {""}):
+        mine = [r for r in results if getattr(r, field) == name]
+        out[name] = (mine, [r for r in mine if r.ok])
     return out
 
 
@@ -187,9 +194,7 @@ def finger_adjustments(results: list[SequenceResult], examples: dict[str, list[d
     a spare finger and a long enough carried hold), and the frames where the fingers change most that went
     through the 1 s hold (all of them held: a gate)."""
     out = {}
-    for name in sorted({r.finger_adjustment for r in results} - {""}):
-        mine = [r for r in results if r.finger_adjustment == name]
-        done = [r for r in mine if r.ok]
+    for name, (mine, done) in _kinds(results, "finger_adjustment").items():
         out[name] = {
             "planned": len(mine),
             "written": len(done),
@@ -205,9 +210,7 @@ def use_motions(results: list[SequenceResult], examples: dict[str, list[dict]]) 
     """kind -> jobs that asked for it, written sequences, compositions tried and rejected, and the carried frames
     checked and held of the written ones."""
     out = {}
-    for name in sorted({r.use_motion for r in results} - {""}):
-        mine = [r for r in results if r.use_motion == name]
-        done = [r for r in mine if r.ok]
+    for name, (mine, done) in _kinds(results, "use_motion").items():
         out[name] = {
             "planned": len(mine),
             "written": len(done),
@@ -307,34 +310,30 @@ def _type_row(name: str, v: dict) -> str:
     )
 
 
-def _adjustments_markdown(kinds: dict) -> list[str]:
-    if not kinds:
-        return []
-    lines = [
-        "",
-        "## Finger adjustments while held",
-        "| kind | planned | written | with the adjustment | changed frames through the 1 s hold | held |",
-        "|---|---|---|---|---|---|",
-    ]
-    for name, v in kinds.items():
-        row = (name, v["planned"], v["written"], v["with_adjustment"], v["frames_checked"], v["frames_held"])
-        lines.append("| " + " | ".join(map(str, row)) + " |")
-    return lines + _examples_markdown(kinds)
+ADJUSTMENT_COLUMNS = {
+    "planned": "planned",
+    "written": "written",
+    "with_adjustment": "with the adjustment",
+    "frames_checked": "changed frames through the 1 s hold",
+    "frames_held": "held",
+}
+USE_COLUMNS = {
+    "planned": "planned",
+    "written": "written",
+    "compositions": "compositions",
+    "rejected": "rejected",
+    "carried_checked": "carried frames checked",
+    "carried_held": "held",
+}
 
 
-def _uses_markdown(kinds: dict) -> list[str]:
+def _kind_table(title: str, columns: dict[str, str], kinds: dict) -> list[str]:
+    """A section with one row per kind (``columns``: key -> header) and the kinds' example sheets."""
     if not kinds:
         return []
-    lines = [
-        "",
-        "## Use motions",
-        "| kind | planned | written | compositions | rejected | carried frames checked | held |",
-        "|---|---|---|---|---|---|---|",
-    ]
+    lines = ["", f"## {title}", "| kind | " + " | ".join(columns.values()) + " |", "|---" * (len(columns) + 1) + "|"]
     for name, v in kinds.items():
-        row = (name, *(v[k] for k in ("planned", "written", "compositions", "rejected")))
-        row += (v["carried_checked"], v["carried_held"])
-        lines.append("| " + " | ".join(map(str, row)) + " |")
+        lines.append("| " + " | ".join(map(str, (name, *(v[k] for k in columns)))) + " |")
     return lines + _examples_markdown(kinds)
 
 
@@ -364,8 +363,8 @@ def card_markdown(card: dict) -> str:
         "|---|---|---|---|---|---|---|---|---|",
         *(_type_row(k, v) for k, v in card["grasp_types"].items()),
         *_examples_markdown(card["grasp_types"]),
-        *_adjustments_markdown(card.get("finger_adjustments", {})),
-        *_uses_markdown(card.get("use_motions", {})),
+        *_kind_table("Finger adjustments while held", ADJUSTMENT_COLUMNS, card.get("finger_adjustments", {})),
+        *_kind_table("Use motions", USE_COLUMNS, card.get("use_motions", {})),
         "",
         "## Grasp gates",
         f"Candidates {g['candidates']}: depth <= 5 mm {g['passed_depth']}, volume <= 1 cm^3 {g['passed_volume']}, "

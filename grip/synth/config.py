@@ -59,6 +59,13 @@ LATER_SECTION_KEYS = (
 )
 
 
+SHARE_EXAMPLES = {  # the mappings of name -> share, as a config writes them
+    "grasp_types": "{power: 0.7, flat: 0.3}",
+    "finger_adjustments": "{lift: 0.2, loosen: 0.1}",
+    "use_motions": "{pour: 0.2, inspect: 0.2}",
+}
+
+
 class SynthConfigError(ValueError):
     """A synth config names an unknown object or asks for something impossible."""
 
@@ -150,7 +157,7 @@ class SynthConfig:
                 kwargs[key] = _own_objects(value, base)
             elif key == "own_object_folder":
                 kwargs[key] = str(_resolve(str(value), base)) if value else ""
-            elif key in ("grasp_types", "finger_adjustments", "use_motions"):
+            elif key in SHARE_EXAMPLES:
                 kwargs[key] = _shares(key, value)
             elif isinstance(value, list):
                 kwargs[key] = tuple(value)
@@ -172,10 +179,7 @@ def _section(kind: type, name: str, value: dict[str, Any]):
 def _shares(key: str, value: Any) -> tuple[tuple[str, float], ...]:
     """The config's ``grasp_types`` / ``finger_adjustments`` mapping (name -> share) as sorted pairs."""
     if not isinstance(value, dict):
-        example = {"grasp_types": "{power: 0.7, flat: 0.3}", "finger_adjustments": "{lift: 0.2, loosen: 0.1}"}.get(
-            key, "{pour: 0.2, inspect: 0.2}"
-        )
-        raise SynthConfigError(f"{key}: expected a mapping of name to share, e.g. {example}")
+        raise SynthConfigError(f"{key}: expected a mapping of name to share, e.g. {SHARE_EXAMPLES[key]}")
     return tuple(sorted((str(k), v) for k, v in value.items()))
 
 
@@ -261,19 +265,19 @@ def validate(config: SynthConfig) -> None:
         raise SynthConfigError("volume_frames and carried_checks must be >= 1")
     if config.test_fraction + config.validation_fraction >= 1.0:
         raise SynthConfigError("test_fraction + validation_fraction must leave objects for training")
-    for name, share in config.grasp_types:
-        if name not in GRASP_TYPES:
-            raise SynthConfigError(f"grasp_types: unknown grasp type {name!r}; known: {', '.join(GRASP_TYPES)}")
-        if not (isinstance(share, int | float) and share >= 0 and np.isfinite(share)):
-            raise SynthConfigError(f"grasp_types.{name}: a share is a number >= 0, got {share!r}")
-    if not sum(share for _, share in config.grasp_types) > 0:
-        raise SynthConfigError("grasp_types: at least one share must be > 0")
-    for key, known in (("finger_adjustments", ADJUSTMENTS), ("use_motions", USE_MOTIONS)):
+    for key, known, what in (
+        ("grasp_types", GRASP_TYPES, "grasp type"),
+        ("finger_adjustments", ADJUSTMENTS, "kind"),
+        ("use_motions", USE_MOTIONS, "kind"),
+    ):
         for name, share in getattr(config, key):
             if name not in known:
-                raise SynthConfigError(f"{key}: unknown kind {name!r}; known: {', '.join(known)}")
+                raise SynthConfigError(f"{key}: unknown {what} {name!r}; known: {', '.join(known)}")
             if not (isinstance(share, int | float) and share >= 0 and np.isfinite(share)):
                 raise SynthConfigError(f"{key}.{name}: a share is a number >= 0, got {share!r}")
+    if not sum(share for _, share in config.grasp_types) > 0:
+        raise SynthConfigError("grasp_types: at least one share must be > 0")
+    for key in ("finger_adjustments", "use_motions"):  # shares of all jobs; the rest do without
         if sum(share for _, share in getattr(config, key)) > 1.0 + 1e-9:
             raise SynthConfigError(f"{key}: the shares are of all jobs and must add up to <= 1")
     if config.own_object_units not in ("m", "cm", "mm"):

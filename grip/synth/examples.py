@@ -19,7 +19,7 @@ import numpy as np
 from tqdm import tqdm
 
 from grip.body import load_body_model
-from grip.data.sequence import PHASES, Sequence, SequenceFormatError, read_sequence
+from grip.data.sequence import Sequence, SequenceFormatError, read_sequence
 from grip.render import RenderError, render_file
 from grip.render.sheet import keyframes
 from grip.synth.gates import finger_change_frames, grasping_hands, held_frames
@@ -49,7 +49,7 @@ def example_frames(seq: Sequence) -> list[int]:
     """The sheet's columns: the keyframes, the held frame turned most (if over ``TURNED``) and the held frame
     whose fingers are farthest from the grasp (if they move)."""
     frames = set(keyframes(seq.phase, seq.n_frames))
-    held = held_frames(seq) if seq.phase is not None and (seq.phase == PHASES.index("manipulation")).any() else []
+    held = held_frames(seq) if seq.phase is not None else np.array([], int)
     if len(held):
         R = seq.object_rotation[held]
         cos = (np.einsum("ji,tji->t", R[0], R) - 1.0) / 2.0  # trace(R0^T Rt) - 1, halved

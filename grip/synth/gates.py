@@ -229,7 +229,7 @@ class SequenceGates:
         grasping = grasping_hands(seq, held)
         changed = finger_change_frames(seq, carried, grasping)  # against the fingers of the first carried frame
         readings = self._simulate(seq, hands, grasping, np.r_[frames, changed], cached=len(frames))
-        for t, found in zip(frames, readings, strict=False):
+        for t, found in zip(frames, readings[: len(frames)], strict=True):
             reading.rule_passed += int(found.rule_stable)
             reading.carried_held += int(found.hold_stable)
             if not found.hold_stable:

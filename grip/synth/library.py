@@ -97,19 +97,20 @@ class GraspSource:
         """The hand parts near the object, as static meshes for physics."""
         return hand.static_meshes(vertices, self.near(vertices))
 
-    def _gate(self, hand: GraspHand, candidate: GraspCandidate) -> tuple[bool, np.ndarray]:
-        """Geometric gates of one candidate; returns (passed, closed surface (V + 1, 3))."""
+    def _gate(self, hand: GraspHand, candidate: GraspCandidate, count: bool = True) -> tuple[bool, np.ndarray]:
+        """Geometric gates of one candidate (counted in ``stats`` unless ``count`` is False); returns (passed,
+        closed surface (V + 1, 3))."""
         verts = contact_gates(hand, candidate, self.distance, self.config)
         if candidate.depth > self.config.max_depth:
             return False, verts
-        self.stats.passed_depth += 1
+        self.stats.passed_depth += count
         candidate.volume_cm3 = intersection_volume(solid(verts, hand.faces, f"{hand.side} hand"), self.solid)
         if candidate.volume_cm3 > self.config.max_volume_cm3:
             return False, verts
-        self.stats.passed_volume += 1
+        self.stats.passed_volume += count
         if not candidate.contact_ok(self.config.min_fingers):
             return False, verts
-        self.stats.passed_contact += 1
+        self.stats.passed_contact += count
         return True, verts
 
     def _physics(self, meshes: list[tuple[np.ndarray, np.ndarray]], gravity: tuple[float, ...]) -> tuple[bool, bool]:
@@ -177,13 +178,8 @@ class GraspSource:
             hand, wrist[None], self.sdf, -1e3, self.config, start_angles, TURN_ITERATIONS, move_wrist=False, kind=kind
         )  # no table below a carried object
         self.stats.seconds += time.perf_counter() - start
-        candidate = GraspCandidate(hand.side, wrist, out[0], kind=kind.name)
-        verts = contact_gates(hand, candidate, self.distance, self.config)
-        if candidate.depth > self.config.max_depth or not candidate.contact_ok(self.config.min_fingers):
-            return None
-        if intersection_volume(solid(verts, hand.faces, f"{hand.side} hand"), self.solid) > self.config.max_volume_cm3:
-            return None
-        return out[0]
+        passed, _ = self._gate(hand, GraspCandidate(hand.side, wrist, out[0], kind=kind.name), count=False)
+        return out[0] if passed else None
 
     def transfer(self, hands: dict[str, GraspHand], key: tuple, donors: int = 3, iterations: int = 60) -> None:
         """Refit grasps accepted for other subjects (same hands, axis and type) to this subject's hands."""

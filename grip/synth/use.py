@@ -63,6 +63,11 @@ def about(pose: np.ndarray, rotation: np.ndarray, pivot: np.ndarray) -> np.ndarr
     return out
 
 
+def centre_of(pose: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """(3,) the centre of ``vertices`` (V, 3, object frame: their mean) with the object at ``pose`` (4, 4)."""
+    return pose[:3, :3] @ vertices.mean(0) + pose[:3, 3]
+
+
 def shape_axis(vertices: np.ndarray, pose: np.ndarray, wanted: np.ndarray) -> np.ndarray:
     """The horizontal unit axis among the principal axes of ``vertices`` (V, 3, object frame) placed at ``pose``
     that is closest to the horizontal ``wanted`` (sign included); ``wanted`` itself when no principal axis
@@ -115,17 +120,16 @@ def inspect_poses(
     ``distance`` m in front of the pelvis; then turned by ``angle``: about the hand's ``distal`` axis (hand
     frame) through the wrist with one hand, tipped about the across-body axis through the centre with two
     (by ``TWO_HAND_SHARE`` of it: both arms follow)."""
-    centre = vertices.mean(0)
-    near = float(((vertices - centre) @ place[:3, :3].T)[:, 1].max())  # how far it reaches towards the body
+    near = float(((vertices - vertices.mean(0)) @ place[:3, :3].T)[:, 1].max())  # how far it reaches to the body
     lifted = place.copy()
     target = np.array([place[0, 3] * 2.0 / 3.0, -(distance + near), table + height])
-    lifted[:3, 3] += target - (place[:3, :3] @ centre + place[:3, 3])
+    lifted[:3, 3] += target - centre_of(place, vertices)
     if len(sides) == 1:
         grasp = lifted @ wrist
         axis = grasp[:3, :3] @ distal
         return lifted, about(lifted, axis_rotation(axis, angle), grasp[:3, 3])
     tip = axis_rotation(np.array([1.0, 0.0, 0.0]), TWO_HAND_SHARE * angle)
-    return lifted, about(lifted, tip, lifted[:3, :3] @ centre + lifted[:3, 3])
+    return lifted, about(lifted, tip, centre_of(lifted, vertices))
 
 
 def turn_wrists(vertices: np.ndarray, wrist: np.ndarray, step: float, steps: int) -> list[np.ndarray]:
@@ -142,7 +146,7 @@ def turn_wrists(vertices: np.ndarray, wrist: np.ndarray, step: float, steps: int
 def pass_pose(place: np.ndarray, vertices: np.ndarray, table: float, height: float, reach: float) -> np.ndarray:
     """(4, 4) ``place`` moved so the centre of ``vertices`` (V, 3, object frame) is ``reach`` m in front of the
     pelvis, ``height`` m above the ``table`` top and a quarter of the way from the midline to where it was."""
-    centre = place[:3, :3] @ vertices.mean(0) + place[:3, 3]
+    centre = centre_of(place, vertices)
     out = place.copy()
     out[:3, 3] += np.array([0.25 * centre[0], -reach, table + height]) - centre
     return out
@@ -151,7 +155,8 @@ def pass_pose(place: np.ndarray, vertices: np.ndarray, table: float, height: flo
 def placed_pose(place: np.ndarray, vertices: np.ndarray, distance: float, heading: float, turn: float) -> np.ndarray:
     """(4, 4) ``place`` moved ``distance`` m along the table in the direction ``heading`` (rad about the vertical,
     from +x) and turned by ``turn`` about its vertical through the centre of ``vertices`` (V, 3)."""
-    centre = place[:3, :3] @ vertices.mean(0) + place[:3, 3]
-    out = about(place, axis_rotation(np.array([0.0, 0.0, 1.0]), turn), centre) if turn else place.copy()
+    out = place.copy()
+    if turn:
+        out = about(place, axis_rotation(np.array([0.0, 0.0, 1.0]), turn), centre_of(place, vertices))
     out[:3, 3] += distance * np.array([np.cos(heading), np.sin(heading), 0.0])
     return out

@@ -162,13 +162,25 @@ def bvh_query(
     dist: wp.array(dtype=float),
     face: wp.array(dtype=wp.int32),
     winding: int,
+    lo: wp.vec3,
+    hi: wp.vec3,
 ):
-    """Exact signed distance and closest face with the mesh BVH (sign by normals, or by winding number)."""
+    """Exact signed distance and closest face with the mesh BVH (sign by normals, or by winding number).
+
+    A point outside the box [lo, hi] around the mesh is outside it: only its closest point is queried.
+    """
     i = wp.tid()
-    if winding == 1:
-        r = wp.mesh_query_point_sign_winding_number(mesh, pts[i], 1.0e6)
+    p = pts[i]
+    if p[0] < lo[0] or p[1] < lo[1] or p[2] < lo[2] or p[0] > hi[0] or p[1] > hi[1] or p[2] > hi[2]:
+        r = wp.mesh_query_point_no_sign(mesh, p, 1.0e6)
+        q = wp.mesh_eval_position(mesh, r.face, r.u, r.v)
+        dist[i] = wp.length(p - q)
+        face[i] = r.face
     else:
-        r = wp.mesh_query_point_sign_normal(mesh, pts[i], 1.0e6)
-    q = wp.mesh_eval_position(mesh, r.face, r.u, r.v)
-    dist[i] = wp.length(pts[i] - q) * r.sign
-    face[i] = r.face
+        if winding == 1:
+            r = wp.mesh_query_point_sign_winding_number(mesh, p, 1.0e6)
+        else:
+            r = wp.mesh_query_point_sign_normal(mesh, p, 1.0e6)
+        q = wp.mesh_eval_position(mesh, r.face, r.u, r.v)
+        dist[i] = wp.length(p - q) * r.sign
+        face[i] = r.face

@@ -106,7 +106,8 @@ def _bvh_query(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray):
 
     The sign comes from the winding number, also for watertight meshes: the closest face's normal (warp's
     ``mesh_query_point_sign_normal``) gives the wrong sign where the closest point is an edge or a corner
-    (measured: a column of nodes 12-25 cm outside the demo's ``random_004`` read 10-25 cm inside)."""
+    (measured: a column of nodes 12-25 cm outside the demo's ``random_004`` read 10-25 cm inside). Points
+    outside the mesh's bounding box are outside: they skip the winding number (most of a grid's nodes)."""
     k = _kernels()
     wp = k.wp
     mesh = wp.Mesh(
@@ -117,7 +118,9 @@ def _bvh_query(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray):
     pts = wp.array(points.astype(np.float32), dtype=wp.vec3)
     dist = wp.zeros(len(points), dtype=float)
     face = wp.zeros(len(points), dtype=wp.int32)
-    wp.launch(k.bvh_query, dim=len(points), inputs=[mesh.id, pts, dist, face, 1])
+    margin = 1e-6 * (1.0 + float(np.abs(vertices).max()))  # float32 rounding of the box
+    lo, hi = (wp.vec3(*(vertices.min(0) - margin)), wp.vec3(*(vertices.max(0) + margin)))
+    wp.launch(k.bvh_query, dim=len(points), inputs=[mesh.id, pts, dist, face, 1, lo, hi])
     wp.synchronize()
     return dist.numpy().astype(np.float64), face.numpy().astype(np.int64)
 

@@ -4,6 +4,13 @@
 the closed hand surface (B, Vh + 1, 3) in the wrist frame, differentiably. It also
 names the vertex groups the grasp loss and gates use: the pads of the five fingers
 (palm-side vertices skinned mostly to each finger's distal joints) and the palm.
+
+The surface is the optimiser's inner loop (150 steps, forward and backward, per batch of
+candidates), so it poses only what moves: every bone above the fingers keeps its rest
+rotation, so its skinning transform, and every vertex skinned to such bones alone, is a
+constant of the shape (``FingerChain``); each call then runs three levels of finger
+forward kinematics (the five fingers at once) and one blend of the (V, 15) finger weights.
+Models with pose-corrective blend shapes (SMPL-X) take the full rig (``_rig_surface``).
 """
 
 from __future__ import annotations
@@ -14,7 +21,66 @@ import trimesh
 
 from grip.body.base import FINGERS, HANDS, BodyModel
 from grip.body.hand_meshes import HandGroups, bone_parts, dominant_joints, static_meshes
+from grip.body.kinematics import Rig, SkinnedPoints
+from grip.geometry.rotations import axis_angle_to_matrix
 from grip.sensors.hemisphere import palm_axes_in_wrist_frame
+
+
+class FingerChain:
+    """One hand's surface in its wrist frame as a function of its 15 finger rotations alone.
+
+    Built from a rig (whose joints above the fingers stay at rest), the rig positions of the 15 finger
+    joints (canonical order: five fingers of three joints, each the child of the one before), the surface's
+    skinning and the wrist frame's inverse (4, 4). Everything that does not move with the fingers is
+    computed once in float64 and kept in ``dtype``.
+    """
+
+    def __init__(self, rig: Rig, fingers: list[int], skin: SkinnedPoints, wrist_inv: torch.Tensor, dtype) -> None:
+        chain = np.asarray(fingers).reshape(5, 3)
+        for f in range(5):
+            for k in (1, 2):
+                if rig.parents[chain[f, k]] != chain[f, k - 1]:
+                    raise ValueError(f"finger joint {chain[f, k]} is not the child of {chain[f, k - 1]}")
+        eye = torch.eye(3, dtype=torch.float64).expand(1, rig.n_joints, 3, 3)
+        rest = wrist_inv.double() @ rig.forward(eye, torch.zeros(1, 3, dtype=torch.float64))[0]  # (J, 4, 4)
+        local = rig.local.double()
+        bind = rig.bind_inverse.double()
+        roots = [rig.parents[j] for j in chain[:, 0]]
+        self.base_rot, base_pos = rest[roots, :3, :3], rest[roots, :3, 3]  # (5, 3, 3), (5, 3): the knuckles' parents
+        self.local_rot = local[chain, :3, :3]  # (5, 3, 3, 3)
+        offsets = local[chain, :3, 3]  # (5, 3, 3)
+        self.root_pos = base_pos + (self.base_rot @ offsets[:, 0, :, None])[..., 0]  # the knuckles do not move
+        self.offsets = offsets[:, 1:]  # (5, 2, 3)
+        self.bind_rot, self.bind_pos = bind[chain, :3, :3], bind[chain, :3, 3]  # (5, 3, 3, 3), (5, 3, 3)
+        weights = skin.dense_weights(rig.n_joints).double()  # (V, J)
+        moving = torch.zeros(rig.n_joints, dtype=torch.bool)
+        moving[torch.as_tensor(chain.ravel())] = True
+        fixed = (rest @ bind)[~moving, :3, :]  # (J - 15, 3, 4) constant skinning transforms
+        points = torch.cat([skin.rest.double(), torch.ones(len(skin.rest), 1, dtype=torch.float64)], 1)
+        blended = (weights[:, ~moving] @ fixed.reshape(-1, 12)).reshape(-1, 3, 4)
+        self.fixed_part = (blended @ points[..., None])[..., 0]  # (V, 3)
+        finger_weights = weights[:, torch.as_tensor(chain.ravel())]  # (V, 15)
+        weighted_rest = finger_weights[..., None] * skin.rest.double()[:, None, :]  # (V, 15, 3): w_vc x_v
+        self.blend = torch.cat([weighted_rest.reshape(len(points), 45), finger_weights], 1)  # (V, 60)
+        for name in ("base_rot", "local_rot", "root_pos", "offsets", "bind_rot", "bind_pos", "fixed_part", "blend"):
+            setattr(self, name, getattr(self, name).to(dtype))
+
+    def vertices(self, rotations: torch.Tensor) -> torch.Tensor:
+        """(B, 15, 3, 3) finger rotation parameters -> (B, V, 3) surface vertices in the wrist frame."""
+        batch = rotations.shape[0]
+        composed = self.local_rot @ rotations.reshape(batch, 5, 3, 3, 3)  # (B, 5, 3, 3, 3): A_c D_c
+        rot = [self.base_rot @ composed[:, :, 0]]
+        pos = [self.root_pos.expand(batch, 5, 3)]
+        for k in (1, 2):
+            pos.append(pos[-1] + (rot[-1] @ self.offsets[:, k - 1, :, None])[..., 0])
+            rot.append(rot[-1] @ composed[:, :, k])
+        world_rot, world_pos = torch.stack(rot, 2), torch.stack(pos, 2)  # (B, 5, 3, 3, 3), (B, 5, 3, 3)
+        skin_rot = world_rot @ self.bind_rot  # W_c B_c^-1
+        skin_pos = (world_rot @ self.bind_pos[..., None])[..., 0] + world_pos
+        # sum_c w_vc (R_c x_v + t_c) as one product: [w_vc x_v | w_vc] (V, 60) @ [R_c^T ; t_c] (B, 60, 3)
+        stacked = torch.cat([skin_rot.transpose(-1, -2).reshape(batch, 45, 3), skin_pos.reshape(batch, 15, 3)], 1)
+        moved = self.blend @ stacked.permute(1, 0, 2).reshape(60, batch * 3)  # one (V, 60) @ (60, 3B) product
+        return self.fixed_part + moved.reshape(-1, batch, 3).transpose(0, 1)
 
 
 class GraspHand:
@@ -46,6 +112,14 @@ class GraspHand:
         ids = np.asarray(self.spec.surface_vertices)
         self._skin = body.skinned_points(self.shape, ids).remap({j: k for k, j in enumerate(kept)})
         self._cap = torch.as_tensor(np.asarray(self.spec.cap_loop), dtype=torch.long)
+        position = {j: k for k, j in enumerate(kept)}
+        self._chain = (
+            FingerChain(
+                self._rig, [position[int(j)] for j in self.spec.finger_joints], self._skin, self._wrist_inv, self.dtype
+            )
+            if self._skin.posedirs is None
+            else None
+        )
         axes = palm_axes_in_wrist_frame(body, self.shape)[self.h].double().numpy()
         self.distal, self.radial, self.volar = axes[:, 0], axes[:, 1], axes[:, 2]
         joints = (self._wrist_inv.double().numpy() @ np.c_[pose.joints[0, self.h].double().numpy(), np.ones(16)].T).T
@@ -65,6 +139,14 @@ class GraspHand:
 
     def surface(self, angles: torch.Tensor) -> torch.Tensor:
         """(B, 15, 3) anatomical angles -> (B, Vh + 1, 3) closed surface in the wrist frame."""
+        if self._chain is None:
+            return self._rig_surface(angles)
+        rotvec = (self.body.finger_frames[self.h].to(self.dtype) @ angles.to(self.dtype)[..., None])[..., 0]
+        verts = self._chain.vertices(axis_angle_to_matrix(rotvec))
+        return torch.cat([verts, verts[:, self._cap].mean(1, keepdim=True)], dim=1)
+
+    def _rig_surface(self, angles: torch.Tensor) -> torch.Tensor:
+        """``surface`` through the whole rig of this hand's chain (pose-corrective blend shapes included)."""
         rot = self._rotations(angles.to(self.body.dtype))[:, self._kept]
         frames = self._rig.forward(rot, torch.zeros(angles.shape[0], 3, dtype=rot.dtype))
         feature = (

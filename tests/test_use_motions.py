@@ -129,8 +129,9 @@ def test_each_turn_step_turns_the_object_about_its_vertical_through_its_centre(s
         assert _angle(np.eye(3), move[:3, :3]) == pytest.approx(abs(k * step), abs=1e-9)
 
 
-def _right_hand_run(out, use: str, sequences: int) -> dict:
-    """``grip synth`` of toy_cube, right hand, every job asking for the use motion ``use``; returns the card."""
+def _right_hand_run(out, use: str, sequences: int, adjustment: str = "") -> dict:
+    """``grip synth`` of toy_cube, right hand, every job asking for the use motion ``use`` (and the finger
+    ``adjustment`` if given); returns the card."""
     config = SynthConfig(
         name=use,
         seed=7,
@@ -142,6 +143,7 @@ def _right_hand_run(out, use: str, sequences: int) -> dict:
         left_share=0.0,
         bimanual_small_share=0.0,
         use_motions=((use, 1.0),),
+        finger_adjustments=((adjustment, 1.0),) if adjustment else (),
         workers=1,
         card_examples=0,
     )
@@ -165,8 +167,9 @@ def test_an_in_hand_turn_turns_the_object_in_the_hand_and_sets_it_down_flat(tmp_
         relative = [wrist[t, :3, :3].T @ seq.object_rotation[t] for t in (held[0], held[-1])]
         assert _angle(*relative) == pytest.approx(abs(int(done) * step), abs=0.02)  # turned in the hand
         assert np.allclose(seq.object_rotation[-1][:, 2], [0.0, 0.0, 1.0], atol=0.02)  # set down upright
+        lifted = seq.provenance.get("finger_adjustment", "").startswith("lift")
         reading = check_sequence(seq, path.parent / seq.object_mesh)
-        assert reading.ok and reading.adjusted_checked >= 1, reading.failures
+        assert reading.ok and reading.adjusted_checked >= 1 + lifted, reading.failures  # the second grasp, the lift
 
 
 @settings(max_examples=25, deadline=None)
@@ -194,9 +197,12 @@ def test_a_pass_holds_the_centre_out_in_front_of_the_chest():
 
 @pytest.mark.slow  # two grasps per sequence (about 35 s)
 def test_a_regrasp_puts_the_object_down_and_takes_it_up_again_with_another_grasp(tmp_path):
-    card = _right_hand_run(tmp_path, "regrasp", 2)
-    assert card["use_motions"]["regrasp"]["written"] >= 1, card["failed_sequences"]
+    card = _right_hand_run(tmp_path, "regrasp", 2, adjustment="lift")
+    written = card["use_motions"]["regrasp"]["written"]
+    assert written >= 1, card["failed_sequences"]
     assert card["moved_without_contact_frames"] == 0
+    assert card["finger_adjustments"]["lift"]["with_adjustment"] >= 1  # laid on the first carry (where one fits)
+    assert sum(card["grasp_types"]["power"]["measured_hands"].values()) == 2 * written  # both grasps read
     for path in sorted((tmp_path / "sequences").rglob("*.h5")):
         seq = read_sequence(path)
         held = seq.phase == PHASES.index("manipulation")
@@ -208,5 +214,6 @@ def test_a_regrasp_puts_the_object_down_and_takes_it_up_again_with_another_grasp
         np.testing.assert_allclose(still, np.broadcast_to(still[0], still.shape), atol=1e-9)  # resting, untouched
         first, second = seq.hands_gt[runs[0] + 1], seq.hands_gt[runs[1] + 1]
         assert np.abs(first - second).max() > 0.02  # another grasp
+        lifted = seq.provenance.get("finger_adjustment", "").startswith("lift")
         reading = check_sequence(seq, path.parent / seq.object_mesh)
-        assert reading.ok and reading.adjusted_checked >= 1, reading.failures
+        assert reading.ok and reading.adjusted_checked >= 1 + lifted, reading.failures  # the second grasp, the lift

@@ -138,7 +138,7 @@ def grasp_types(
 ) -> dict[str, dict]:
     """type -> planned and written sequences, their share of all written ones, its grasp candidates and those
     accepted (per hand, all objects), what the written sequences' accepted grasps show
-    (``grip.synth.grasp_types.measured_type``, per grasping hand), their contact and phase statistics
+    (``grip.synth.grasp_types.measured_type``, per grasping hand and grasp), their contact and phase statistics
     (``kind_statistics``), the requirement in words and the type's contact-sheet examples."""
     written = sum(r.ok for r in results)
     out = {}

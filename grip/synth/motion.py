@@ -493,11 +493,14 @@ def _turn_in_hand(
     return objects, angles, f"{done} x {step:.2f} rad about the object's vertical ({steps} planned)"
 
 
-def _regrasp(scene: Scene, rng: np.random.Generator, config: MotionConfig, use: UseRequest) -> Composed:
+def _regrasp(
+    scene: Scene, rng: np.random.Generator, config: MotionConfig, use: UseRequest, adjust: AdjustmentRequest | None
+) -> Composed:
     """A regrasp: the object carried with ``scene.grasps`` and put down, then taken up again with the other grasp
     ``use.second`` (same hands) from where it rests, carried and put down; the two compositions joined, the
-    fingers blended from the first's last pose through the second's rest."""
-    first = compose(scene, rng, config)
+    fingers blended from the first's last pose through the second's rest. A finger adjustment is laid on the
+    first carry."""
+    first = compose(scene, rng, config, adjust)
     a = first.sequence
     resting = (first.table_height, np.r_[np.c_[a.object_rotation[-1], a.object_transl[-1]], [[0.0, 0.0, 0.0, 1.0]]])
     again = dataclasses.replace(scene, grasps=use.second)
@@ -513,7 +516,7 @@ def _regrasp(scene: Scene, rng: np.random.Generator, config: MotionConfig, use: 
         setattr(joined, name, np.concatenate([getattr(a, name), getattr(b, name)]))
     joined.provenance = a.provenance | {"use_motion": "regrasp", "second_grasp_frame": str(a.n_frames)}
     carried = np.concatenate([first.carried, second.carried])
-    return Composed(joined, first.table_height, carried, first.keys, first.tilt)
+    return Composed(joined, first.table_height, carried, first.keys, first.tilt, first.adjustment)
 
 
 def compose(
@@ -531,7 +534,7 @@ def compose(
     starts from an object already on that table at that pose (the second grasp of a regrasp); a ``regrasp``
     use is two compositions, joined (``_regrasp``)."""
     if use is not None and use.kind == "regrasp":
-        return _regrasp(scene, rng, config, use)
+        return _regrasp(scene, rng, config, use, adjust)
     body = scene.body
     table = _u(rng, config.table_height) if resting is None else resting[0]
     transl = torch.tensor([0.0, 0.0, stand_height(body, scene.shape)], dtype=torch.float64)

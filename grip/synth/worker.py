@@ -75,7 +75,7 @@ class SequenceResult:
     tilt: float = 0.0
     seconds: float = 0.0
     grasp_type: str = "power"  # the job's type
-    measured_types: list[str] = field(default_factory=list)  # per grasping hand, read from its accepted grasp
+    measured_types: list[str] = field(default_factory=list)  # per grasping hand and grasp (a regrasp has two)
     finger_adjustment: str = ""  # the job's adjustment kind (grip.synth.adjust), "" for none
     adjusted: str = ""  # the written sequence's adjustment, described ("" when none could be laid)
     adjusted_checked: int = 0  # carried frames where the fingers change most, through the 1 s hold
@@ -134,6 +134,7 @@ class ObjectWorker:
             if found is None:
                 break
             position, grasps = found
+            used = {position}  # the library grasps this attempt composes (a regrasp's second too)
             result.attempts += 1
             scene = Scene(
                 job.sequence_id,
@@ -166,6 +167,7 @@ class ObjectWorker:
                         error = "no second grasp for the regrasp"
                         result.rejected.append(f"composition: {error}")
                         break
+                    used.add(other[0])
                     second = other[1]
                 use = UseRequest(job.use_motion, use_rng, refit, second)
             try:
@@ -174,7 +176,7 @@ class ObjectWorker:
                 error, composed = str(exc), None
                 result.rejected.append(f"composition: {error}")
                 if "point back" in error:  # this grasp cannot be reached naturally: try another
-                    tried.add(position)
+                    tried |= used
                 continue
             composed.sequence.contact = self._contact(composed.sequence, hands)
             reading = self.gates.check(composed.sequence, hands, kind)
@@ -186,7 +188,7 @@ class ObjectWorker:
             if physics_only and composed.tilt != 0.0 and not job.use_motion:  # the same grasp, carried level
                 motion = dataclasses.replace(motion, tilt_probability=0.0)
             else:
-                tried.add(position)
+                tried |= used
             composed = None
         if composed is None:
             result.error, result.seconds = error, time.perf_counter() - start
@@ -203,8 +205,11 @@ class ObjectWorker:
         }
         if kind is not POWER:  # files of power grasps read as before grasp types (the gates' default)
             seq.provenance["grasp_type"] = kind.name
+        held = [grasps] + ([use.second] if use is not None and use.second is not None else [])
         result.measured_types = [
-            measured_type(g.fingers_in_contact, g.palm_in_contact, g.angles[:, 0]) for _, g in sorted(grasps.items())
+            measured_type(g.fingers_in_contact, g.palm_in_contact, g.angles[:, 0])
+            for each in held
+            for _, g in sorted(each.items())
         ]
         write_sequence(seq, sequence_file(self.out, job.split, job.sequence_id))
         result.ok, result.frames, result.tilt = True, seq.n_frames, composed.tilt

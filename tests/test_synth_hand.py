@@ -103,3 +103,4 @@ def test_the_grid_distance_reads_one_grid_per_point_as_reading_both_would():
     inside_only = near[near.abs().max(-1).values < 0.01]
     assert torch.equal(sdf(inside_only), _both_grids(sdf, inside_only))
     assert sdf(points.reshape(32, 100, 3)).shape == (32, 100)
+    assert torch.equal(sdf(far), _both_grids(sdf, far))  # no point in the fine grid

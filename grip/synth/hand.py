@@ -9,7 +9,8 @@ The surface is the optimiser's inner loop (150 steps, forward and backward, per 
 candidates), so it poses only what moves: every bone above the fingers keeps its rest
 rotation, so its skinning transform, and every vertex skinned to such bones alone, is a
 constant of the shape (``FingerChain``); each call then runs three levels of finger
-forward kinematics (the five fingers at once) and one blend of the (V, 15) finger weights.
+forward kinematics (the five fingers at once) and one product that blends the finger bones'
+transforms with the (V, 15) weights.
 Models with pose-corrective blend shapes (SMPL-X) take the full rig (``_rig_surface``).
 """
 

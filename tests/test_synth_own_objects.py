@@ -115,6 +115,7 @@ def test_grip_synth_generates_on_a_folder_of_own_meshes(tmp_path, shapes):
     assert set(card["per_object"]) == {"can", "coffee_mug"} and not card["unusable_objects"]
     for name, row in card["per_object"].items():
         assert row["own"] and row["label"] == name and row["planned"] == 1 and row["candidates"] > 0
+        assert row["candidates"] >= row["past_contact"] >= row["past_rule"] >= row["accepted"]  # where they stop
         cleaned = load_clean_mesh(out / "meshes" / f"{name}.ply")
         raw = trimesh.load(shapes[name])
         assert np.allclose(np.sort(cleaned.extents), np.sort(raw.extents) / 1000.0, atol=2e-3)  # metres

@@ -115,8 +115,9 @@ def dataset_card(
 
 
 def per_object(config: SynthConfig, results: list[SequenceResult], stats: dict[str, dict]) -> dict[str, dict]:
-    """object id -> planned and written sequences, grasp candidates and accepted ones, and for an own mesh its
-    label and whether it is carried with both hands."""
+    """object id -> planned and written sequences, grasp candidates, those past the contact gate (hands), past
+    the 5-step rule and accepted (grasp sets: a touch is accepted without physics), so a new object shows where
+    its grasps stop; and for an own mesh its label and whether it is carried with both hands."""
     entries = object_entries(config)
     out = {}
     for object_id in sorted({r.object_id for r in results}):
@@ -125,7 +126,9 @@ def per_object(config: SynthConfig, results: list[SequenceResult], stats: dict[s
             "planned": sum(r.object_id == object_id for r in results),
             "written": sum(r.ok and r.object_id == object_id for r in results),
             "candidates": gate.get("candidates", 0),
-            "accepted": gate.get("passed_hold", 0),
+            "past_contact": gate.get("passed_contact", 0),
+            "past_rule": gate.get("passed_rule", 0),
+            "accepted": gate.get("passed_hold", 0) + gate.get("touches", 0),
         }
         if entry is not None and entry.label:
             row |= {"own": True, "label": entry.label, "large": entry.large}
@@ -384,10 +387,18 @@ def card_markdown(card: dict) -> str:
         lines.append(f"- {name}: {', '.join(s['objects'])}")
     own = {k: v for k, v in card.get("per_object", {}).items() if v.get("own")}
     if own:
-        lines += ["", "## Own objects", "| object | class | hands | planned | written | candidates | accepted |"]
-        lines.append("|---|---|---|---|---|---|---|")
+        lines += [
+            "",
+            "## Own objects",
+            "Grasp candidates per hand; past the contact gate (depth, volume and the type's contacts), per hand; "
+            "past the 5-step rule and accepted (the 1 s hold), per grasp set.",
+            "",
+            "| object | class | hands | planned | written | candidates | past contact | past rule | accepted |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         for key, v in own.items():
             hands = "both" if v["large"] else "one or both"
-            row = (key, v["label"], hands, v["planned"], v["written"], v["candidates"], v["accepted"])
+            row = (key, v["label"], hands, v["planned"], v["written"], v["candidates"])
+            row += (v.get("past_contact", "-"), v.get("past_rule", "-"), v["accepted"])
             lines.append("| " + " | ".join(map(str, row)) + " |")
     return "\n".join(lines) + "\n"

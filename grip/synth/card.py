@@ -14,6 +14,7 @@ import numpy as np
 
 from grip.synth.config import SynthConfig, object_entries, splits
 from grip.synth.grasp_types import grasp_type
+from grip.synth.library import GATE_COUNTS
 from grip.synth.worker import SequenceResult
 
 
@@ -47,10 +48,7 @@ def dataset_card(
     gates: dict[str, Any] = Counter()
     volumes, depths, fingers = [], [], []
     for s in stats.values():
-        for key in (
-            *("candidates", "passed_depth", "passed_volume", "passed_contact", "passed_rule", "passed_hold"),
-            "touches",
-        ):
+        for key in GATE_COUNTS:
             gates[key] += s.get(key, 0)
         volumes += s.get("volume_cm3", [])
         depths += s.get("depth_mm", [])

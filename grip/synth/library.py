@@ -29,6 +29,7 @@ from grip.synth.sdf import GridSDF
 
 GRAVITY_DOWN = (0.0, 0.0, -1.0)  # in the frame of an object resting upright
 TURN_ITERATIONS = 60  # optimiser steps refitting the fingers to each step of an in-hand turn
+GATE_COUNTS = ("candidates", "passed_depth", "passed_volume", "passed_contact", "passed_rule", "passed_hold", "touches")
 
 
 @dataclass
@@ -49,16 +50,7 @@ class GateStats:
     seconds: float = 0.0
 
     def merge(self, other: GateStats) -> None:
-        for name in (
-            "candidates",
-            "passed_depth",
-            "passed_volume",
-            "passed_contact",
-            "passed_rule",
-            "passed_hold",
-            "touches",
-            "seconds",
-        ):
+        for name in (*GATE_COUNTS, "seconds"):
             setattr(self, name, getattr(self, name) + getattr(other, name))
         self.volume_cm3 += other.volume_cm3
         self.depth_mm += other.depth_mm

@@ -478,13 +478,13 @@ def _turn_in_hand(
     first, down, released = f["lifted"], f["down"], f["released"]
     slot = (f["untilted"] - first) / done
     objects, angles = objects.copy(), angles.copy()
-    centre = scene.object_vertices.mean(0)
+    centre, grasp_inv = scene.object_vertices.mean(0), np.linalg.inv(grasp.wrist)
     for t in range(first, len(objects)):
         k = min(int((t - first) // slot), done - 1)
         u = float(min_jerk(np.clip(((t - first) - k * slot - 0.2 * slot) / (0.6 * slot), 0.0, 1.0)))
         turn = about(np.eye(4), axis_rotation(np.array([0.0, 0.0, 1.0]), (k + u) * step), centre)
         if t <= down:
-            objects[t] = wrists[t, h] @ np.linalg.inv(grasp.wrist) @ turn
+            objects[t] = wrists[t, h] @ grasp_inv @ turn
             angles[t, h] = (1.0 - u) * fitted[k] + u * fitted[k + 1]
         else:
             objects[t] = objects[down]
@@ -548,9 +548,9 @@ def compose(
         tilt = 0.0
         moved = _pushed(scene, place, rng, config) if motion == "push" else place
         keys = _wrist_keys(scene, {"contact": place} | dict.fromkeys(("lifted", "tilted", "down"), moved), config)
-        press, hold = config.touch_press, config.touch_hold
-        timing = dataclasses.replace(config, lift=config.push_time if motion == "push" else press, hold=hold)
-        timing = dataclasses.replace(timing, put_down=press)
+        press = config.touch_press
+        lift = config.push_time if motion == "push" else press
+        timing = dataclasses.replace(config, lift=lift, hold=config.touch_hold, put_down=press)
     elif use is not None and use.kind == "turn":  # carried level; the object turns in the hand instead
         tilt = 0.0
         keys = _wrist_keys(scene, keys["object"] | {"tilted": keys["object"]["lifted"]}, config)

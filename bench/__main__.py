@@ -14,6 +14,7 @@ BENCHMARKS = {
     "fk": "bench.fk",
     "inference": "bench.inference",
     "physics": "bench.physics",
+    "quality": "bench.quality",
     "reliability": "bench.reliability",
     "retarget": "bench.retarget",
     "render": "bench.render",

@@ -32,6 +32,10 @@ weights:
   cnet: null
   rnet: null
   anet: null
+projection:  # after RNet: fingers smoothed in time, then moved out of the object
+  enabled: true
+  smooth_sigma: 2.0  # frames
+  margin_mm: 1.0
 physics:
   every: 3
   max_frames: 24

@@ -309,6 +309,7 @@ def test_evaluate_cli_runs_every_row_through_the_inference_pipeline(scene, anny,
         "nearest neighbour",
         "CNet",
         "CNet+RNet",
+        "CNet+RNet+projection",
         "no LTC",
     ]
     rows = tables["rows"]

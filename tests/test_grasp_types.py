@@ -12,6 +12,7 @@ import trimesh
 
 from grip.data.sequence import PHASES, read_sequence
 from grip.geometry.distance import MeshDistance
+from grip.geometry.grid_sdf import GridSDF
 from grip.synth.config import SynthConfig, SynthConfigError, plan
 from grip.synth.engine import generate
 from grip.synth.gates import check_sequence
@@ -29,7 +30,6 @@ from grip.synth.grasp import (
 )
 from grip.synth.grasp_types import FLAT, POWER, PRECISION, PUSH, TOUCH, draw_type, measured_type
 from grip.synth.hand import GraspHand
-from grip.synth.sdf import GridSDF
 
 T, F = True, False
 

@@ -32,7 +32,9 @@ from grip.inference import (
     predict_many,
     resolve_weights,
 )
-from grip.inference.steps import anet_step, denoise_arms, object_velocity
+from grip.inference.projection import ProjectionConfig
+from grip.inference.steps import anet_step, denoise_arms, object_velocity, replace_joints, with_rotvec
+from grip.inference.streaming import stream_sequence
 from grip.mesh.clean import clean_mesh
 from grip.mesh.cleaned import distance_for_mesh
 from grip.models import ANet, ANetConfig, CNet, CNetConfig, InputSpec, RNet, RNetConfig
@@ -176,6 +178,29 @@ def test_streaming_equals_batched_with_its_latency(data, anny, current_frame):
         stream.push(rotvec[0], seq.root_transl[0], seq.object_rotation[0], seq.object_transl[0])
 
 
+def test_the_projection_runs_after_the_networks_in_every_path(data, anny):
+    """Batched: the networks' hands, then ``project_hands``; streamed (``stream_sequence``): the same on the
+    streamed hands, on the body with ANet's arms; the settings count in the config hash and the provenance."""
+    models = networks(anny, anet=True)
+    plain = Pipeline(anny, models["cnet"], models["rnet"], models["anet"], sensor_config=SENSOR, batch_size=16)
+    projecting = Pipeline(
+        anny, models["cnet"], models["rnet"], models["anet"], SENSOR, batch_size=16, projection=ProjectionConfig()
+    )
+    seq = read_sequence(data / "demo.h5")
+    distance = distance_for_mesh(data / "box.ply")
+    networks_only, batched = plain.predict_sequence(seq, distance), projecting.predict_sequence(seq, distance)
+    assert networks_only.projection is None and batched.projection is not None and "projection" in batched.timings
+    arms_seq = with_rotvec(seq, replace_joints(seq.joint_rotvec(), plain.spec.arm_joints, networks_only.arms))
+    expected, _ = projecting.project_hands(arms_seq, networks_only.hands, distance)
+    assert torch.allclose(batched.hands, expected, atol=1e-6)
+    assert float(geodesic_angle(batched.hands, networks_only.hands).max()) > 1e-3  # it smoothed, at least
+    streamed = stream_sequence(projecting, seq, distance)
+    assert torch.allclose(streamed.hands, batched.hands, atol=1e-4) and streamed.projection is not None
+    assert plain.config_hash != projecting.config_hash
+    assert projecting.provenance()["hands_stages"] == "anet+cnet+rnet+projection"
+    assert "predict_projection" not in plain.provenance()
+
+
 def test_windowed_anet_is_the_mean_of_its_windows_estimates(data, anny):
     """A "noisy" ANet's frame t is the chordal mean of R_t C_k over the windows t-k holding it: checked against
     one ``anet_step`` per window (edges repeated), and an ANet that corrects nothing returns its input."""
@@ -294,7 +319,8 @@ def test_train_cli_writes_weights_that_predict_loads(data, tmp_path, capsys):
     assert summary["written"] == 1 and summary["frames"] == N_FRAMES
     upgraded = read_sequence(out / "demo.h5")
     assert upgraded.provenance["predict_cnet_sha256"] == sha256_file(run / "model.safetensors")
-    assert upgraded.provenance["hands_stages"] == "cnet+rnet"
+    assert upgraded.provenance["hands_stages"] == "cnet+rnet+projection"  # grip predict projects by default
+    assert json.loads(upgraded.provenance["predict_projection"]) == ProjectionConfig().to_json()
 
 
 def test_weights_of_one_smplx_gender_run_on_a_subject_of_another(smplx_dir, anny, tmp_path):

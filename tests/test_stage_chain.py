@@ -18,6 +18,8 @@ operations on the same values, and bounded where a file sits between them:
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -29,6 +31,7 @@ from grip.data.shards import ShardConfig
 from grip.demo import BOX_HALF, make_demo_sequence
 from grip.geometry.rotations import geodesic_angle, matrix_to_6d, matrix_to_axis_angle, sixd_to_matrix
 from grip.inference import Pipeline
+from grip.inference.projection import ProjectionConfig
 from grip.inference.stages import run_anet, run_cnet, run_rnet
 from grip.mesh.clean import clean_mesh
 from grip.mesh.cleaned import distance_for_mesh
@@ -59,6 +62,7 @@ def chain(tmp_path_factory):
         assert report.done == [seq.sequence_id]
         stage_c = run_cnet(stage_a, root / "shards", files["cnet"], root / "c.h5")
         stage_r = run_rnet(stage_c, mesh, files["rnet"], root / "r.h5")
+        stage_p = run_rnet(stage_c, mesh, files["rnet"], root / "p.h5", projection=ProjectionConfig())
         distance = distance_for_mesh(mesh)
     return {
         "body": body,
@@ -68,6 +72,7 @@ def chain(tmp_path_factory):
         "a": read_sequence(stage_a),
         "c": read_sequence(stage_c),
         "r": read_sequence(stage_r),
+        "p": read_sequence(stage_p),
     }
 
 
@@ -122,3 +127,21 @@ def test_the_stage_files_equal_the_one_shot_pipeline(chain):
     assert float(geodesic_angle(fingers_r, fingers_c).max()) > 1e-2  # RNet did change CNet's hands
     provenance = chain["r"].provenance
     assert {"stage_cnet_sha256", "stage_rnet_sha256", "stage_anet_sha256"} <= set(provenance)
+
+
+def test_the_rnet_stage_projects_as_the_pipeline_does(chain):
+    """With a projection, the rnet stage's hands are the pipeline's ``project_hands`` of RNet's, as written;
+    its settings and report are in the file's provenance (no clock: equal inputs, equal bytes)."""
+    body, distance, seq_c = chain["body"], chain["distance"], chain["c"]
+    projecting = Pipeline(body, None, chain["models"]["rnet"], sensor_config=SENSOR, projection=ProjectionConfig())
+    refined = fingers_of(chain["r"], body)
+    projected, report = projecting.project_hands(seq_c, refined, distance)
+    assert float(geodesic_angle(fingers_of(chain["p"], body), projected).max()) < 1e-4  # float32 axis-angles
+    provenance = chain["p"].provenance
+    assert json.loads(provenance["stage_rnet_projection"]) == ProjectionConfig().to_json()
+    recorded = json.loads(provenance["stage_rnet_projection_report"])  # of RNet's hands before float32 rounding
+    assert recorded.keys() == report.reproducible().keys()
+    for key, values in report.reproducible().items():
+        assert recorded[key] == pytest.approx(values, rel=1e-3, abs=1e-3), key
+    assert "seconds" not in provenance["stage_rnet_projection_report"]
+    assert "stage_rnet_projection" not in chain["r"].provenance

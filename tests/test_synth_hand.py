@@ -11,8 +11,8 @@ from torch.nn import functional
 
 from grip.body.base import HANDS
 from grip.geometry.distance import MeshDistance
+from grip.geometry.grid_sdf import GridSDF
 from grip.synth.hand import FingerChain, GraspHand
-from grip.synth.sdf import GridSDF
 
 
 def _angles(batch: int, seed: int) -> torch.Tensor:

@@ -231,9 +231,9 @@ class HandPoser:
         surface = model.skinned_points(shape, surface_ids)
         surface_used = sorted(set(surface.joint_index[surface.weight > 0].tolist()))
         self.surface_rig, surface_kept = full.subset(surface_used)
-        self._surface_kept = torch.tensor(surface_kept, dtype=torch.long)
+        self.surface_kept = torch.tensor(surface_kept, dtype=torch.long)
         self.surface = surface.remap({j: k for k, j in enumerate(surface_kept)})
-        self._surface_split = [len(h.surface_vertices) for h in model.hands]
+        self.surface_split = [len(h.surface_vertices) for h in model.hands]
 
     def pose(self, rotations: torch.Tensor, translation: torch.Tensor) -> HandPose:
         """(B, J, 3, 3), (B, 3) -> ``HandPose``."""
@@ -251,11 +251,11 @@ class HandPoser:
 
     def surfaces(self, rotations: torch.Tensor, translation: torch.Tensor) -> list[torch.Tensor]:
         """Closed hand surfaces: per hand (B, Vh + 1, 3), faces in ``HandSpec.surface_faces``."""
-        frames = self.surface_rig.forward(rotations[:, self._surface_kept], translation)
+        frames = self.surface_rig.forward(rotations[:, self.surface_kept], translation)
         feature = self.model.pose_feature(rotations) if self.surface.posedirs is not None else None
         verts = self.surface.pose(self.surface_rig.skinning_transforms(frames), feature)
         out = []
-        for hand, part in zip(self.model.hands, torch.split(verts, self._surface_split, dim=1), strict=False):
+        for hand, part in zip(self.model.hands, torch.split(verts, self.surface_split, dim=1), strict=False):
             centre = part[:, torch.as_tensor(hand.cap_loop, dtype=torch.long)].mean(1, keepdim=True)
             out.append(torch.cat([part, centre], dim=1))
         return out

@@ -31,6 +31,7 @@ from grip.data.shards import iter_sequence, list_sequences, read_index
 from grip.geometry.distance import MeshDistance
 from grip.geometry.rotations import matrix_to_6d, sixd_to_matrix
 from grip.inference import Pipeline, body_rot6d, replace_joints, with_rotvec
+from grip.inference.projection import ProjectionConfig
 from grip.sensors.features import compute_sensors
 from grip.sensors.precompute import sensor_config_from_shards
 
@@ -131,12 +132,16 @@ def pipeline_predictors(
     """Rows of the project's inference pipeline (``grip.inference.Pipeline``; every file verified,
     ``grip.models.verify``, unless ``allow_unverified``).
 
-    "CNet": the CNet-only pipeline; "CNet+RNet": with ``rnet``; one CNet-only row per variant (ablations).
-    Each row is its own pipeline, so its runtime is that of its stages alone.
+    "CNet": the CNet-only pipeline; "CNet+RNet": with ``rnet``; "CNet+RNet+projection": then the default
+    contact projection (``grip.inference.projection``: what ``grip predict`` and the workflow write); one
+    CNet-only row per variant (ablations). Each row is its own pipeline, so its runtime is that of its
+    stages alone.
     """
 
-    def row(cnet_path: Path, rnet_path: Path | None) -> Predictor:
-        pipeline = Pipeline.from_files(cnet_path, rnet_path, body=body, allow_unverified=allow_unverified)
+    def row(cnet_path: Path, rnet_path: Path | None, projection: ProjectionConfig | None = None) -> Predictor:
+        pipeline = Pipeline.from_files(
+            cnet_path, rnet_path, body=body, allow_unverified=allow_unverified, projection=projection
+        )
 
         def predict(seq: Sequence, distance: MeshDistance) -> np.ndarray:
             return pipeline.predict_sequence(seq, distance).hands.double().numpy()
@@ -146,6 +151,7 @@ def pipeline_predictors(
     rows = {"CNet": row(cnet, None)}
     if rnet is not None:
         rows["CNet+RNet"] = row(cnet, rnet)
+        rows["CNet+RNet+projection"] = row(cnet, rnet, ProjectionConfig())
     return rows | {name: row(path, None) for name, path in variants.items()}
 
 

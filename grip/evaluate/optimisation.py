@@ -27,10 +27,10 @@ from grip.body.base import HANDS, BodyModel
 from grip.data.posing import HandPosing, signed_distances
 from grip.data.sequence import Sequence
 from grip.geometry.distance import MeshDistance
+from grip.geometry.grid_sdf import GridSDF
 from grip.geometry.trajectory import min_jerk
 from grip.synth.grasp import GraspConfig, optimise
 from grip.synth.hand import GraspHand
-from grip.synth.sdf import GridSDF
 
 NO_TABLE = -1e3  # metres: the table term of the optimiser never fires (a dataset has no known table)
 

@@ -21,6 +21,7 @@ HAND_COLUMNS = (
     ("unlabelled frames touching R / L", "unlabelled_touching_share", "{:.0%}"),
     ("slip R / L (mm/frame)", "slip_mm_per_frame", "{:.2f}"),
     ("jitter R / L (m/s^3)", "jitter_mm_s3", "{:.1f}"),
+    ("finger flicker p95 R / L (deg/frame)", "finger_step_p95_deg", "{:.1f}"),
 )
 HEADER = (
     "group",

@@ -34,6 +34,7 @@ from grip.data.posing import (
     PosedHands,
     contact_mask,
     ground_truth_fingers,
+    sequence_fingers,
     signed_distances,
     to_object_frame,
     touching,
@@ -49,6 +50,7 @@ from grip.metrics import (
     contact_heatmap,
     contact_ratio,
     contact_slip,
+    finger_steps,
     heatmap_similarity,
     jitter,
     label_agreement,
@@ -167,7 +169,9 @@ class HandEvaluator:
 
         Summary (JSON-ready, NaN as None): per hand (``hands.left`` / ``hands.right``) penetration (exact and
         voxel, cm^3: mean over contact frames, max over all frames), max penetration depth (mm), contact ratio,
-        jitter (mm/s^3), contact slip (mm per frame, ``grip.metrics.interaction``), with contact labels the share
+        jitter (mm/s^3), the 95th percentile of the largest finger-joint rotation from a frame to the next
+        (degrees: all frames, frames free of the object, contact frames; ``grip.metrics.finger_steps``), contact
+        slip (mm per frame, ``grip.metrics.interaction``), with contact labels the share
         of labelled frames touching and of unlabelled frames touching; the object's motion while no hand touches
         it (``object_unheld_motion``: frames, cm); and with ground truth MPVPE, MPJPE (mm, wrist excluded),
         CC (mm), velocity and acceleration error, ground-truth jitter, grasp/release timing error (frames);
@@ -188,6 +192,8 @@ class HandEvaluator:
         ratio = np.full(2, np.nan) if self.grasp is None else contact_ratio(sd, self.grasp, self.config)
         fps = self.seq.fps
         hand_jitter = _smoothness(jitter, 4, hands.vertices, fps)
+        rotations = sequence_fingers(self.seq if on is None else on, self.body) if fingers is None else fingers
+        steps = finger_steps(rotations)  # (T - 1, 2) degrees
         slip = contact_slip(local[:, :, :-1], sd, self.grasp, self.config)
         agreement = None if self.labels is None else label_agreement(hand_touching, self.labels)
         for h, side in enumerate(HANDS):
@@ -203,6 +209,9 @@ class HandEvaluator:
                 "penetration_depth_mm_max": float(depth[:, h].max()),
                 "contact_ratio": float(ratio[h]),
                 "jitter_mm_s3": float(hand_jitter[h]),
+                "finger_step_p95_deg": _percentile(steps[:, h], 95),
+                "finger_step_p95_deg_free": _percentile(steps[~mask[:-1], h], 95),
+                "finger_step_p95_deg_contact": _percentile(steps[mask[:-1], h], 95),
                 "slip_mm_per_frame": float(slip[h]),
             }
             if agreement is not None:
@@ -287,6 +296,11 @@ def _masked_heatmap(sd: np.ndarray, mask: np.ndarray, config: MetricConfig) -> n
         if mask[:, h].any():
             out[h] = contact_heatmap(sd[mask[:, h]], config)[h]
     return out
+
+
+def _percentile(values: np.ndarray, q: float) -> float:
+    """The q-th percentile of (N,) values; NaN when there are none."""
+    return float(np.percentile(values, q)) if len(values) else math.nan
 
 
 def _masked_mean(values: np.ndarray, mask: np.ndarray) -> float:

@@ -58,6 +58,7 @@ HAND_WEIGHTS = {
     "acceleration_error_mm_s2": "frames",
     "jitter_mm_s3": "frames",
     "jitter_gt_mm_s3": "frames",
+    "finger_step_p95_deg": "frames",
     "penetration_exact_cm3_mean": "contact_frames",
     "penetration_voxel_cm3_mean": "contact_frames",
     "contact_ratio": "grasp_frames",

@@ -11,6 +11,8 @@ Matrices act on column vectors (``x' = R @ x``). Axis-angle vectors are
 
 from __future__ import annotations
 
+import math
+
 import roma
 import torch
 
@@ -63,6 +65,27 @@ def project_to_rotation(matrix: torch.Tensor) -> torch.Tensor:
 
     Applied to a sum of rotations it gives their chordal L2 mean."""
     return roma.special_procrustes(matrix)
+
+
+def smooth_rotations(rotations: torch.Tensor, sigma: float) -> torch.Tensor:
+    """(T, ..., 3, 3) rotations over time -> the same, each the Gaussian-weighted chordal mean of its frames
+    within 3 ``sigma`` (frames; the window shrinks at the ends: only frames that exist count). ``sigma`` 0: a copy.
+    """
+    if sigma < 0:
+        raise ValueError(f"sigma must be >= 0, got {sigma}")
+    n_frames = rotations.shape[0]
+    radius = min(math.ceil(3 * sigma), n_frames - 1) if n_frames else 0
+    if radius <= 0:
+        return rotations.clone()
+    offsets = torch.arange(-radius, radius + 1)
+    weights = torch.exp(-0.5 * (offsets / sigma) ** 2).to(torch.float64)
+    frames = torch.arange(n_frames)
+    total = torch.zeros(rotations.shape, dtype=torch.float64)
+    for offset, weight in zip(offsets.tolist(), weights, strict=True):
+        source = frames + offset
+        inside = (source >= 0) & (source < n_frames)
+        total[frames[inside]] += weight * rotations[source[inside]].double()
+    return project_to_rotation(total).to(rotations.dtype)
 
 
 def rigid(rotmat: torch.Tensor, translation: torch.Tensor) -> torch.Tensor:

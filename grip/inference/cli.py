@@ -20,8 +20,9 @@ motion, flat or mean input hands) and write each upgraded sequence as OUT/<input
 the same file with the predicted fingers in body/pose (and, with --anet, the denoised
 arms), hands_gt and everything else kept, the provenance naming the weights (sha256), the
 config hash and the source file. Stages: [ANet: arm denoising] -> stage-1 sensors -> CNet
--> proximity recomputed on CNet's hands -> RNet. A sequence that fails is reported and
-skipped; the exit status is 1 if any failed.
+-> proximity recomputed on CNet's hands -> RNet -> contact projection (the fingers smoothed in
+time, then moved out of the object; --no-projection: the networks' hands as they are). A
+sequence that fails is reported and skipped; the exit status is 1 if any failed.
 
 Packaged weights, in {WEIGHTS_DIR.relative_to(PACKAGE_DIR.parent)}/: cnet.safetensors (the default --cnet),
 rnet.safetensors (used when present, unless --no-rnet), anet.safetensors (only with --anet).
@@ -56,7 +57,41 @@ def _add_predict_stage(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--batch", type=int, default=1024)
     p.add_argument("--smplx-dir", type=Path, default=None, help="SMPL-X model folder (weights trained for SMPL-X only)")
     p.add_argument("--allow-unverified-weights", action="store_true", help=ALLOW_HELP)
+    _add_projection_options(p, "rnet: ")
     p.set_defaults(func=run_stage)
+
+
+def _add_projection_options(p: argparse.ArgumentParser, prefix: str = "") -> None:
+    """The contact projection's options (``grip.inference.projection.ProjectionConfig``)."""
+    p.add_argument(
+        "--no-projection",
+        action="store_true",
+        help=f"{prefix}the networks' hands as they are (no smoothing, no contact projection)",
+    )
+    p.add_argument(
+        "--smooth-sigma",
+        type=float,
+        default=None,
+        metavar="FRAMES",
+        help="the fingers' temporal smoothing, a Gaussian's standard deviation in frames (default 2; 0: none)",
+    )
+    p.add_argument(
+        "--projection-margin-mm",
+        type=float,
+        default=None,
+        metavar="MM",
+        help="finger depth inside the object left alone by the projection (default 1 mm)",
+    )
+
+
+def _projection_config(args: argparse.Namespace):
+    """The ``ProjectionConfig`` the options name, or None with ``--no-projection``."""
+    from grip.inference.projection import ProjectionConfig
+
+    if args.no_projection:
+        return None
+    given = {"smooth_sigma": args.smooth_sigma, "margin_mm": args.projection_margin_mm}
+    return ProjectionConfig(**{k: v for k, v in given.items() if v is not None})
 
 
 def _add_predict(sub: argparse._SubParsersAction) -> None:
@@ -101,6 +136,7 @@ def _add_predict(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (weights trained for SMPL-X only)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--allow-unverified-weights", action="store_true", help=ALLOW_HELP)
+    _add_projection_options(p)
     p.set_defaults(func=run)
 
 
@@ -121,7 +157,15 @@ def run(args: argparse.Namespace) -> int:
         body = body_for_weights(cnet, args.smplx_dir)
         dtype = torch.bfloat16 if args.bf16 else torch.float32
         pipeline = Pipeline.from_files(
-            cnet, rnet, anet, body=body, device=args.device, batch_size=args.batch, dtype=dtype, allow_unverified=allow
+            cnet,
+            rnet,
+            anet,
+            body=body,
+            device=args.device,
+            batch_size=args.batch,
+            dtype=dtype,
+            allow_unverified=allow,
+            projection=_projection_config(args),
         )
     except (ValueError, OSError, RuntimeError) as exc:  # missing or wrong model files, spec mismatches, no CUDA
         print(f"grip predict: {exc}", file=sys.stderr)
@@ -170,7 +214,8 @@ def run_stage(args: argparse.Namespace) -> int:
         if args.stage == "cnet":
             out = run_cnet(args.sequence, args.shards, args.cnet, args.out, args.batch, allow, args.smplx_dir)
         elif args.stage == "rnet":
-            out = run_rnet(args.sequence, args.mesh, args.rnet, args.out, args.batch, allow, args.smplx_dir)
+            projection = _projection_config(args)
+            out = run_rnet(args.sequence, args.mesh, args.rnet, args.out, args.batch, allow, args.smplx_dir, projection)
         else:
             out = run_anet(args.sequence, args.mesh, args.anet, args.out, allow, args.smplx_dir)
     except (SequenceFormatError, ValueError, OSError, KeyError) as exc:

@@ -14,10 +14,12 @@ then right; F = ANet's ``n_frames``):
 3. CNet on the window (t, t+1) of every frame, edge frames repeated, batched: frame t's hands
    (``CNet.predict_hands``).
 4. The proximity sensor recomputed exactly on CNet's hands (``compute_sensors(fingers=...)``).
-5. RNet (optional) refines CNet's hands with it: the final hands.
+5. RNet (optional) refines CNet's hands with it.
+6. The contact projection (optional, ``projection``: a ``ProjectionConfig``): the hands smoothed in time
+   and their fingers moved out of the object (``grip.inference.projection``): the final hands.
 
 Each stage is a method (``denoise``, ``stage1_features``, ``cnet_hands``, ``recomputed_proximity``,
-``refine_hands``) that ``predict_sequence`` chains and the workflow's one-stage commands
+``refine_hands``, ``project_hands``) that ``predict_sequence`` chains and the workflow's one-stage commands
 (``grip.inference.stages``) call alone. ``grip.inference.upgrade.predict_many(pipeline, paths, out)``
 runs it over sequence files and writes each upgraded sequence.
 """
@@ -39,6 +41,7 @@ from grip.data.sequence import Sequence
 from grip.files import portable_path, sha256_file
 from grip.geometry.distance import MeshDistance
 from grip.geometry.rotations import sixd_to_matrix
+from grip.inference.projection import ContactProjection, ProjectionConfig, ProjectionReport
 from grip.inference.steps import (
     FPS,
     Prediction,
@@ -72,6 +75,8 @@ class Pipeline:
     ``StreamingPredictor``'s default), see ``grip.runtime.torch_threads``. ``verified_by``: network ->
     how its file was verified (``WeightsCheck.verified_by``: "card" or "header"); a network missing
     there (built in memory, or a file allowed unverified) counts as unverified in the provenance.
+    ``projection``: the settings of the contact projection after the networks, or None (the networks'
+    hands as they are).
     """
 
     def __init__(
@@ -87,6 +92,7 @@ class Pipeline:
         dtype: torch.dtype = torch.float32,
         step_threads: int | None = 1,
         verified_by: dict[str, str] | None = None,
+        projection: ProjectionConfig | None = None,
     ) -> None:
         given = {k: m for k, m in (("anet", anet), ("cnet", cnet), ("rnet", rnet)) if m is not None}
         if not given:
@@ -107,6 +113,7 @@ class Pipeline:
         self.models = {k: (copy.deepcopy(m) if copied else m).eval().to(self.device, dtype) for k, m in given.items()}
         self.cnet, self.rnet, self.anet = (self.models.get(k) for k in ("cnet", "rnet", "anet"))
         self._rigs: dict[bytes, SensorRig] = {}
+        self.projection = None if projection is None else ContactProjection(body, projection)
 
     @classmethod
     def from_files(
@@ -120,10 +127,12 @@ class Pipeline:
         batch_size: int = 1024,
         dtype: torch.dtype = torch.float32,
         allow_unverified: bool = False,
+        projection: ProjectionConfig | None = None,
     ) -> Pipeline:
         """Load model files, each first verified (``verify_weights``: its card's sha256, else its header
         digest; ``WeightsVerificationError`` unless ``allow_unverified``) and checked against ``body`` and
-        CNet's sensor config; their sha256 and whether they were verified go into the provenance."""
+        CNet's sensor config; their sha256 and whether they were verified go into the provenance.
+        ``projection``: as in ``Pipeline``."""
         paths = {k: Path(p) for k, p in (("cnet", cnet_path), ("rnet", rnet_path), ("anet", anet_path)) if p}
         checks = {kind: verify_weights(path, allow_unverified) for kind, path in paths.items()}
         sensor = sensor_config_of(cnet_path)
@@ -131,7 +140,19 @@ class Pipeline:
         hashes = {kind: check.sha256 for kind, check in checks.items()}
         verified = {kind: check.verified_by for kind, check in checks.items()}
         rnet, anet = models.get("rnet"), models.get("anet")
-        return cls(body, models["cnet"], rnet, anet, sensor, device, batch_size, hashes, dtype, verified_by=verified)
+        return cls(
+            body,
+            models["cnet"],
+            rnet,
+            anet,
+            sensor,
+            device,
+            batch_size,
+            hashes,
+            dtype,
+            verified_by=verified,
+            projection=projection,
+        )
 
     @classmethod
     def for_stage(
@@ -141,11 +162,12 @@ class Pipeline:
         batch_size: int = 1024,
         allow_unverified: bool = False,
         smplx_dir: str | Path | None = None,
+        projection: ProjectionConfig | None = None,
     ) -> Pipeline:
         """The pipeline of one model file (``kind`` "anet", "cnet" or "rnet") for running its stage alone
         (``grip.inference.stages``): verified first as in ``from_files``, then the body model and sensor
         config its header names (SMPL-X weights: from ``smplx_dir``), on the CPU in float32, per-frame work
-        on the caller's torch threads."""
+        on the caller's torch threads; ``projection`` (the RNet stage's) as in ``Pipeline``."""
         check = verify_weights(path, allow_unverified)
         body, sensor = body_for_weights(path, smplx_dir), sensor_config_of(path)
         model = load_model(path, body, sensor, kind=kind)
@@ -158,6 +180,7 @@ class Pipeline:
             weights_sha256={kind: check.sha256},
             step_threads=None,
             verified_by={kind: check.verified_by},
+            projection=projection,
         )
 
     @property
@@ -170,6 +193,8 @@ class Pipeline:
         """16 hex digits naming the stages, the networks' configs and the sensor config (not the weights)."""
         data = {"sensor": self.sensor_config.digest(), "fps": FPS, "dtype": str(self.dtype)}
         data |= {kind: to_json(model.config) for kind, model in self.models.items()}
+        if self.projection is not None:
+            data["projection"] = self.projection.config.to_json()
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
     def rig(self, shape: np.ndarray) -> SensorRig:
@@ -196,6 +221,8 @@ class Pipeline:
         check_equal(f"{body.name} ({seq.gender}) against the weights' ({gender})", mine, theirs)
         other = copy.copy(self)
         other.body, other.spec, other._rigs = body, spec, {}
+        if self.projection is not None:
+            other.projection = ContactProjection(body, self.projection.config)
         return other
 
     def check_sequence(self, seq: Sequence) -> None:
@@ -248,6 +275,15 @@ class Pipeline:
         and the proximity recomputed on those hands (T, 2, 99) (``grip.inference.steps.refine``)."""
         return refine(self.rnet, rot6d, hands6d, shape, proximity, self.batch_size)
 
+    def project_hands(
+        self, seq: Sequence, hands: torch.Tensor, distance: MeshDistance
+    ) -> tuple[torch.Tensor, ProjectionReport | None]:
+        """The contact projection's hands (T, 2, 15, 3, 3) from hands (T, 2, 15, 3, 3) on ``seq``'s body and
+        object, and its report; the hands unchanged and None without a projection."""
+        if self.projection is None:
+            return hands, None
+        return self.projection.project(seq, hands, distance)
+
     def predict_sequence(self, seq: Sequence, distance: MeshDistance) -> Prediction:
         """All stages on one sequence (``distance``: its object's, from the cleaned mesh)."""
         if self.cnet is None:
@@ -270,8 +306,14 @@ class Pipeline:
                 proximity = self.recomputed_proximity(seq, distance, rig, hands6d)
             with timed(timings, "rnet"):
                 hands = sixd_to_matrix(self.refine_hands(features["body_rot6d"], hands6d, seq.shape, proximity))
+        report = None
+        if self.projection is not None:
+            with timed(timings, "projection"):
+                hands, report = self.project_hands(seq, hands, distance)
         timings["total"] = sum(timings.values())
-        return Prediction(seq.sequence_id, hands, hands_cnet, arms, proximity, self.spec.arm_joints, timings)
+        return Prediction(
+            seq.sequence_id, hands, hands_cnet, arms, proximity, self.spec.arm_joints, timings, projection=report
+        )
 
     # -- files ----------------------------------------------------------------------------------
 
@@ -279,12 +321,14 @@ class Pipeline:
         """What an upgraded file records: hands predicted, the stages, weights and config hashes, source."""
         out = {
             "hands": "grip-predicted",
-            "hands_stages": "+".join(self.models),
+            "hands_stages": "+".join([*self.models, *(["projection"] if self.projection is not None else [])]),
             "arms": "grip-anet-denoised" if self.anet is not None else "input",
             "predict_config_hash": self.config_hash,
             "predict_grip_version": grip.__version__,
         }
         out |= {f"predict_{kind}_sha256": digest for kind, digest in self.weights_sha256.items()}
+        if self.projection is not None:
+            out["predict_projection"] = json.dumps(self.projection.config.to_json(), sort_keys=True)
         out["predict_weights_verified"] = "true" if self.weights_verified else "false"
         out |= {f"predict_{kind}_verified_by": by or "unverified" for kind, by in self.verified_by.items()}
         if source is not None:

@@ -8,8 +8,9 @@ runs the ``Pipeline``'s own stage method on a pipeline of its one model file (``
 * ``cnet``: CNet's hands (``Pipeline.cnet_hands``) from the stage-1 sensors already in the
   sequence's shard folder (the ``sensors`` rule), checked to be the sensor config the CNet file
   was trained with;
-* ``rnet``: the proximity recomputed exactly on the file's hands (CNet's; ``Pipeline.proximity_of``)
-  and RNet's refinement (``Pipeline.refine_hands``). RNet reads CNet's hands as orthonormal
+* ``rnet``: the proximity recomputed exactly on the file's hands (CNet's; ``Pipeline.proximity_of``),
+  RNet's refinement (``Pipeline.refine_hands``) and, when configured, the contact projection
+  (``Pipeline.project_hands``). RNet reads CNet's hands as orthonormal
   rotations from the file, where the one-shot pipeline passes CNet's raw 6D: the two agree to the
   Gram-Schmidt step and the file's float32 axis-angles (``tests/test_stage_chain.py``).
 
@@ -18,6 +19,7 @@ The command (parser and handler) is in ``grip.inference.cli``, so ``grip --help`
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +30,7 @@ from grip.data.shards import iter_sequence
 from grip.files import portable_path
 from grip.geometry.rotations import matrix_to_6d, sixd_to_matrix
 from grip.inference.pipeline import Pipeline
+from grip.inference.projection import ProjectionConfig
 from grip.inference.steps import Prediction
 from grip.inference.upgrade import upgraded_sequence
 from grip.mesh.cleaned import distance_for_mesh
@@ -84,19 +87,28 @@ def run_rnet(
     batch_size: int = 1024,
     allow_unverified: bool = False,
     smplx_dir: Path | None = None,
+    projection: ProjectionConfig | None = None,
 ) -> Path:
-    """RNet's refinement of the hands in ``sequence`` (CNet's), proximity recomputed on them -> ``out``."""
+    """RNet's refinement of the hands in ``sequence`` (CNet's), proximity recomputed on them, then the contact
+    projection with ``projection`` (None: none) -> ``out``."""
     seq = read_sequence(sequence)
-    pipeline = Pipeline.for_stage("rnet", rnet_path, batch_size, allow_unverified, smplx_dir)
+    pipeline = Pipeline.for_stage("rnet", rnet_path, batch_size, allow_unverified, smplx_dir, projection)
     pipeline = pipeline.for_sequence(seq, smplx_dir)
-    body = pipeline.body
+    body, distance = pipeline.body, distance_for_mesh(mesh)
     rot = seq.joint_rotations(body.dtype)
     fingers = body.get_fingers(rot)  # (T, 2, 15, 3, 3): CNet's hands
-    proximity = pipeline.proximity_of(seq, distance_for_mesh(mesh), pipeline.rig(seq.shape), fingers)
+    proximity = pipeline.proximity_of(seq, distance, pipeline.rig(seq.shape), fingers)
     body6d = matrix_to_6d(rot).numpy().astype(np.float32)
     hands = sixd_to_matrix(pipeline.refine_hands(body6d, matrix_to_6d(fingers.float()), seq.shape, proximity))
-    prediction = Prediction(seq.sequence_id, hands, fingers.float(), None, proximity, (), {})
-    return _write(seq, sequence, prediction, body, _provenance("rnet", pipeline, sequence), out)
+    hands, report = pipeline.project_hands(seq, hands, distance)
+    prediction = Prediction(seq.sequence_id, hands, fingers.float(), None, proximity, (), {}, projection=report)
+    provenance = _provenance("rnet", pipeline, sequence)
+    if pipeline.projection is not None:
+        provenance |= {
+            "stage_rnet_projection": json.dumps(pipeline.projection.config.to_json(), sort_keys=True),
+            "stage_rnet_projection_report": json.dumps(report.reproducible(), sort_keys=True),
+        }
+    return _write(seq, sequence, prediction, body, provenance, out)
 
 
 def run_anet(

@@ -32,6 +32,7 @@ from torch import nn
 from grip.data.sequence import Sequence
 from grip.data.windows import window_frames
 from grip.geometry.rotations import matrix_to_6d, matrix_to_axis_angle, project_to_rotation, sixd_to_matrix
+from grip.inference.projection import ProjectionReport
 from grip.models import ANet, RNet
 from grip.models.inputs import anet_inputs, rnet_inputs
 from grip.sensors.features import body_rot6d
@@ -57,13 +58,14 @@ class Prediction:
     """The outputs for one sequence of T frames (float32).
 
     Attributes:
-        hands: (T, 2, 15, 3, 3) final finger rotations (RNet's; CNet's when there is no RNet).
+        hands: (T, 2, 15, 3, 3) final finger rotations (the contact projection's, else RNet's, else CNet's).
         hands_cnet: (T, 2, 15, 3, 3) CNet's finger rotations (the "w/o RNet" result).
         arms: (T, K, 3, 3) ANet's arm rotations of ``arm_joints``, or None without ANet.
         proximity_refine: (T, 2, 99) exp(-w d) recomputed on CNet's hands (RNet's input), or None.
         arm_joints: the joint indices of ``arms`` (left arm, then right).
-        timings: seconds per stage ("anet", "sensors", "cnet", "recompute", "rnet"; "stream" for
-            the streaming path) and "total".
+        timings: seconds per stage ("anet", "sensors", "cnet", "recompute", "rnet", "projection"; "stream"
+            for the streaming path) and "total".
+        projection: what the contact projection did (``ProjectionReport``), or None without one.
     """
 
     sequence_id: str
@@ -73,6 +75,7 @@ class Prediction:
     proximity_refine: np.ndarray | None
     arm_joints: tuple[int, ...]
     timings: dict[str, float]
+    projection: ProjectionReport | None = None
 
     @property
     def n_frames(self) -> int:

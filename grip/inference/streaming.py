@@ -12,6 +12,10 @@ it arrives.
 repeated, as in training and in the batched pipeline. The outputs equal
 ``Pipeline.predict_sequence``'s on the same sequence, up to the float rounding of per-frame
 versus batched products (the same functions compute both).
+
+The contact projection (``grip.inference.projection``) smooths over time and works on a whole
+sequence, so the emitted frames are the networks' hands; ``stream_sequence`` runs the pipeline's
+projection, if it has one, on the whole streamed sequence (as ``predict_sequence`` does).
 """
 
 from __future__ import annotations
@@ -28,7 +32,16 @@ import torch
 from grip.data.sequence import Sequence
 from grip.geometry.distance import MeshDistance
 from grip.geometry.rotations import axis_angle_to_matrix, project_to_rotation, sixd_to_matrix
-from grip.inference.steps import FPS, Prediction, anet_step, object_velocity, refine, replace_joints, timed
+from grip.inference.steps import (
+    FPS,
+    Prediction,
+    anet_step,
+    object_velocity,
+    refine,
+    replace_joints,
+    timed,
+    with_rotvec,
+)
 from grip.models.cnet import AMBIENT_FEATURE
 from grip.models.inputs import cnet_inputs
 from grip.runtime import torch_threads
@@ -297,12 +310,19 @@ def stream_sequence(pipeline: Pipeline, seq: Sequence, distance: MeshDistance) -
     seconds = time.perf_counter() - start
     arms = torch.stack([o.arms for o in outputs]) if pipeline.anet is not None else None
     proximity = np.stack([o.proximity_refine for o in outputs]) if pipeline.rnet is not None else None
+    hands, report, timings = torch.stack([o.hands for o in outputs]), None, dict(predictor.timings)
+    if pipeline.projection is not None:
+        body_seq = seq if arms is None else with_rotvec(seq, replace_joints(rotvec, pipeline.spec.arm_joints, arms))
+        with timed(timings, "projection"):
+            hands, report = pipeline.project_hands(body_seq, hands, distance)
+    seconds = time.perf_counter() - start
     return Prediction(
         sequence_id=seq.sequence_id,
-        hands=torch.stack([o.hands for o in outputs]),
+        hands=hands,
         hands_cnet=torch.stack([o.hands_cnet for o in outputs]),
         arms=arms,
         proximity_refine=proximity,
         arm_joints=pipeline.spec.arm_joints,
-        timings={**predictor.timings, "stream": seconds, "total": seconds},
+        timings={**timings, "stream": seconds, "total": seconds},
+        projection=report,
     )

@@ -114,6 +114,15 @@ def jitter(positions: np.ndarray, fps: float) -> np.ndarray:
     return MM * _mean_per_hand(np.linalg.norm(_derivative(_points(positions), 3, fps), axis=-1))
 
 
+def finger_steps(fingers: np.ndarray) -> np.ndarray:
+    """(T, 2, 15, 3, 3) finger rotations -> (T - 1, 2) degrees: per hand, the largest rotation of one finger joint
+    from each frame to the next (what a viewer sees as flicker when it is large)."""
+    fingers = np.asarray(fingers, dtype=np.float64)
+    relative = np.einsum("thjab,thjac->thjbc", fingers[:-1], fingers[1:])  # R_t^T R_(t+1)
+    cosine = np.clip((np.trace(relative, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    return np.degrees(np.arccos(cosine)).max(axis=-1) if len(relative) else np.zeros((0, 2))
+
+
 def contact_runs(contact: np.ndarray, min_run_length: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Runs of True in a (T,) boolean: (R,) start frames and (R,) end frames (exclusive), runs >= min_run_length."""
     padded = np.concatenate([[False], np.asarray(contact, dtype=bool), [False]])

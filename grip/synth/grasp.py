@@ -32,9 +32,9 @@ import torch
 import trimesh
 
 from grip.geometry.distance import MeshDistance
+from grip.geometry.grid_sdf import GridSDF
 from grip.synth.grasp_types import PAD_CLEARANCE, PALM_CLEARANCE, POWER, GraspType, grasp_type
 from grip.synth.hand import GraspHand
-from grip.synth.sdf import GridSDF
 
 THUMB_ABDUCTION = (0, 1)
 KNUCKLES = (3, 6, 9, 12)

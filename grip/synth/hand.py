@@ -8,9 +8,9 @@ names the vertex groups the grasp loss and gates use: the pads of the five finge
 The surface is the optimiser's inner loop (150 steps, forward and backward, per batch of
 candidates), so it poses only what moves: every bone above the fingers keeps its rest
 rotation, so its skinning transform, and every vertex skinned to such bones alone, is a
-constant of the shape (``FingerChain``); each call then runs three levels of finger
-forward kinematics (the five fingers at once) and one product that blends the finger bones'
-transforms with the (V, 15) weights.
+constant of the shape (``FingerChain``); each call then runs the fingers' share alone
+(``grip.body.fingers.FingerBlend``: three levels of finger forward kinematics, one product
+with the (V, 15) weights).
 Models with pose-corrective blend shapes (SMPL-X) take the full rig (``_rig_surface``).
 """
 
@@ -21,6 +21,7 @@ import torch
 import trimesh
 
 from grip.body.base import FINGERS, HANDS, BodyModel
+from grip.body.fingers import FingerBlend
 from grip.body.hand_meshes import HandGroups, bone_parts, dominant_joints, static_meshes
 from grip.body.kinematics import Rig, SkinnedPoints
 from grip.geometry.rotations import axis_angle_to_matrix
@@ -32,56 +33,31 @@ class FingerChain:
 
     Built from a rig (whose joints above the fingers stay at rest), the rig positions of the 15 finger
     joints (canonical order: five fingers of three joints, each the child of the one before), the surface's
-    skinning and the wrist frame's inverse (4, 4). Everything that does not move with the fingers is
-    computed once in float64 and kept in ``dtype``.
+    skinning and the wrist frame's inverse (4, 4). The knuckles' parents at rest and every vertex's share
+    from the bones above the fingers are computed once in float64 and kept in ``dtype``; the fingers'
+    share is ``grip.body.fingers.FingerBlend``.
     """
 
     def __init__(self, rig: Rig, fingers: list[int], skin: SkinnedPoints, wrist_inv: torch.Tensor, dtype) -> None:
-        chain = np.asarray(fingers).reshape(5, 3)
-        for f in range(5):
-            for k in (1, 2):
-                if rig.parents[chain[f, k]] != chain[f, k - 1]:
-                    raise ValueError(f"finger joint {chain[f, k]} is not the child of {chain[f, k - 1]}")
+        self.finger_blend = FingerBlend(rig, fingers, skin, dtype)
         eye = torch.eye(3, dtype=torch.float64).expand(1, rig.n_joints, 3, 3)
         rest = wrist_inv.double() @ rig.forward(eye, torch.zeros(1, 3, dtype=torch.float64))[0]  # (J, 4, 4)
-        local = rig.local.double()
-        bind = rig.bind_inverse.double()
-        roots = [rig.parents[j] for j in chain[:, 0]]
-        self.base_rot, base_pos = rest[roots, :3, :3], rest[roots, :3, 3]  # (5, 3, 3), (5, 3): the knuckles' parents
-        self.local_rot = local[chain, :3, :3]  # (5, 3, 3, 3)
-        offsets = local[chain, :3, 3]  # (5, 3, 3)
-        self.root_pos = base_pos + (self.base_rot @ offsets[:, 0, :, None])[..., 0]  # the knuckles do not move
-        self.offsets = offsets[:, 1:]  # (5, 2, 3)
-        self.bind_rot, self.bind_pos = bind[chain, :3, :3], bind[chain, :3, 3]  # (5, 3, 3, 3), (5, 3, 3)
-        weights = skin.dense_weights(rig.n_joints).double()  # (V, J)
+        parents = self.finger_blend.parents
+        self.base_rot = rest[parents, :3, :3].to(dtype)  # (5, 3, 3): the knuckles' parents at rest
+        self.base_pos = rest[parents, :3, 3].to(dtype)  # (5, 3)
         moving = torch.zeros(rig.n_joints, dtype=torch.bool)
-        moving[torch.as_tensor(chain.ravel())] = True
-        fixed = (rest @ bind)[~moving, :3, :]  # (J - 15, 3, 4) constant skinning transforms
+        moving[self.finger_blend.chain] = True
+        fixed = (rest @ rig.bind_inverse.double())[~moving, :3, :]  # (J - 15, 3, 4) constant skinning transforms
+        weights = skin.dense_weights(rig.n_joints).double()  # (V, J)
         points = torch.cat([skin.rest.double(), torch.ones(len(skin.rest), 1, dtype=torch.float64)], 1)
         blended = (weights[:, ~moving] @ fixed.reshape(-1, 12)).reshape(-1, 3, 4)
-        self.fixed_part = (blended @ points[..., None])[..., 0]  # (V, 3)
-        finger_weights = weights[:, torch.as_tensor(chain.ravel())]  # (V, 15)
-        weighted_rest = finger_weights[..., None] * skin.rest.double()[:, None, :]  # (V, 15, 3): w_vc x_v
-        self.blend = torch.cat([weighted_rest.reshape(len(points), 45), finger_weights], 1)  # (V, 60)
-        for name in ("base_rot", "local_rot", "root_pos", "offsets", "bind_rot", "bind_pos", "fixed_part", "blend"):
-            setattr(self, name, getattr(self, name).to(dtype))
+        self.fixed_part = (blended @ points[..., None])[..., 0].to(dtype)  # (V, 3)
 
     def vertices(self, rotations: torch.Tensor) -> torch.Tensor:
         """(B, 15, 3, 3) finger rotation parameters -> (B, V, 3) surface vertices in the wrist frame."""
         batch = rotations.shape[0]
-        composed = self.local_rot @ rotations.reshape(batch, 5, 3, 3, 3)  # (B, 5, 3, 3, 3): A_c D_c
-        rot = [self.base_rot @ composed[:, :, 0]]
-        pos = [self.root_pos.expand(batch, 5, 3)]
-        for k in (1, 2):
-            pos.append(pos[-1] + (rot[-1] @ self.offsets[:, k - 1, :, None])[..., 0])
-            rot.append(rot[-1] @ composed[:, :, k])
-        world_rot, world_pos = torch.stack(rot, 2), torch.stack(pos, 2)  # (B, 5, 3, 3, 3), (B, 5, 3, 3)
-        skin_rot = world_rot @ self.bind_rot  # W_c B_c^-1
-        skin_pos = (world_rot @ self.bind_pos[..., None])[..., 0] + world_pos
-        # sum_c w_vc (R_c x_v + t_c) as one product: [w_vc x_v | w_vc] (V, 60) @ [R_c^T ; t_c] (B, 60, 3)
-        stacked = torch.cat([skin_rot.transpose(-1, -2).reshape(batch, 45, 3), skin_pos.reshape(batch, 15, 3)], 1)
-        moved = self.blend @ stacked.permute(1, 0, 2).reshape(60, batch * 3)  # one (V, 60) @ (60, 3B) product
-        return self.fixed_part + moved.reshape(-1, batch, 3).transpose(0, 1)
+        base_rot, base_pos = self.base_rot.expand(batch, 5, 3, 3), self.base_pos.expand(batch, 5, 3)
+        return self.fixed_part + self.finger_blend(base_rot, base_pos, rotations)
 
 
 class GraspHand:

@@ -20,12 +20,12 @@ import torch
 import trimesh
 
 from grip.geometry.distance import MeshDistance
+from grip.geometry.grid_sdf import GridSDF
 from grip.metrics.penetration import intersection_volume, solid
 from grip.physics.stability import PhysicsConfig, StabilityChecker
 from grip.synth.grasp import GraspCandidate, GraspConfig, contact_gates, optimise, place_candidates
 from grip.synth.grasp_types import POWER, GraspType, grasp_type
 from grip.synth.hand import GraspHand
-from grip.synth.sdf import GridSDF
 
 GRAVITY_DOWN = (0.0, 0.0, -1.0)  # in the frame of an object resting upright
 TURN_ITERATIONS = 60  # optimiser steps refitting the fingers to each step of an in-hand turn

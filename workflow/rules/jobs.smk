@@ -43,8 +43,16 @@ def cnet_job(sequence):
 def rnet_job(sequence):
     source, out = seq_file("cnet", sequence, ".h5"), seq_file(REFINED, sequence, ".h5")
     argv = ["predict-stage", "rnet", source, "--mesh", sequence_mesh(sequence), "--rnet", WEIGHTS["rnet"]]
-    argv += ["--out", out, *BODY_OPTIONS]
+    argv += ["--out", out, *projection_options(), *BODY_OPTIONS]
     return BatchJob(sequence, argv, seq_log("refine_hands", sequence), (out,), inputs=(source,))
+
+
+def projection_options():
+    """The RNet stage's contact projection (config projection)."""
+    projection = config["projection"]
+    if not projection["enabled"]:
+        return ["--no-projection"]
+    return ["--smooth-sigma", str(projection["smooth_sigma"]), "--projection-margin-mm", str(projection["margin_mm"])]
 
 
 def retarget_body_job(sequence):

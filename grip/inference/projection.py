@@ -1,0 +1,262 @@
+"""After RNet: the fingers smoothed in time, then moved just enough to leave the object.
+
+What it fixes, measured on the shipped demo (six sequences, the shipped weights): RNet's mean penetration
+over contact frames is 2.6x the ground truth's and its deepest vertex 34 mm inside; its fingers jitter
+1.4x the ground truth's. The penetration comes from the fingers' vertices (every vertex deeper than 3 mm
+is skinned to finger bones alone), so moving the fingers alone can remove it.
+
+1. **Smoothing**: each finger joint's rotation becomes the Gaussian-weighted chordal mean of its
+   neighbours in time (``smooth_sigma`` frames, ``grip.geometry.rotations.smooth_rotations``).
+2. **Projection**, per hand: the frames with a vertex deeper than ``margin_mm`` (exact signed distance,
+   ``MeshDistance``: the one the sensors use), widened by ``pad_frames`` on each side where the hand is
+   within ``reach`` of the object, so the correction eases in and out. On those frames the finger
+   rotations become ``R_t exp([d_t])`` with per-joint axis-angle offsets d_t (t frames, 15 joints), found
+   by Adam from d = 0 (its step decayed linearly to 0, so the offsets settle rather than rattle) on
+
+       w_k * sum_v relu(-sd_v - margin)^2                penetration, mm^2 (surface vertices v)
+     + contact * sum_(v touching) relu(sd_v + depth)^2   what touched keeps pressing, mm^2
+     + prior * sum_v |x_v - x_v^0|^2                     stay near the smoothed surface, mm^2
+     + accel * sum_j |d_(t+1)j - 2 d_tj + d_(t-1)j|^2    no new jitter over consecutive frames, degrees^2
+
+   where w_k grows from 1 to ``penetration_growth`` over the iterations (a penalty that tends to a
+   constraint) and the touching vertices are those within ``contact_band_mm`` of the surface at the start:
+   the calibrated physics holds an object through the pads' overlap (skin is soft), so fingers pushed
+   just clear of the surface would hold nothing.
+
+   with sd read from the object's distance grids (``GridSDF``, trilinear: differentiable). The surfaces
+   come from ``grip.body.fingers.FingerSurfaces``: exact, the arm and the palm held where the body puts
+   them. A frame whose hand does not reach into the object is only smoothed.
+
+``ContactProjection.project`` returns the new fingers and a ``ProjectionReport``: the frames moved, how far
+(degrees per joint), the deepest vertex before and after (exact distances) and the seconds taken.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+import torch
+from torch.nn import functional
+
+from grip.body.base import BodyModel
+from grip.body.fingers import FingerSurfaces
+from grip.data.sequence import Sequence
+from grip.geometry.distance import MeshDistance
+from grip.geometry.grid_sdf import GridSDF
+from grip.geometry.rotations import axis_angle_to_matrix, smooth_rotations
+
+DEGREES = 180.0 / np.pi
+MM = 1000.0
+REFRESH = 10  # iterations between re-reads of which vertices are near the object
+NEAR_BAND = 0.005  # m: vertices this close (or inside) are read from the grid; others cannot reach in by then
+DEPTH_CHUNK = 256  # frames posed at once for the exact depths
+
+
+@dataclass(frozen=True)
+class ProjectionConfig:
+    """The smoothing's and the projection's settings (module docstring); in every upgraded file's provenance.
+
+    Attributes:
+        smooth_sigma: frames; the Gaussian's standard deviation (0: no smoothing).
+        iterations: Adam steps (0: no projection).
+        step: Adam's learning rate (radians per step, about).
+        margin_mm: the depth left alone (skin is soft: the ground truth's contacts are ~1 mm deep).
+        reach: metres; a padded frame is projected only while the hand is this close to the object.
+        pad_frames: frames on each side of a penetrating frame that are projected with it.
+        prior: weight of the squared vertex displacement (mm^2) against the penetration (mm^2).
+        accel: weight of the offsets' squared second difference over consecutive frames (degrees^2).
+        contact: weight of the contact term: vertices touching the surface at the start (from
+            ``contact_band_mm`` outside to ``margin_mm`` inside) pulled to ``contact_depth_mm`` inside (mm^2).
+        penetration_growth: the penetration term's weight grows from 1 to this over the iterations.
+    """
+
+    smooth_sigma: float = 2.0
+    iterations: int = 60
+    step: float = 0.03
+    margin_mm: float = 1.0
+    reach: float = 0.01
+    pad_frames: int = 5
+    prior: float = 0.01
+    accel: float = 20.0
+    contact: float = 0.3
+    contact_depth_mm: float = 0.5
+    contact_band_mm: float = 2.0
+    penetration_growth: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.iterations < 0 or self.pad_frames < 0:
+            raise ValueError(f"iterations and pad_frames must be >= 0, got {self.iterations}, {self.pad_frames}")
+        for name in (f.name for f in fields(self) if f.type == "float"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"projection {name} must be a finite number >= 0, got {value}")
+        if self.penetration_growth < 1:
+            raise ValueError(f"projection penetration_growth must be >= 1, got {self.penetration_growth}")
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class ProjectionReport:
+    """What the projection did to one sequence (per hand: left, right).
+
+    Attributes:
+        frames: (2,) frames projected.
+        mean_change_deg, max_change_deg: (2,) finger-joint rotation change over the projected frames.
+        depth_before_mm, depth_after_mm: (2,) the deepest vertex over the sequence (exact, 0 when outside).
+        seconds: wall time.
+    """
+
+    frames: list[int]
+    mean_change_deg: list[float]
+    max_change_deg: list[float]
+    depth_before_mm: list[float]
+    depth_after_mm: list[float]
+    seconds: float
+
+    def reproducible(self) -> dict:
+        """The report without its clock reading (what a file may record: equal inputs, equal bytes)."""
+        return {k: v for k, v in asdict(self).items() if k != "seconds"}
+
+
+@dataclass
+class _Scene:
+    """One sequence as the projection reads it: body rotations (T, J, 3, 3) with the given fingers, root
+    translations (T, 3), object poses (T, 3, 3), (T, 3), the hands' finger-only surfaces and the object's
+    distances (exact, and the differentiable grid)."""
+
+    rotations: torch.Tensor
+    transl: torch.Tensor
+    object_rot: torch.Tensor
+    object_transl: torch.Tensor
+    hands: FingerSurfaces
+    distance: MeshDistance
+    grid: GridSDF
+
+    def local(self, points: torch.Tensor, frames: torch.Tensor | slice) -> torch.Tensor:
+        """(B, V, 3) world points at ``frames`` -> the object's frame, ``R^T (p - t)``."""
+        rotation, transl = self.object_rot[frames], self.object_transl[frames]
+        return torch.einsum("bji,bvj->bvi", rotation, points - transl[:, None])
+
+
+class ContactProjection:
+    """The smoothing and the contact projection (module docstring) for one body model."""
+
+    def __init__(self, body: BodyModel, config: ProjectionConfig | None = None) -> None:
+        self.body = body
+        self.config = config or ProjectionConfig()
+        self._surfaces: dict[bytes, FingerSurfaces] = {}
+
+    def surfaces(self, shape: np.ndarray) -> FingerSurfaces:
+        """The finger-only surfaces of a body shape (the last shape's kept)."""
+        key = np.asarray(shape, dtype=np.float64).tobytes()
+        if key not in self._surfaces:
+            self._surfaces = {key: FingerSurfaces(self.body, torch.as_tensor(shape, dtype=self.body.dtype))}
+        return self._surfaces[key]
+
+    def project(
+        self, seq: Sequence, fingers: torch.Tensor, distance: MeshDistance
+    ) -> tuple[torch.Tensor, ProjectionReport]:
+        """Fingers (T, 2, 15, 3, 3) on ``seq``'s body and object -> smoothed and projected fingers
+        (T, 2, 15, 3, 3) float32, and the report."""
+        start = time.perf_counter()
+        fingers = torch.as_tensor(fingers, dtype=torch.float32)
+        if fingers.shape != (seq.n_frames, 2, 15, 3, 3):
+            raise ValueError(f"fingers must be ({seq.n_frames}, 2, 15, 3, 3), got {tuple(fingers.shape)}")
+        fingers = smooth_rotations(fingers, self.config.smooth_sigma)
+        scene = _Scene(
+            rotations=self.body.set_fingers(seq.joint_rotations(torch.float64), fingers.double()),
+            transl=torch.as_tensor(seq.root_transl, dtype=self.body.dtype),
+            object_rot=torch.as_tensor(seq.object_rotation, dtype=torch.float32),
+            object_transl=torch.as_tensor(seq.object_transl, dtype=torch.float32),
+            hands=self.surfaces(seq.shape),
+            distance=distance,
+            grid=GridSDF(distance),
+        )
+        before = self._depths(scene, fingers)
+        out = fingers.clone()
+        frames, mean_change, max_change = [], [], []
+        for h in range(2):
+            chosen = self._frames(before[h])
+            frames.append(len(chosen))
+            if len(chosen) == 0 or self.config.iterations == 0:
+                mean_change.append(0.0)
+                max_change.append(0.0)
+                continue
+            offsets = self._solve(scene, h, fingers[chosen, h], chosen)
+            out[chosen, h] = fingers[chosen, h] @ axis_angle_to_matrix(offsets)
+            angle = offsets.norm(dim=-1) * DEGREES
+            mean_change.append(float(angle.mean()))
+            max_change.append(float(angle.max()))
+        after = self._depths(scene, out)
+        report = ProjectionReport(
+            frames=frames,
+            mean_change_deg=mean_change,
+            max_change_deg=max_change,
+            depth_before_mm=[float(max(-d.min(), 0.0) * MM) if len(d) else 0.0 for d in before],
+            depth_after_mm=[float(max(-d.min(), 0.0) * MM) if len(d) else 0.0 for d in after],
+            seconds=time.perf_counter() - start,
+        )
+        return out, report
+
+    def _depths(self, scene: _Scene, fingers: torch.Tensor) -> list[torch.Tensor]:
+        """Per hand (T,) the exact minimum signed distance (m) of its surface vertices with ``fingers``."""
+        rotations = self.body.set_fingers(scene.rotations, fingers.double()).to(self.body.dtype)
+        out: list[list[torch.Tensor]] = [[], []]
+        with torch.no_grad():
+            for lo in range(0, len(rotations), DEPTH_CHUNK):
+                frames = slice(lo, lo + DEPTH_CHUNK)
+                surfaces = scene.hands.poser.surfaces(rotations[frames], scene.transl[frames])
+                for h, surface in enumerate(surfaces):
+                    local = scene.local(surface[:, :-1].float(), frames)
+                    out[h].append(scene.distance.signed_distance(local).min(-1).values)
+        return [torch.cat(parts) for parts in out]
+
+    def _frames(self, depth: torch.Tensor) -> torch.Tensor:
+        """(T,) minimum signed distances -> (K,) frames to project: deeper than the margin, padded where near."""
+        c = self.config
+        deep = (depth < -c.margin_mm / MM).float()
+        if c.pad_frames and len(deep):
+            deep = functional.max_pool1d(deep[None, None], 2 * c.pad_frames + 1, 1, c.pad_frames)[0, 0]
+        return torch.nonzero((deep > 0) & (depth < c.reach))[:, 0]
+
+    def _solve(self, scene: _Scene, h: int, fingers: torch.Tensor, chosen: torch.Tensor) -> torch.Tensor:
+        """Axis-angle offsets (K, 15, 3) of hand ``h``'s fingers (K, 15, 3, 3) at the chosen (K,) frames."""
+        c = self.config
+        held = scene.hands.hold(scene.rotations[chosen], scene.transl[chosen])
+        offsets = torch.zeros(len(chosen), 15, 3, requires_grad=True)
+        optimiser = torch.optim.Adam([offsets], lr=c.step)
+        # Adam's steps keep about ``step`` in size near the optimum, frame by frame: decayed to nothing,
+        # so the offsets settle instead of rattling (which the next frame would see as jitter).
+        schedule = torch.optim.lr_scheduler.LambdaLR(optimiser, lambda k: 1.0 - k / c.iterations)
+        step1 = (chosen[1:] - chosen[:-1] == 1).float()[:, None, None]  # 1 between consecutive frames
+        step2 = step1[1:] * step1[:-1]
+        with torch.no_grad():
+            start = scene.hands.hand(held, h, fingers)  # (K, V, 3)
+        near = torch.empty(0, 2, dtype=torch.long)
+        with torch.no_grad():  # the vertices touching the surface now: they keep pressing on it
+            start_sd = scene.grid(scene.local(start, chosen))
+            touching = torch.nonzero((start_sd < c.contact_band_mm / MM) & (start_sd >= -c.margin_mm / MM))
+        for k in range(c.iterations):
+            vertices = scene.hands.hand(held, h, fingers @ axis_angle_to_matrix(offsets))
+            local = scene.local(vertices, chosen)
+            if k % REFRESH == 0:  # the vertices that can reach into the object before the next refresh
+                with torch.no_grad():
+                    near = torch.nonzero(scene.grid(local) < NEAR_BAND)
+            sd = scene.grid(local[near[:, 0], near[:, 1]])
+            penetration = torch.relu(-sd * MM - c.margin_mm).square().sum()
+            prior = ((vertices - start) * MM).square().sum()
+            degrees = offsets * DEGREES
+            accel = ((degrees[2:] - 2 * degrees[1:-1] + degrees[:-2]).square() * step2).sum()
+            pressing = scene.grid(local[touching[:, 0], touching[:, 1]])
+            contact = torch.relu(pressing * MM + c.contact_depth_mm).square().sum()
+            weight = c.penetration_growth ** (k / c.iterations)  # towards a constraint: deep vertices end out
+            loss = weight * penetration + c.contact * contact + c.prior * prior + c.accel * accel
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            schedule.step()
+        return offsets.detach()

@@ -34,7 +34,7 @@ weights:
   anet: null
 projection:  # after RNet: fingers smoothed in time, then moved out of the object
   enabled: true
-  smooth_sigma: 2.0  # frames
+  smooth_sigma: 3.0  # frames
   margin_mm: 1.0
 physics:
   every: 3

@@ -137,20 +137,25 @@ def _depths(anny, seq, fingers, box) -> np.ndarray:
 
 
 def test_projection_moves_buried_fingers_out_of_the_object(anny, scene):
+    """Penetration alone (no prior, no contact pull, no smoothness): the fingers end outside the box to within
+    the margin; with the defaults' regularisers the depth is still cut to well under half."""
     seq, curled, distance, box = scene
-    config = ProjectionConfig(smooth_sigma=0.0)
-    projected, report = ContactProjection(anny, config).project(seq, curled, distance)
-    before, after = _depths(anny, seq, curled, box), _depths(anny, seq, projected, box)
     right = HANDS.index("right")
+    before = _depths(anny, seq, curled, box)
     buried = before[:, right] > 1.0
     assert before[:, right].max() > 10.0 and buried.sum() >= 5  # the curled fingers are buried
-    assert after[:, right].max() < 0.5 * before[:, right].max()  # the deepest vertex at least halved
-    assert after[buried, right].mean() < 0.35 * before[buried, right].mean()  # 8.4 -> 2.5 mm when written
-    assert report.frames[right] > 0 and report.depth_after_mm[right] < report.depth_before_mm[right]
+    alone = ProjectionConfig(smooth_sigma=0.0, prior=0.0, contact=0.0, accel=0.0)
+    projected, report = ContactProjection(anny, alone).project(seq, curled, distance)
+    after = _depths(anny, seq, projected, box)
+    assert after[:, right].max() < alone.margin_mm + 0.5  # 0.4 mm when written; the grid's interpolation
     assert abs(report.depth_after_mm[right] - after[:, right].max()) < 0.05  # the report reads exact distances
+    assert report.frames[right] > 0 and report.depth_after_mm[right] < report.depth_before_mm[right]
     untouched = before.max(axis=1) == 0.0  # frames with neither hand in the box: only the padding may move them
-    far = untouched & (np.convolve(~untouched, np.ones(2 * config.pad_frames + 1), "same") == 0)
+    far = untouched & (np.convolve(~untouched, np.ones(2 * alone.pad_frames + 1), "same") == 0)
     assert far.any() and torch.allclose(projected[far], curled[far])
+    defaults = ContactProjection(anny, ProjectionConfig(smooth_sigma=0.0)).project(seq, curled, distance)[0]
+    regularised = _depths(anny, seq, defaults, box)
+    assert regularised[buried, right].mean() < 0.5 * before[buried, right].mean()  # 8.4 -> 3.2 mm when written
 
 
 def test_projection_without_steps_or_smoothing_changes_nothing(anny, scene):

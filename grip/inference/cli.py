@@ -73,7 +73,7 @@ def _add_projection_options(p: argparse.ArgumentParser, prefix: str = "") -> Non
         type=float,
         default=None,
         metavar="FRAMES",
-        help="the fingers' temporal smoothing, a Gaussian's standard deviation in frames (default 2; 0: none)",
+        help="the fingers' temporal smoothing, a Gaussian's standard deviation in frames (default 3; 0: none)",
     )
     p.add_argument(
         "--projection-margin-mm",

@@ -72,15 +72,15 @@ class ProjectionConfig:
         penetration_growth: the penetration term's weight grows from 1 to this over the iterations.
     """
 
-    smooth_sigma: float = 2.0
+    smooth_sigma: float = 3.0
     iterations: int = 60
     step: float = 0.03
     margin_mm: float = 1.0
     reach: float = 0.01
     pad_frames: int = 5
     prior: float = 0.01
-    accel: float = 20.0
-    contact: float = 0.3
+    accel: float = 60.0
+    contact: float = 0.6
     contact_depth_mm: float = 0.5
     contact_band_mm: float = 2.0
     penetration_growth: float = 10.0
@@ -140,6 +140,13 @@ class _Scene:
         """(B, V, 3) world points at ``frames`` -> the object's frame, ``R^T (p - t)``."""
         rotation, transl = self.object_rot[frames], self.object_transl[frames]
         return torch.einsum("bji,bvj->bvi", rotation, points - transl[:, None])
+
+    def points_local(self, points: torch.Tensor, index: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
+        """The (N,) ``index`` (N, 2) entries (row, vertex) of (B, V, 3) world points at ``frames`` (B,) -> (N, 3)
+        in the object's frame: only the points read are transformed (and carry gradients back)."""
+        rows = frames[index[:, 0]]
+        moved = points[index[:, 0], index[:, 1]] - self.object_transl[rows]
+        return torch.einsum("nji,nj->ni", self.object_rot[rows], moved)
 
 
 class ContactProjection:
@@ -242,16 +249,15 @@ class ContactProjection:
             touching = torch.nonzero((start_sd < c.contact_band_mm / MM) & (start_sd >= -c.margin_mm / MM))
         for k in range(c.iterations):
             vertices = scene.hands.hand(held, h, fingers @ axis_angle_to_matrix(offsets))
-            local = scene.local(vertices, chosen)
             if k % REFRESH == 0:  # the vertices that can reach into the object before the next refresh
                 with torch.no_grad():
-                    near = torch.nonzero(scene.grid(local) < NEAR_BAND)
-            sd = scene.grid(local[near[:, 0], near[:, 1]])
+                    near = torch.nonzero(scene.grid(scene.local(vertices, chosen)) < NEAR_BAND)
+            sd = scene.grid(scene.points_local(vertices, near, chosen))
             penetration = torch.relu(-sd * MM - c.margin_mm).square().sum()
             prior = ((vertices - start) * MM).square().sum()
             degrees = offsets * DEGREES
             accel = ((degrees[2:] - 2 * degrees[1:-1] + degrees[:-2]).square() * step2).sum()
-            pressing = scene.grid(local[touching[:, 0], touching[:, 1]])
+            pressing = scene.grid(scene.points_local(vertices, touching, chosen))
             contact = torch.relu(pressing * MM + c.contact_depth_mm).square().sum()
             weight = c.penetration_growth ** (k / c.iterations)  # towards a constraint: deep vertices end out
             loss = weight * penetration + c.contact * contact + c.prior * prior + c.accel * accel

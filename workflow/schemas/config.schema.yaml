@@ -165,7 +165,7 @@ properties:
       its settings are recorded in every upgraded file)
     properties:
       enabled: {type: boolean, default: true, description: "false: the networks' hands as they are"}
-      smooth_sigma: {type: number, minimum: 0, default: 2.0, description: "frames: the fingers' Gaussian smoothing (0: none)"}
+      smooth_sigma: {type: number, minimum: 0, default: 3.0, description: "frames: the fingers' Gaussian smoothing (0: none)"}
       margin_mm: {type: number, minimum: 0, default: 1.0, description: finger depth inside the object left alone}
     additionalProperties: false
     default: {}

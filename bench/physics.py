@@ -74,6 +74,14 @@ def synth_items(synth_dir: Path) -> list[tuple[Sequence, Path]]:
     return items
 
 
+def bench_items(folder: Path, quick: bool) -> list[tuple[Sequence, Path]]:
+    """The demo's sequences (meshes cleaned into ``folder``), and without ``quick`` the test split of the
+    ``grip synth`` folder ``GRIP_BENCH_SYNTH_DIR`` names, if it is set."""
+    items = demo_items(folder)
+    synth = os.environ.get("GRIP_BENCH_SYNTH_DIR")
+    return items + synth_items(Path(synth)) if synth and not quick else items
+
+
 def hand_sets(body, pipeline: Pipeline, seq: Sequence, distance) -> dict[str, Sequence]:
     """The sequence with the ground-truth, flat and CNet + RNet hands as its ``pose`` fingers."""
     flat = with_input_hands(seq, body, "flat")
@@ -112,10 +120,7 @@ def run(quick: bool = False) -> dict:
     differences: list[str] = []
     travel_change = 0.0
     with tempfile.TemporaryDirectory() as tmp, stepping_clock() as stepping:
-        items = demo_items(Path(tmp))
-        synth = os.environ.get("GRIP_BENCH_SYNTH_DIR")
-        if synth and not quick:
-            items += synth_items(Path(synth))
+        items = bench_items(Path(tmp), quick)
         for seq, mesh_path in tqdm(items, desc="physics", unit="seq"):
             mesh, distance = load_clean_mesh(mesh_path), distance_for_mesh(mesh_path)
             for kind, hands in hand_sets(body, pipeline, seq, distance).items():

@@ -23,7 +23,6 @@ left / right, cm^3) and ``penetration_by_object`` (object -> stage, cm^3): where
 
 from __future__ import annotations
 
-import os
 import tempfile
 from pathlib import Path
 
@@ -31,7 +30,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from bench.physics import demo_items, synth_items
+from bench.physics import bench_items
 from grip.body import load_body_model
 from grip.data.input_hands import with_fingers, with_input_hands
 from grip.data.posing import ground_truth_fingers
@@ -64,10 +63,7 @@ def run(quick: bool = False) -> dict:
     by_phase: dict[str, dict[str, list[list[float]]]] = {k: {p: [[], []] for p in PHASES} for k in SETS}
     projection_seconds, frames, change_sum, changed_frames = 0.0, 0, 0.0, 0
     with tempfile.TemporaryDirectory() as tmp:
-        items = demo_items(Path(tmp))
-        synth = os.environ.get("GRIP_BENCH_SYNTH_DIR")
-        if synth and not quick:
-            items += synth_items(Path(synth))
+        items = bench_items(Path(tmp), quick)
         for seq, mesh_path in tqdm(items, desc="quality", unit="seq"):
             mesh, distance = load_clean_mesh(mesh_path), distance_for_mesh(mesh_path)
             flat = with_input_hands(seq, body, "flat")

@@ -168,9 +168,9 @@ class ContactProjection:
         self, seq: Sequence, fingers: torch.Tensor, distance: MeshDistance
     ) -> tuple[torch.Tensor, ProjectionReport]:
         """Fingers (T, 2, 15, 3, 3) on ``seq``'s body and object -> smoothed and projected fingers
-        (T, 2, 15, 3, 3) float32, and the report."""
+        (T, 2, 15, 3, 3) float32 on the CPU, and the report."""
         start = time.perf_counter()
-        fingers = torch.as_tensor(fingers, dtype=torch.float32)
+        fingers = torch.as_tensor(fingers).detach().to("cpu", torch.float32)  # the object's grids are on the CPU
         if fingers.shape != (seq.n_frames, 2, 15, 3, 3):
             raise ValueError(f"fingers must be ({seq.n_frames}, 2, 15, 3, 3), got {tuple(fingers.shape)}")
         fingers = smooth_rotations(fingers, self.config.smooth_sigma)

@@ -15,8 +15,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="grasp transfer: a sequence's body motion with another object of about the same size",
         description="Replace a sequence's object by another cleaned mesh (scaled to the same bounding-box "
         "diagonal, centred where the old one was, on the same rigid motion), generate the hands for it "
-        "(stage-1 sensors, CNet, RNet) and score them without ground truth (penetration, contact ratio, "
-        "physics). Writes the new mesh, the upgraded sequence and a JSON summary.",
+        "(stage-1 sensors, CNet, RNet, the contact projection) and score them without ground truth (penetration, "
+        "contact ratio, physics). Writes the new mesh, the upgraded sequence and a JSON summary.",
     )
     p.add_argument("sequence", type=Path, help="canonical sequence file (.h5), e.g. the workflow's prepared input")
     p.add_argument("--mesh", type=Path, required=True, help="the sequence's own cleaned object mesh")
@@ -35,6 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="use weights that do not match their card's (or header's) sha256; recorded in provenance",
     )
+    p.add_argument(
+        "--no-projection", action="store_true", help="the networks' hands as they are (no contact projection)"
+    )
     p.set_defaults(func=cmd_transfer)
 
 
@@ -42,13 +45,18 @@ def cmd_transfer(args: argparse.Namespace) -> int:
     from grip.data.adapters.base import check_sequence_id
     from grip.files import atomic_path
     from grip.inference import Pipeline, body_for_weights, resolve_weights
+    from grip.inference.projection import ProjectionConfig
     from grip.transfer.core import run_transfer
 
     try:
         object_id = check_sequence_id(args.object_id, "--object-id")
         cnet, rnet = resolve_weights("cnet", args.cnet), resolve_weights("rnet", args.rnet)
         pipeline = Pipeline.from_files(
-            cnet, rnet, body=body_for_weights(cnet, args.smplx_dir), allow_unverified=args.allow_unverified_weights
+            cnet,
+            rnet,
+            body=body_for_weights(cnet, args.smplx_dir),
+            allow_unverified=args.allow_unverified_weights,
+            projection=None if args.no_projection else ProjectionConfig(),
         )
         out_mesh = args.out_mesh or args.out.with_suffix(".ply")
         summary = run_transfer(

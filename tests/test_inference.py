@@ -179,8 +179,10 @@ def test_streaming_equals_batched_with_its_latency(data, anny, current_frame):
 
 
 def test_the_projection_runs_after_the_networks_in_every_path(data, anny):
-    """Batched: the networks' hands, then ``project_hands``; streamed (``stream_sequence``): the same on the
-    streamed hands, on the body with ANet's arms; the settings count in the config hash and the provenance."""
+    """Batched: the networks' hands, then ``project_hands`` on the body with ANet's arms; streamed
+    (``stream_sequence``): the same on the streamed hands and arms. Compared on equal inputs (the projection
+    is an optimisation: a rounding-size change in its input, as between the two paths' networks, moves its
+    output by more); the settings count in the config hash and the provenance."""
     models = networks(anny, anet=True)
     plain = Pipeline(anny, models["cnet"], models["rnet"], models["anet"], sensor_config=SENSOR, batch_size=16)
     projecting = Pipeline(
@@ -188,14 +190,14 @@ def test_the_projection_runs_after_the_networks_in_every_path(data, anny):
     )
     seq = read_sequence(data / "demo.h5")
     distance = distance_for_mesh(data / "box.ply")
-    networks_only, batched = plain.predict_sequence(seq, distance), projecting.predict_sequence(seq, distance)
-    assert networks_only.projection is None and batched.projection is not None and "projection" in batched.timings
-    arms_seq = with_rotvec(seq, replace_joints(seq.joint_rotvec(), plain.spec.arm_joints, networks_only.arms))
-    expected, _ = projecting.project_hands(arms_seq, networks_only.hands, distance)
-    assert torch.allclose(batched.hands, expected, atol=1e-6)
-    assert float(geodesic_angle(batched.hands, networks_only.hands).max()) > 1e-3  # it smoothed, at least
-    streamed = stream_sequence(projecting, seq, distance)
-    assert torch.allclose(streamed.hands, batched.hands, atol=1e-4) and streamed.projection is not None
+    for run in (Pipeline.predict_sequence, stream_sequence):
+        networks_only, projected = run(plain, seq, distance), run(projecting, seq, distance)
+        assert networks_only.projection is None and projected.projection is not None
+        assert "projection" in projected.timings
+        arms_seq = with_rotvec(seq, replace_joints(seq.joint_rotvec(), plain.spec.arm_joints, networks_only.arms))
+        expected, _ = projecting.project_hands(arms_seq, networks_only.hands, distance)
+        assert torch.equal(projected.hands, expected), run.__name__
+        assert float(geodesic_angle(projected.hands, networks_only.hands).max()) > 1e-3  # it smoothed, at least
     assert plain.config_hash != projecting.config_hash
     assert projecting.provenance()["hands_stages"] == "anet+cnet+rnet+projection"
     assert "predict_projection" not in plain.provenance()

@@ -129,11 +129,16 @@ def scene(anny):
 
 def _depths(anny, seq, fingers, box) -> np.ndarray:
     """(T, 2) mm: the deepest vertex of each hand inside the box (exact, brute force; 0 outside)."""
+    return np.maximum(-_nearest_mm(anny, seq, fingers, box), 0.0)
+
+
+def _nearest_mm(anny, seq, fingers, box) -> np.ndarray:
+    """(T, 2) mm: each hand's signed distance to the box (its nearest vertex; negative inside)."""
     hands = HandPosing(anny, seq.shape)(seq, fingers.double().numpy())
     local = to_object_frame(hands.surfaces[:, :, :-1], seq)
     points = torch.as_tensor(local.reshape(-1, 3))
     sd = exact_signed_distance(points, torch.as_tensor(box.vertices), torch.as_tensor(box.faces)).numpy()
-    return np.maximum(-sd.reshape(local.shape[:-1]).min(axis=-1), 0.0) * 1000
+    return 1000 * sd.reshape(local.shape[:-1]).min(axis=-1)
 
 
 def test_projection_moves_buried_fingers_out_of_the_object(anny, scene):
@@ -150,9 +155,8 @@ def test_projection_moves_buried_fingers_out_of_the_object(anny, scene):
     assert after[:, right].max() < alone.margin_mm + 0.5  # 0.4 mm when written; the grid's interpolation
     assert abs(report.depth_after_mm[right] - after[:, right].max()) < 0.05  # the report reads exact distances
     assert report.frames[right] > 0 and report.depth_after_mm[right] < report.depth_before_mm[right]
-    untouched = before.max(axis=1) == 0.0  # frames with neither hand in the box: only the padding may move them
-    far = untouched & (np.convolve(~untouched, np.ones(2 * alone.pad_frames + 1), "same") == 0)
-    assert far.any() and torch.allclose(projected[far], curled[far])
+    far = _nearest_mm(anny, seq, curled, box)[:, right] > 1000 * alone.reach  # the hand beyond reach: untouched
+    assert far.any() and torch.equal(projected[far], curled[far])
     defaults = ContactProjection(anny, ProjectionConfig(smooth_sigma=0.0)).project(seq, curled, distance)[0]
     regularised = _depths(anny, seq, defaults, box)
     assert regularised[buried, right].mean() < 0.5 * before[buried, right].mean()  # 8.4 -> 3.2 mm when written

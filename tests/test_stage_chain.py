@@ -130,19 +130,20 @@ def test_the_stage_files_equal_the_one_shot_pipeline(chain):
 
 
 def test_the_rnet_stage_projects_as_the_pipeline_does(chain):
-    """With a projection, the rnet stage's hands are the pipeline's ``project_hands`` of RNet's, as written;
-    its settings and report are in the file's provenance (no clock: equal inputs, equal bytes)."""
-    body, distance, seq_c = chain["body"], chain["distance"], chain["c"]
-    projecting = Pipeline(body, None, chain["models"]["rnet"], sensor_config=SENSOR, projection=ProjectionConfig())
-    refined = fingers_of(chain["r"], body)
+    """With a projection, the rnet stage's hands are the pipeline's ``project_hands`` of RNet's (recomputed
+    here from c.h5 as the stage does), as written; its settings and report are in the file's provenance
+    (no clock: equal inputs, equal bytes)."""
+    body, models, distance, seq_c = chain["body"], chain["models"], chain["distance"], chain["c"]
+    projecting = Pipeline(body, None, models["rnet"], sensor_config=SENSOR, projection=ProjectionConfig())
+    rot = seq_c.joint_rotations(body.dtype)
+    fingers = body.get_fingers(rot)
+    proximity = projecting.proximity_of(seq_c, distance, projecting.rig(seq_c.shape), fingers)
+    body6d = matrix_to_6d(rot).numpy().astype(np.float32)
+    refined = sixd_to_matrix(projecting.refine_hands(body6d, matrix_to_6d(fingers.float()), seq_c.shape, proximity))
     projected, report = projecting.project_hands(seq_c, refined, distance)
-    # the file's float32 axis-angles of RNet's hands, carried through the optimisation: 3e-4 rad when written
-    assert float(geodesic_angle(fingers_of(chain["p"], body), projected).max()) < 2e-3
+    np.testing.assert_array_equal(finger_rotvec(chain["p"], body), written(projected))
     provenance = chain["p"].provenance
     assert json.loads(provenance["stage_rnet_projection"]) == ProjectionConfig().to_json()
-    recorded = json.loads(provenance["stage_rnet_projection_report"])  # of RNet's hands before float32 rounding
-    assert recorded.keys() == report.reproducible().keys()
-    for key, values in report.reproducible().items():
-        assert recorded[key] == pytest.approx(values, rel=1e-3, abs=1e-3), key
+    assert json.loads(provenance["stage_rnet_projection_report"]) == report.reproducible()
     assert "seconds" not in provenance["stage_rnet_projection_report"]
     assert "stage_rnet_projection" not in chain["r"].provenance

@@ -7,11 +7,10 @@ is skinned to finger bones alone), so moving the fingers alone can remove it.
 
 1. **Smoothing**: each finger joint's rotation becomes the Gaussian-weighted chordal mean of its
    neighbours in time (``smooth_sigma`` frames, ``grip.geometry.rotations.smooth_rotations``).
-2. **Projection**, per hand: the frames with a vertex deeper than ``margin_mm`` (exact signed distance,
-   ``MeshDistance``: the one the sensors use), widened by ``pad_frames`` on each side where the hand is
-   within ``reach`` of the object, so the correction eases in and out. On those frames the finger
-   rotations become ``R_t exp([d_t])`` with per-joint axis-angle offsets d_t (t frames, 15 joints), found
-   by Adam from d = 0 (its step decayed linearly to 0, so the offsets settle rather than rattle) on
+2. **Projection**, per hand: the frames where the hand is within ``reach`` of the object (exact signed
+   distance, ``MeshDistance``: the one the sensors use). On those frames the finger rotations become
+   ``R_t exp([d_t])`` with per-joint axis-angle offsets d_t (t frames, 15 joints), found by Adam from
+   d = 0 (its step decayed linearly to 0, so the offsets settle rather than rattle) on
 
        w_k * sum_v relu(-sd_v - margin)^2                penetration, mm^2 (surface vertices v)
      + contact * sum_(v touching) relu(sd_v + depth)^2   what touched keeps pressing, mm^2
@@ -19,13 +18,16 @@ is skinned to finger bones alone), so moving the fingers alone can remove it.
      + accel * sum_j |d_(t+1)j - 2 d_tj + d_(t-1)j|^2    no new jitter over consecutive frames, degrees^2
 
    where w_k grows from 1 to ``penetration_growth`` over the iterations (a penalty that tends to a
-   constraint) and the touching vertices are those within ``contact_band_mm`` of the surface at the start:
-   the calibrated physics holds an object through the pads' overlap (skin is soft), so fingers pushed
-   just clear of the surface would hold nothing.
+   constraint) and the touching vertices are those within ``contact_band_mm`` of the surface at the start
+   (their weight fading to 0 over the next 0.5 mm). The contact term is there because the calibrated
+   physics holds an object through the pads' overlap (skin is soft): fingers pushed just clear of the
+   surface would hold nothing. Every term is continuous in the input, so inputs equal to rounding give
+   fingers equal to about that (no threshold decides which frames or vertices count); a frame where
+   nothing reaches in or touches gets no gradient and is only smoothed.
 
-   with sd read from the object's distance grids (``GridSDF``, trilinear: differentiable). The surfaces
+   sd is read from the object's distance grids (``GridSDF``, trilinear: differentiable). The surfaces
    come from ``grip.body.fingers.FingerSurfaces``: exact, the arm and the palm held where the body puts
-   them. A frame whose hand does not reach into the object is only smoothed.
+   them.
 
 ``ContactProjection.project`` returns the new fingers and a ``ProjectionReport``: the frames moved, how far
 (degrees per joint), the deepest vertex before and after (exact distances) and the seconds taken.
@@ -38,7 +40,6 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 import torch
-from torch.nn import functional
 
 from grip.body.base import BodyModel
 from grip.body.fingers import FingerSurfaces
@@ -52,6 +53,8 @@ MM = 1000.0
 REFRESH = 10  # iterations between re-reads of which vertices are near the object
 NEAR_BAND = 0.005  # m: vertices this close (or inside) are read from the grid; others cannot reach in by then
 DEPTH_CHUNK = 256  # frames posed at once for the exact depths
+ADAM_EPS = 1.0  # the loss's gradients are 1e2-1e4 per radian where a term acts (mm^2 terms)
+CONTACT_FADE_MM = 0.5  # the contact term's weight fades from 1 to 0 over this much beyond contact_band_mm
 
 
 @dataclass(frozen=True)
@@ -63,8 +66,7 @@ class ProjectionConfig:
         iterations: Adam steps (0: no projection).
         step: Adam's learning rate (radians per step, about).
         margin_mm: the depth left alone (skin is soft: the ground truth's contacts are ~1 mm deep).
-        reach: metres; a padded frame is projected only while the hand is this close to the object.
-        pad_frames: frames on each side of a penetrating frame that are projected with it.
+        reach: metres; a frame is projected while the hand is this close to the object.
         prior: weight of the squared vertex displacement (mm^2) against the penetration (mm^2).
         accel: weight of the offsets' squared second difference over consecutive frames (degrees^2).
         contact: weight of the contact term: vertices touching the surface at the start (from
@@ -77,7 +79,6 @@ class ProjectionConfig:
     step: float = 0.03
     margin_mm: float = 1.0
     reach: float = 0.01
-    pad_frames: int = 5
     prior: float = 0.01
     accel: float = 60.0
     contact: float = 0.6
@@ -86,8 +87,8 @@ class ProjectionConfig:
     penetration_growth: float = 10.0
 
     def __post_init__(self) -> None:
-        if self.iterations < 0 or self.pad_frames < 0:
-            raise ValueError(f"iterations and pad_frames must be >= 0, got {self.iterations}, {self.pad_frames}")
+        if self.iterations < 0:
+            raise ValueError(f"iterations must be >= 0, got {self.iterations}")
         for name in (f.name for f in fields(self) if f.type == "float"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
@@ -223,19 +224,20 @@ class ContactProjection:
         return [torch.cat(parts) for parts in out]
 
     def _frames(self, depth: torch.Tensor) -> torch.Tensor:
-        """(T,) minimum signed distances -> (K,) frames to project: deeper than the margin, padded where near."""
-        c = self.config
-        deep = (depth < -c.margin_mm / MM).float()
-        if c.pad_frames and len(deep):
-            deep = functional.max_pool1d(deep[None, None], 2 * c.pad_frames + 1, 1, c.pad_frames)[0, 0]
-        return torch.nonzero((deep > 0) & (depth < c.reach))[:, 0]
+        """(T,) minimum signed distances -> (K,) frames to project: the hand within ``reach`` of the object.
+
+        No threshold on the depth: a frame whose fingers neither reach in nor touch gets no gradient and stays
+        as it is, so nothing here jumps when an input moves by a rounding error."""
+        return torch.nonzero(depth < self.config.reach)[:, 0]
 
     def _solve(self, scene: _Scene, h: int, fingers: torch.Tensor, chosen: torch.Tensor) -> torch.Tensor:
         """Axis-angle offsets (K, 15, 3) of hand ``h``'s fingers (K, 15, 3, 3) at the chosen (K,) frames."""
         c = self.config
         held = scene.hands.hold(scene.rotations[chosen], scene.transl[chosen])
         offsets = torch.zeros(len(chosen), 15, 3, requires_grad=True)
-        optimiser = torch.optim.Adam([offsets], lr=c.step)
+        # eps: gradients far below the terms' scale (a rounding error's) take steps in proportion, not Adam's
+        # full step, so equal inputs to float precision give equal fingers to about that precision.
+        optimiser = torch.optim.Adam([offsets], lr=c.step, eps=ADAM_EPS)
         # Adam's steps keep about ``step`` in size near the optimum, frame by frame: decayed to nothing,
         # so the offsets settle instead of rattling (which the next frame would see as jitter).
         schedule = torch.optim.lr_scheduler.LambdaLR(optimiser, lambda k: 1.0 - k / c.iterations)
@@ -244,9 +246,11 @@ class ContactProjection:
         with torch.no_grad():
             start = scene.hands.hand(held, h, fingers)  # (K, V, 3)
         near = torch.empty(0, 2, dtype=torch.long)
-        with torch.no_grad():  # the vertices touching the surface now: they keep pressing on it
-            start_sd = scene.grid(scene.local(start, chosen))
-            touching = torch.nonzero((start_sd < c.contact_band_mm / MM) & (start_sd >= -c.margin_mm / MM))
+        with torch.no_grad():  # the vertices touching the surface now keep pressing on it (weights fade to 0)
+            start_sd = scene.grid(scene.local(start, chosen)) * MM
+            fade = ((c.contact_band_mm - start_sd) / CONTACT_FADE_MM).clamp(0.0, 1.0)
+            touching = torch.nonzero(fade > 0)
+            touch_weight = fade[touching[:, 0], touching[:, 1]]
         for k in range(c.iterations):
             vertices = scene.hands.hand(held, h, fingers @ axis_angle_to_matrix(offsets))
             if k % REFRESH == 0:  # the vertices that can reach into the object before the next refresh
@@ -258,7 +262,7 @@ class ContactProjection:
             degrees = offsets * DEGREES
             accel = ((degrees[2:] - 2 * degrees[1:-1] + degrees[:-2]).square() * step2).sum()
             pressing = scene.grid(scene.points_local(vertices, touching, chosen))
-            contact = torch.relu(pressing * MM + c.contact_depth_mm).square().sum()
+            contact = (touch_weight * torch.relu(pressing * MM + c.contact_depth_mm).square()).sum()
             weight = c.penetration_growth ** (k / c.iterations)  # towards a constraint: deep vertices end out
             loss = weight * penetration + c.contact * contact + c.prior * prior + c.accel * accel
             optimiser.zero_grad()

@@ -69,8 +69,8 @@ class ProjectionConfig:
         reach: metres; a frame is projected while the hand is this close to the object.
         prior: weight of the squared vertex displacement (mm^2) against the penetration (mm^2).
         accel: weight of the offsets' squared second difference over consecutive frames (degrees^2).
-        contact: weight of the contact term: vertices touching the surface at the start (from
-            ``contact_band_mm`` outside to ``margin_mm`` inside) pulled to ``contact_depth_mm`` inside (mm^2).
+        contact: weight of the contact term: vertices within ``contact_band_mm`` of the surface (or inside) at
+            the start pulled to ``contact_depth_mm`` inside (mm^2; the weight fades to 0 over the next 0.5 mm).
         penetration_growth: the penetration term's weight grows from 1 to this over the iterations.
     """
 
@@ -105,7 +105,7 @@ class ProjectionReport:
     """What the projection did to one sequence (per hand: left, right).
 
     Attributes:
-        frames: (2,) frames projected.
+        frames: (2,) frames projected (the hand within ``reach`` of the object).
         mean_change_deg, max_change_deg: (2,) finger-joint rotation change over the projected frames.
         depth_before_mm, depth_after_mm: (2,) the deepest vertex over the sequence (exact, 0 when outside).
         seconds: wall time.

@@ -115,17 +115,16 @@ def _figures(summaries: list[dict], gt: dict, steps: list[np.ndarray], contact: 
     """The headline figures of one hand set (module docstring)."""
     pooled = _pooled(summaries)
     hands, gt_hands = pooled["hands"], gt["hands"]
-    both = lambda record, key: _weighted(record, key)  # noqa: E731  (pooled over both hands)
     steps_all, contact_all = np.concatenate(steps), np.concatenate(contact)
     figures = {
-        "penetration_cm3": both(pooled, "penetration_exact_cm3_mean"),
-        "penetration_gt_cm3": both(gt, "penetration_exact_cm3_mean"),
+        "penetration_cm3": _weighted(pooled, "penetration_exact_cm3_mean"),
+        "penetration_gt_cm3": _weighted(gt, "penetration_exact_cm3_mean"),
         "max_depth_mm": max(s["hands"][side]["penetration_depth_mm_max"] for s in summaries for side in SIDES),
-        "contact_ratio": both(pooled, "contact_ratio"),
-        "mpvpe_mm": both(pooled, "mpvpe_mm"),
+        "contact_ratio": _weighted(pooled, "contact_ratio"),
+        "mpvpe_mm": _weighted(pooled, "mpvpe_mm"),
         "left_over_right_cc": hands["left"]["cc_mm"] / hands["right"]["cc_mm"],
         "left_over_right_mpvpe": hands["left"]["mpvpe_mm"] / hands["right"]["mpvpe_mm"],
-        "jitter_over_gt": both(pooled, "jitter_mm_s3") / both(gt, "jitter_mm_s3"),
+        "jitter_over_gt": _weighted(pooled, "jitter_mm_s3") / _weighted(gt, "jitter_mm_s3"),
         "cc_mm": {side: hands[side]["cc_mm"] for side in SIDES},
         "jitter_over_gt_per_hand": {s: hands[s]["jitter_mm_s3"] / gt_hands[s]["jitter_mm_s3"] for s in SIDES},
     }

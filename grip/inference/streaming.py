@@ -307,7 +307,6 @@ def stream_sequence(pipeline: Pipeline, seq: Sequence, distance: MeshDistance) -
     for t in range(seq.n_frames):
         outputs += predictor.push(rotvec[t], seq.root_transl[t], seq.object_rotation[t], seq.object_transl[t])
     outputs += predictor.flush()
-    seconds = time.perf_counter() - start
     arms = torch.stack([o.arms for o in outputs]) if pipeline.anet is not None else None
     proximity = np.stack([o.proximity_refine for o in outputs]) if pipeline.rnet is not None else None
     hands, report, timings = torch.stack([o.hands for o in outputs]), None, dict(predictor.timings)

@@ -2,10 +2,11 @@
 
 Workload: the shipped demo dataset (``data/demo``, its meshes cleaned as the workflow cleans them; flat input
 hands), and with ``GRIP_BENCH_SYNTH_DIR`` (full run only) the test sequences of that ``grip synth`` folder.
-Four hand sets on each sequence, all measured by ``grip.evaluate.sequence.HandEvaluator`` against the
-ground truth (``hands_gt``): ``gt``, ``cnet`` (CNet alone), ``networks`` (CNet + RNet) and ``grip`` (what
+Five hand sets on each sequence, all measured by ``grip.evaluate.sequence.HandEvaluator`` against the
+ground truth (``hands_gt``): ``gt``, ``cnet`` (CNet alone), ``networks`` (CNet + RNet), ``grip`` (what
 ``grip predict`` and the workflow write: CNet + RNet, then the default contact projection,
-``grip.inference.projection``). Physics (``check_sequence_physics``, the calibrated ``grip`` protocol, at
+``grip.inference.projection``) and ``mirror`` (CNet + RNet with the mirror pass for the left hand).
+Physics (``check_sequence_physics``, the calibrated ``grip`` protocol, at
 most 8 carried frames per sequence with ``--quick``, else 12) for ``gt``, ``networks`` and ``grip``.
 
 Keys of the last line (``grip``'s hands unless prefixed): ``penetration_cm3`` and ``penetration_gt_cm3``
@@ -16,7 +17,9 @@ grasp frames), ``left_over_right_cc`` and ``left_over_right_mpvpe`` (pooled left
 ground truth's on its own frames) and ``physics_rule_share_over_gt`` (the 5-step rule's), ``jitter_over_gt``
 (pooled jitter over the ground truth's), ``finger_step_p95_deg`` (the larger hand's 95th percentile over all
 frames of the largest finger-joint rotation from one frame to the next; ``_free`` / ``_contact``: over the
-frames each hand is free of / touching the object). The same keys with ``networks_`` for CNet + RNet alone;
+frames each hand is free of / touching the object). The same keys with ``networks_`` for CNet + RNet alone,
+and (without physics) with ``mirror_`` for CNet + RNet with ``mirror="left"`` (the left hand from the mirror-image
+pass, ``grip.sensors.mirror``; no projection);
 ``projection_ms_per_frame`` and ``projection_mean_change_deg``; ``penetration_by_phase`` (stage -> phase ->
 left / right, cm^3) and ``penetration_by_object`` (object -> stage, cm^3): where the penetration comes from.
 """
@@ -44,7 +47,7 @@ from grip.mesh.cleaned import distance_for_mesh, load_clean_mesh
 from grip.metrics import finger_steps
 from grip.physics.sequence import check_sequence_physics
 
-SETS = ("gt", "cnet", "networks", "grip")
+SETS = ("gt", "cnet", "networks", "grip", "mirror")
 PHYSICS_SETS = ("gt", "networks", "grip")
 SIDES = ("left", "right")
 
@@ -54,6 +57,7 @@ def run(quick: bool = False) -> dict:
     max_frames = 8 if quick else 12
     body = load_body_model("anny")
     networks = Pipeline.from_files(DEFAULT_WEIGHTS["cnet"], DEFAULT_WEIGHTS["rnet"], body=body)
+    mirrored = Pipeline.from_files(DEFAULT_WEIGHTS["cnet"], DEFAULT_WEIGHTS["rnet"], body=body, mirror="left")
     projection = ContactProjection(body, ProjectionConfig())
     summaries: dict[str, list[dict]] = {k: [] for k in SETS}
     steps: dict[str, list[np.ndarray]] = {k: [] for k in SETS}
@@ -77,6 +81,7 @@ def run(quick: bool = False) -> dict:
                 "cnet": prediction.hands_cnet.double().numpy(),
                 "networks": prediction.hands.double().numpy(),
                 "grip": final.double().numpy(),
+                "mirror": mirrored.predict_sequence(flat, distance).hands.double().numpy(),
             }
             evaluator = HandEvaluator(body, flat, mesh, distance, gt_sequence=seq)
             for kind, rotations in fingers.items():
@@ -94,8 +99,10 @@ def run(quick: bool = False) -> dict:
                     rule[kind].append(arrays["rule_stable"])
     out = {"sequences": len(items), "max_frames": max_frames, "projection": ProjectionConfig().to_json()}
     gt = _pooled(summaries["gt"])
-    for kind, prefix in (("grip", ""), ("networks", "networks_")):
+    for kind, prefix in (("grip", ""), ("networks", "networks_"), ("mirror", "mirror_")):
         out |= {f"{prefix}{k}": v for k, v in _figures(summaries[kind], gt, steps[kind], contact).items()}
+        if kind not in PHYSICS_SETS:
+            continue
         out[f"{prefix}physics_share_over_gt"] = _share(held[kind]) / max(_share(held["gt"]), 1e-9)
         out[f"{prefix}physics_rule_share_over_gt"] = _share(rule[kind]) / max(_share(rule["gt"]), 1e-9)
     out["gt_hold_share"], out["gt_rule_share"] = _share(held["gt"]), _share(rule["gt"])

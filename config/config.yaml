@@ -32,6 +32,7 @@ weights:
   cnet: null
   rnet: null
   anet: null
+mirror: none  # CNet and RNet: left = the left hand from the mirror-image pass (the networks' right hand)
 projection:  # after RNet: fingers smoothed in time, then moved out of the object
   enabled: true
   smooth_sigma: 3.0  # frames

@@ -149,10 +149,11 @@ def stage1_rot6d(seq) -> np.ndarray:
     return axis_angle_to_6d(torch.as_tensor(seq.joint_rotvec())).numpy().astype(np.float32)
 
 
-@pytest.mark.parametrize("current_frame", ["clean", "noisy"])
-def test_streaming_equals_batched_with_its_latency(data, anny, current_frame):
+@pytest.mark.parametrize(("current_frame", "mirror"), [("clean", "none"), ("noisy", "none"), ("clean", "left")])
+def test_streaming_equals_batched_with_its_latency(data, anny, current_frame, mirror):
     models = networks(anny, anet=True, current_frame=current_frame)
-    pipeline = Pipeline(anny, models["cnet"], models["rnet"], models["anet"], sensor_config=SENSOR, batch_size=16)
+    nets = (models["cnet"], models["rnet"], models["anet"])
+    pipeline = Pipeline(anny, *nets, sensor_config=SENSOR, batch_size=16, mirror=mirror)
     seq = read_sequence(data / "demo.h5")
     distance = distance_for_mesh(data / "box.ply")
     batched = pipeline.predict_sequence(seq, distance)
@@ -347,3 +348,32 @@ def test_weights_of_one_smplx_gender_run_on_a_subject_of_another(smplx_dir, anny
     assert male.body.gender == "male" and male.cnet is pipeline.cnet and pipeline.body.gender == "neutral"
     male.check_sequence(seq)
     assert pipeline.for_sequence(other, folder) is pipeline  # another model: left to check_sequence to refuse
+
+
+def test_the_mirror_pass_gives_the_left_hand_what_the_networks_do_for_the_right(data, anny):
+    """mirror="left": CNet's left hand is its right hand on the mirror-image scene (built from its geometry:
+    body, hands and object reflected), mirrored back, and its right hand the one-pass one; RNet refines those
+    hands the same way, so the whole pipeline commutes with the mirror: each final hand is the mirror image of
+    the other hand on the mirror-image scene."""
+    from grip.body.mirror import body_mirror
+    from grip.data.mirror import mirror_sequence
+
+    models = networks(anny)
+    kwargs = {"sensor_config": SENSOR, "batch_size": 16}  # stage-1 hands: the mean hand, mirror-symmetric
+    plain = Pipeline(anny, models["cnet"], models["rnet"], **kwargs)
+    left = Pipeline(anny, models["cnet"], models["rnet"], mirror="left", **kwargs)
+    seq, distance = read_sequence(data / "demo.h5"), distance_for_mesh(data / "box.ply")  # the box: its own mirror
+    mirror = body_mirror(anny)
+    one, two = plain.predict_sequence(seq, distance), left.predict_sequence(seq, distance)
+    mirrored_seq = mirror_sequence(seq, anny)
+    k = torch.as_tensor(mirror.finger_reflection(anny)[1], dtype=torch.float32)  # the right hand's
+    cnet_right = plain.predict_sequence(mirrored_seq, distance).hands_cnet[:, 1]
+    assert (two.hands_cnet[:, 0] - k.transpose(-1, -2) @ cnet_right @ k).abs().max() < 1e-4
+    assert torch.equal(two.hands_cnet[:, 1], one.hands_cnet[:, 1])
+    final_right = left.predict_sequence(mirrored_seq, distance).hands[:, 1]
+    assert (two.hands[:, 0] - k.transpose(-1, -2) @ final_right @ k).abs().max() < 1e-4
+    for name in ("hands", "hands_cnet"):  # the left hand is a pass of its own
+        assert (getattr(two, name)[:, 0] - getattr(one, name)[:, 0]).abs().max() > 1e-2, name
+    assert left.provenance()["predict_mirror"] == "left" and left.config_hash != plain.config_hash
+    with pytest.raises(ValueError, match="mirror must be one of"):
+        Pipeline(anny, models["cnet"], mirror="right", **kwargs)

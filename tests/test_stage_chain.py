@@ -63,6 +63,8 @@ def chain(tmp_path_factory):
         stage_c = run_cnet(stage_a, root / "shards", files["cnet"], root / "c.h5")
         stage_r = run_rnet(stage_c, mesh, files["rnet"], root / "r.h5")
         stage_p = run_rnet(stage_c, mesh, files["rnet"], root / "p.h5", projection=ProjectionConfig())
+        stage_cm = run_cnet(stage_a, root / "shards", files["cnet"], root / "cm.h5", mirror="left")
+        stage_rm = run_rnet(stage_cm, mesh, files["rnet"], root / "rm.h5", mirror="left")
         distance = distance_for_mesh(mesh)
     return {
         "body": body,
@@ -73,6 +75,8 @@ def chain(tmp_path_factory):
         "c": read_sequence(stage_c),
         "r": read_sequence(stage_r),
         "p": read_sequence(stage_p),
+        "cm": read_sequence(stage_cm),
+        "rm": read_sequence(stage_rm),
     }
 
 
@@ -147,3 +151,23 @@ def test_the_rnet_stage_projects_as_the_pipeline_does(chain):
     assert json.loads(provenance["stage_rnet_projection_report"]) == report.reproducible()
     assert "seconds" not in provenance["stage_rnet_projection_report"]
     assert "stage_rnet_projection" not in chain["r"].provenance
+
+
+def test_the_stages_run_the_mirror_pass_as_the_pipeline_does(chain):
+    """``--mirror left``: the cnet stage's hands are the mirroring pipeline's CNet hands on a.h5, the rnet
+    stage's its RNet refinement of cm.h5's hands; each file records the mode."""
+    body, models, distance = chain["body"], chain["models"], chain["distance"]
+    mirroring = Pipeline(body, models["cnet"], models["rnet"], sensor_config=SENSOR, mirror="left")
+    on_a = mirroring.predict_sequence(chain["a"], distance)
+    np.testing.assert_array_equal(finger_rotvec(chain["cm"], body), written(on_a.hands_cnet))
+    assert float(geodesic_angle(fingers_of(chain["cm"], body), fingers_of(chain["c"], body))[:, 0].max()) > 1e-2
+    seq_c = chain["cm"]
+    rot = seq_c.joint_rotations(body.dtype)
+    fingers = body.get_fingers(rot)
+    proximity = mirroring.proximity_of(seq_c, distance, mirroring.rig(seq_c.shape), fingers)
+    refined = mirroring.refine_hands(
+        matrix_to_6d(rot).numpy().astype(np.float32), matrix_to_6d(fingers.float()), seq_c.shape, proximity
+    )
+    np.testing.assert_array_equal(finger_rotvec(chain["rm"], body), written(sixd_to_matrix(refined)))
+    assert chain["rm"].provenance["stage_cnet_mirror"] == chain["rm"].provenance["stage_rnet_mirror"] == "left"
+    assert chain["r"].provenance["stage_rnet_mirror"] == "none"

@@ -218,3 +218,33 @@ def test_train_rnet_refuses_a_cnet_that_fails_its_digest(shards, anny, tmp_path,
     assert main([str(a) for a in args]) == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.startswith("grip train rnet: ") and str(cnet) in err and "content_sha256" in err
+
+
+def test_mirror_augmentation_swaps_the_hands_of_the_drawn_windows(shards, anny, tmp_path):
+    from grip.body.mirror import body_mirror
+    from grip.sensors.mirror import mirror_features
+    from grip.train.data import mirrored_share
+
+    dataset = cnet_dataset(shards / "shards", SMALL, TRAIN)
+    batch = collate(dataset, list(range(0, 40, 3)))
+    generator = torch.Generator().manual_seed(4)
+    assert mirrored_share(batch, 0.0, generator, anny) is batch
+    assert torch.equal(generator.get_state(), torch.Generator().manual_seed(4).get_state())  # nothing drawn
+    every = mirrored_share(batch, 1.0, generator, anny)
+    index = ("frame", "sequence_index")
+    expected = mirror_features({k: v for k, v in batch.items() if k not in index}, body_mirror(anny), anny)
+    assert set(batch) - set(expected) == set(index) and torch.equal(every["frame"], batch["frame"])
+    for name, value in expected.items():
+        assert torch.allclose(every[name], value), name
+    # the demo grasps with the right hand: mirrored, the left hand's targets hold the grasp
+    right, left = batch["proximity_gt_sd"][:, :, 1], every["proximity_gt_sd"][:, :, 0]
+    assert torch.equal(right, left) and not torch.equal(batch["proximity_gt_sd"][:, :, 0], left)
+    half = mirrored_share(batch, 0.5, torch.Generator().manual_seed(0), anny)
+    swapped = [not torch.equal(half["ambient"][i], batch["ambient"][i]) for i in range(len(batch["frame"]))]
+    assert 0 < sum(swapped) < len(swapped)
+    config = dataclasses.replace(FAST, max_epochs=1, mirror_share=0.5)
+    plain = train_cnet(shards / "shards", tmp_path / "plain", FAST, TRAIN, VAL, anny, SMALL, progress=False)
+    mirrored = train_cnet(shards / "shards", tmp_path / "mirror", config, TRAIN, VAL, anny, SMALL, progress=False)
+    assert mirrored.epochs == 1 and mirrored.best_metric != plain.best_metric
+    with pytest.raises(ValueError, match="mirror_share"):
+        TrainConfig(mirror_share=1.5)

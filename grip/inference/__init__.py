@@ -19,6 +19,9 @@ from typing import TYPE_CHECKING
 from grip.lazy import lazy_names
 from grip.paths import DEFAULT_WEIGHTS, WEIGHTS_DIR
 
+MIRROR_MODES = ("none", "left", "average")  # ``Pipeline``'s ``mirror`` (grip.sensors.mirror)
+DEFAULT_MIRROR = "none"  # grip predict's, the stages' and the workflow's
+
 _LAZY = {"Pipeline": "grip.inference.pipeline"}
 _LAZY |= dict.fromkeys(("PredictReport", "predict_many", "upgraded_sequence"), "grip.inference.upgrade")
 _LAZY |= dict.fromkeys(
@@ -58,8 +61,10 @@ __getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())
 
 
 __all__ = [
+    "DEFAULT_MIRROR",
     "DEFAULT_WEIGHTS",
     "FPS",
+    "MIRROR_MODES",
     "WEIGHTS_DIR",
     "FrameOutput",
     "MissingWeightsError",

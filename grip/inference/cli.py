@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from grip.inference import DEFAULT_WEIGHTS, WEIGHTS_DIR
+from grip.inference import DEFAULT_MIRROR, DEFAULT_WEIGHTS, MIRROR_MODES, WEIGHTS_DIR
 from grip.paths import PACKAGE_DIR
 
 if TYPE_CHECKING:
@@ -58,6 +58,7 @@ def _add_predict_stage(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--smplx-dir", type=Path, default=None, help="SMPL-X model folder (weights trained for SMPL-X only)")
     p.add_argument("--allow-unverified-weights", action="store_true", help=ALLOW_HELP)
     _add_projection_options(p, "rnet: ")
+    _add_mirror_option(p, "cnet, rnet: ")
     p.set_defaults(func=run_stage)
 
 
@@ -81,6 +82,17 @@ def _add_projection_options(p: argparse.ArgumentParser, prefix: str = "") -> Non
         default=None,
         metavar="MM",
         help="finger depth inside the object left alone by the projection (default 1 mm)",
+    )
+
+
+def _add_mirror_option(p: argparse.ArgumentParser, prefix: str = "") -> None:
+    """``--mirror`` (``Pipeline``'s ``mirror``)."""
+    p.add_argument(
+        "--mirror",
+        choices=MIRROR_MODES,
+        default=DEFAULT_MIRROR,
+        help=f"{prefix}left: the left hand from a second pass on the mirror-image scene (the network's right "
+        f"hand, mirrored back); average: both hands the mean of both passes; none: one pass (default {DEFAULT_MIRROR})",
     )
 
 
@@ -137,6 +149,7 @@ def _add_predict(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--allow-unverified-weights", action="store_true", help=ALLOW_HELP)
     _add_projection_options(p)
+    _add_mirror_option(p)
     p.set_defaults(func=run)
 
 
@@ -166,6 +179,7 @@ def run(args: argparse.Namespace) -> int:
             dtype=dtype,
             allow_unverified=allow,
             projection=_projection_config(args),
+            mirror=args.mirror,
         )
     except (ValueError, OSError, RuntimeError) as exc:  # missing or wrong model files, spec mismatches, no CUDA
         print(f"grip predict: {exc}", file=sys.stderr)
@@ -212,10 +226,22 @@ def run_stage(args: argparse.Namespace) -> int:
     try:
         _warn_unverified("grip predict-stage", verify_weights(getattr(args, args.stage), allow_unverified=allow))
         if args.stage == "cnet":
-            out = run_cnet(args.sequence, args.shards, args.cnet, args.out, args.batch, allow, args.smplx_dir)
+            out = run_cnet(
+                args.sequence, args.shards, args.cnet, args.out, args.batch, allow, args.smplx_dir, args.mirror
+            )
         elif args.stage == "rnet":
             projection = _projection_config(args)
-            out = run_rnet(args.sequence, args.mesh, args.rnet, args.out, args.batch, allow, args.smplx_dir, projection)
+            out = run_rnet(
+                args.sequence,
+                args.mesh,
+                args.rnet,
+                args.out,
+                args.batch,
+                allow,
+                args.smplx_dir,
+                projection,
+                args.mirror,
+            )
         else:
             out = run_anet(args.sequence, args.mesh, args.anet, args.out, allow, args.smplx_dir)
     except (SequenceFormatError, ValueError, OSError, KeyError) as exc:

@@ -12,7 +12,7 @@ then right; F = ANet's ``n_frames``):
    config (``SensorConfig.hand_input``; the mean hand by default): ``sequence_features``, as
    the shards hold them.
 3. CNet on the window (t, t+1) of every frame, edge frames repeated, batched: frame t's hands
-   (``CNet.predict_hands``).
+   (``CNet.predict_hands``); with ``mirror``, once more on the mirror-image features (below).
 4. The proximity sensor recomputed exactly on CNet's hands (``compute_sensors(fingers=...)``).
 5. RNet (optional) refines CNet's hands with it.
 6. The contact projection (optional, ``projection``: a ``ProjectionConfig``): the hands smoothed in time
@@ -37,10 +37,12 @@ import torch
 import grip
 from grip.body import load_body_model
 from grip.body.base import BodyModel
+from grip.body.mirror import body_mirror
 from grip.data.sequence import Sequence
 from grip.files import portable_path, sha256_file
 from grip.geometry.distance import MeshDistance
 from grip.geometry.rotations import sixd_to_matrix
+from grip.inference import MIRROR_MODES
 from grip.inference.projection import ContactProjection, ProjectionConfig, ProjectionReport
 from grip.inference.steps import (
     FPS,
@@ -59,6 +61,7 @@ from grip.models.inputs import cnet_features, cnet_inputs, sequence_windows
 from grip.models.verify import verify_weights
 from grip.runtime import resolve_device, torch_threads
 from grip.sensors.features import SensorConfig, SensorRig, compute_sensors, sequence_features
+from grip.sensors.mirror import mirror_features, mirror_hands6d
 
 RIG_CACHE = 32  # sensor rigs kept (one per body shape)
 
@@ -76,7 +79,11 @@ class Pipeline:
     how its file was verified (``WeightsCheck.verified_by``: "card" or "header"); a network missing
     there (built in memory, or a file allowed unverified) counts as unverified in the provenance.
     ``projection``: the settings of the contact projection after the networks, or None (the networks'
-    hands as they are).
+    hands as they are). ``mirror`` (CNet and RNet): "none" (one pass), "left" (a second pass on the
+    mirror-image features, ``grip.sensors.mirror``, whose right hand, mirrored back, is the left hand: the
+    left hand goes through what the network learnt for the right, where the training data holds more
+    grasps) or "average" (both hands the mean of the two passes); the body model must be left-right
+    symmetric (``grip.body.mirror``).
     """
 
     def __init__(
@@ -93,6 +100,7 @@ class Pipeline:
         step_threads: int | None = 1,
         verified_by: dict[str, str] | None = None,
         projection: ProjectionConfig | None = None,
+        mirror: str = "none",
     ) -> None:
         given = {k: m for k, m in (("anet", anet), ("cnet", cnet), ("rnet", rnet)) if m is not None}
         if not given:
@@ -114,6 +122,10 @@ class Pipeline:
         self.cnet, self.rnet, self.anet = (self.models.get(k) for k in ("cnet", "rnet", "anet"))
         self._rigs: dict[bytes, SensorRig] = {}
         self.projection = None if projection is None else ContactProjection(body, projection)
+        if mirror not in MIRROR_MODES:
+            raise ValueError(f"mirror must be one of {MIRROR_MODES}, got {mirror!r}")
+        self.mirror = mirror
+        self._mirror = body_mirror(body) if mirror != "none" else None
 
     @classmethod
     def from_files(
@@ -128,6 +140,7 @@ class Pipeline:
         dtype: torch.dtype = torch.float32,
         allow_unverified: bool = False,
         projection: ProjectionConfig | None = None,
+        mirror: str = "none",
     ) -> Pipeline:
         """Load model files, each first verified (``verify_weights``: its card's sha256, else its header
         digest; ``WeightsVerificationError`` unless ``allow_unverified``) and checked against ``body`` and
@@ -152,6 +165,7 @@ class Pipeline:
             dtype,
             verified_by=verified,
             projection=projection,
+            mirror=mirror,
         )
 
     @classmethod
@@ -163,6 +177,7 @@ class Pipeline:
         allow_unverified: bool = False,
         smplx_dir: str | Path | None = None,
         projection: ProjectionConfig | None = None,
+        mirror: str = "none",
     ) -> Pipeline:
         """The pipeline of one model file (``kind`` "anet", "cnet" or "rnet") for running its stage alone
         (``grip.inference.stages``): verified first as in ``from_files``, then the body model and sensor
@@ -181,6 +196,7 @@ class Pipeline:
             step_threads=None,
             verified_by={kind: check.verified_by},
             projection=projection,
+            mirror=mirror,
         )
 
     @property
@@ -195,6 +211,8 @@ class Pipeline:
         data |= {kind: to_json(model.config) for kind, model in self.models.items()}
         if self.projection is not None:
             data["projection"] = self.projection.config.to_json()
+        if self.mirror != "none":
+            data["mirror"] = self.mirror
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
     def rig(self, shape: np.ndarray) -> SensorRig:
@@ -223,6 +241,8 @@ class Pipeline:
         other.body, other.spec, other._rigs = body, spec, {}
         if self.projection is not None:
             other.projection = ContactProjection(body, self.projection.config)
+        if self.mirror != "none":
+            other._mirror = body_mirror(body)
         return other
 
     def check_sequence(self, seq: Sequence) -> None:
@@ -254,8 +274,24 @@ class Pipeline:
 
     def cnet_hands(self, features: dict[str, np.ndarray]) -> torch.Tensor:
         """CNet's hands (T, 2, 15, 6) (raw 6D) from every frame's features (T, ...), e.g. ``stage1_features``."""
+        return self.with_mirror(self._cnet_pass, features)
+
+    def _cnet_pass(self, features: dict[str, np.ndarray]) -> torch.Tensor:
         windows = sequence_windows(features, cnet_features(self.cnet.config, targets=False), future=1)
         return self.cnet.predict_hands(cnet_inputs(windows, self.spec, self.cnet.config), self.batch_size)
+
+    def with_mirror(self, network, features: dict[str, np.ndarray]) -> torch.Tensor:
+        """``network(features)`` -> (T, 2, 15, 6) hands (features named as in the shards, (T, ...) or windows
+        (T, F, ...)), with ``mirror`` applied: "left": the left hand is the
+        network's RIGHT hand on the mirror-image features, mirrored back; "average": both hands the mean of
+        the two passes' raw 6D; "none": one pass."""
+        hands = network(features)
+        if self.mirror == "none":
+            return hands
+        mirrored = mirror_hands6d(network(mirror_features(features, self._mirror, self.body)), self._mirror, self.body)
+        if self.mirror == "left":
+            return torch.stack([mirrored[:, 0], hands[:, 1]], dim=1)
+        return 0.5 * (hands + mirrored)
 
     def proximity_of(self, seq: Sequence, distance: MeshDistance, rig: SensorRig, fingers: torch.Tensor) -> np.ndarray:
         """(T, 2, 99) exp(-w d) of the samples of the hands ``fingers`` (T, 2, 15, 3, 3), exact distances."""
@@ -273,7 +309,13 @@ class Pipeline:
     ) -> torch.Tensor:
         """RNet's hands (T, 2, 15, 6) from body rotations (T, J, 6), hands (T, 2, 15, 6), the body shape (S,)
         and the proximity recomputed on those hands (T, 2, 99) (``grip.inference.steps.refine``)."""
-        return refine(self.rnet, rot6d, hands6d, shape, proximity, self.batch_size)
+        features = {"body_rot6d": rot6d, "hands_in_rot6d": hands6d, "proximity_in": proximity}
+        return self.with_mirror(
+            lambda f: refine(
+                self.rnet, f["body_rot6d"], f["hands_in_rot6d"], shape, f["proximity_in"], self.batch_size
+            ),
+            features,
+        )
 
     def project_hands(
         self, seq: Sequence, hands: torch.Tensor, distance: MeshDistance
@@ -329,6 +371,7 @@ class Pipeline:
         out |= {f"predict_{kind}_sha256": digest for kind, digest in self.weights_sha256.items()}
         if self.projection is not None:
             out["predict_projection"] = json.dumps(self.projection.config.to_json(), sort_keys=True)
+        out["predict_mirror"] = self.mirror
         out["predict_weights_verified"] = "true" if self.weights_verified else "false"
         out |= {f"predict_{kind}_verified_by": by or "unverified" for kind, by in self.verified_by.items()}
         if source is not None:

@@ -42,6 +42,7 @@ def _provenance(stage: str, pipeline: Pipeline, source: Path) -> dict[str, str]:
         f"stage_{stage}_sha256": pipeline.weights_sha256[stage],
         f"stage_{stage}_weights_verified": "true" if pipeline.weights_verified else "false",
         f"stage_{stage}_source": portable_path(source),
+        **({f"stage_{stage}_mirror": pipeline.mirror} if stage != "anet" else {}),
         "hands": "grip-predicted",
     }
 
@@ -64,10 +65,11 @@ def run_cnet(
     batch_size: int = 1024,
     allow_unverified: bool = False,
     smplx_dir: Path | None = None,
+    mirror: str = "none",
 ) -> Path:
-    """CNet's hands for ``sequence`` from its shard folder -> ``out`` (``allow_unverified``, ``smplx_dir``: see
-    ``Pipeline.for_stage``)."""
-    pipeline = Pipeline.for_stage("cnet", cnet_path, batch_size, allow_unverified, smplx_dir)
+    """CNet's hands for ``sequence`` from its shard folder -> ``out`` (``allow_unverified``, ``smplx_dir``,
+    ``mirror``: see ``Pipeline.for_stage``)."""
+    pipeline = Pipeline.for_stage("cnet", cnet_path, batch_size, allow_unverified, smplx_dir, mirror=mirror)
     wanted, stored = pipeline.sensor_config, sensor_config_from_shards(shards)
     if wanted.digest() != stored.digest():
         raise ValueError(f"{shards}: sensors computed with {stored}, but {cnet_path} was trained on {wanted}")
@@ -88,11 +90,12 @@ def run_rnet(
     allow_unverified: bool = False,
     smplx_dir: Path | None = None,
     projection: ProjectionConfig | None = None,
+    mirror: str = "none",
 ) -> Path:
     """RNet's refinement of the hands in ``sequence`` (CNet's), proximity recomputed on them, then the contact
-    projection with ``projection`` (None: none) -> ``out``."""
+    projection with ``projection`` (None: none) -> ``out``; ``mirror`` as in ``Pipeline``."""
     seq = read_sequence(sequence)
-    pipeline = Pipeline.for_stage("rnet", rnet_path, batch_size, allow_unverified, smplx_dir, projection)
+    pipeline = Pipeline.for_stage("rnet", rnet_path, batch_size, allow_unverified, smplx_dir, projection, mirror)
     pipeline = pipeline.for_sequence(seq, smplx_dir)
     body, distance = pipeline.body, distance_for_mesh(mesh)
     rot = seq.joint_rotations(body.dtype)

@@ -37,7 +37,6 @@ from grip.inference.steps import (
     Prediction,
     anet_step,
     object_velocity,
-    refine,
     replace_joints,
     timed,
     with_rotvec,
@@ -212,8 +211,11 @@ class _HandStage(_Stage):
         if n > 0:
             inputs["future"] = future_cues(torch.stack([r.mean for r in window[: n + 1]]), n, self.owner.fps)[:1][None]
         timings = self.owner.timings
+        network = self.owner.pipeline
         with timed(timings, "cnet"):
-            hands6d = self.cnet.predict_hands(cnet_inputs(inputs, self.spec, self.config), 1)
+            hands6d = network.with_mirror(
+                lambda f: self.cnet.predict_hands(cnet_inputs(f, self.spec, self.config), 1), inputs
+            )
         hands_cnet = sixd_to_matrix(hands6d)
         hands, proximity = hands_cnet, None
         if self.rnet is not None:
@@ -221,7 +223,7 @@ class _HandStage(_Stage):
                 fingers = sixd_to_matrix(hands6d.to(self.owner.body.dtype))
                 proximity = self.owner.sensors(window[0].frame, fingers=fingers, ambient=False).proximity
             with timed(timings, "rnet"):
-                hands = sixd_to_matrix(refine(self.rnet, window[0].rot6d[None], hands6d, self.shape, proximity, 1))
+                hands = sixd_to_matrix(network.refine_hands(window[0].rot6d[None], hands6d, self.shape, proximity))
         frame = window[0].frame
         return FrameOutput(t, hands[0], hands_cnet[0], frame.arms, None if proximity is None else proximity[0])
 

@@ -19,6 +19,7 @@ import torch
 from tqdm import tqdm
 
 from grip.body.base import BodyModel
+from grip.body.mirror import body_mirror
 from grip.data.sequence import read_sequence
 from grip.data.shards import ShardConfig, ShardDataset, ShardWriter, iter_sequence, read_index
 from grip.files import sha256_file
@@ -37,6 +38,7 @@ from grip.models.inputs import (
     sequence_windows,
 )
 from grip.sensors.features import SensorRig, compute_sensors
+from grip.sensors.mirror import MIRRORED_FEATURES, mirror_features
 from grip.sensors.precompute import sensor_config_from_shards
 
 __all__ = [
@@ -47,6 +49,7 @@ __all__ = [
     "check_shards_fit",
     "cnet_dataset",
     "cnet_targets",
+    "mirrored_share",
     "perturb_rot6d",
     "rnet_dataset",
     "rnet_inputs_from_cnet",
@@ -86,6 +89,28 @@ def cnet_targets(window: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.T
 
 
 # -- RNet --------------------------------------------------------------------------------------------
+
+
+def mirrored_share(
+    batch: dict[str, torch.Tensor], share: float, generator: torch.Generator, body: BodyModel
+) -> dict[str, torch.Tensor]:
+    """``batch`` with each window, with probability ``share``, replaced by its mirror image
+    (``grip.sensors.mirror``: the left hand's sensors and targets become the right's, and the other way
+    round); keys that are not features (``frame``) are kept. ``share`` 0 draws nothing from ``generator``."""
+    if share <= 0.0:
+        return batch
+    size = next(iter(batch.values())).shape[0]
+    rows = torch.rand(size, generator=generator) < share
+    if not rows.any():
+        return batch
+    names = [name for name in batch if name in MIRRORED_FEATURES]
+    rows = rows.to(batch[names[0]].device)
+    mirrored = mirror_features({name: batch[name][rows] for name in names}, body_mirror(body), body)
+    out = dict(batch)
+    for name in names:
+        out[name] = batch[name].clone()
+        out[name][rows] = mirrored[name]
+    return out
 
 
 def perturb_rot6d(rot6d: torch.Tensor, std: torch.Tensor | float, generator: torch.Generator) -> torch.Tensor:

@@ -57,6 +57,7 @@ from grip.train.data import (
     check_shards_fit,
     cnet_dataset,
     cnet_targets,
+    mirrored_share,
     rnet_dataset,
     rnet_sequences,
 )
@@ -87,6 +88,9 @@ class TrainConfig:
         arm_balance: weigh each arm joint's rotation loss by ``arm_noise`` ^ (-2 arm_balance), normalised to
             mean 1: 0 is uniform (the paper's loss, where the elbows' larger noise dominates), 1 makes the
             shoulders' small noise count as much as the elbows', 0.5 is in between.
+        mirror_share: the share of training windows replaced by their mirror image (left and right swapped,
+            ``grip.train.data.mirrored_share``): 0.5 gives each hand as many grasps as the other, whatever
+            sides the data holds; validation windows are never mirrored.
     """
 
     lr: float = 1e-3
@@ -104,6 +108,7 @@ class TrainConfig:
     arm_noise: tuple[float, ...] = (0.01, 0.03)
     arm_noise_scale: tuple[float, float] = (1.0, 1.0)
     arm_balance: float = 0.0
+    mirror_share: float = 0.0
     loss: LossConfig = field(default_factory=LossConfig)
 
     def __post_init__(self) -> None:
@@ -112,6 +117,8 @@ class TrainConfig:
             raise ValueError(f"train.arm_noise_scale {self.arm_noise_scale}: needs 0 <= low <= high")
         if self.arm_balance < 0.0:
             raise ValueError(f"train.arm_balance {self.arm_balance}: needs >= 0")
+        if not 0.0 <= self.mirror_share <= 1.0:
+            raise ValueError(f"train.mirror_share {self.mirror_share}: needs 0 <= share <= 1")
 
 
 @dataclass
@@ -138,7 +145,8 @@ class Task:
     ``step(batch, epoch, generator) -> (loss, logged terms, metric)`` runs the model on one
     batch (on the device) and returns its loss, float terms to log and the batch's mean
     validation metric; ``generator`` is the source of any random noise. ``identity`` holds
-    JSON values a resumed run must match (model config, spec, sequence ids).
+    JSON values a resumed run must match (model config, spec, sequence ids). ``augment(batch, generator)``
+    (optional) changes training batches only, before ``step``.
     """
 
     name: str
@@ -148,6 +156,7 @@ class Task:
     step: StepFn
     metric: str
     identity: dict[str, Any]
+    augment: Callable[[dict[str, torch.Tensor], torch.Generator], dict[str, torch.Tensor]] | None = None
 
 
 def seed_everything(seed: int) -> None:
@@ -195,6 +204,8 @@ def _run_epoch(
             with torch.no_grad():
                 loss, logs, metric = task.step(batch, epoch, generator)
         else:
+            if task.augment is not None:
+                batch = task.augment(batch, generator)
             loss, logs, metric = task.step(batch, epoch, generator)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -330,6 +341,13 @@ def _spec(shard_dir: str | Path, body: BodyModel) -> InputSpec:
     return spec
 
 
+def _mirroring(config: TrainConfig, body: BodyModel):
+    """The training batches' mirror augmentation (``TrainConfig.mirror_share``), or None without one."""
+    if config.mirror_share <= 0.0:
+        return None
+    return lambda batch, generator: mirrored_share(batch, config.mirror_share, generator, body)
+
+
 def _identity(model: nn.Module, train_ids: list[str], val_ids: list[str]) -> dict[str, Any]:
     return {
         "model_config": to_json(model.config),
@@ -365,7 +383,9 @@ def train_cnet(
     cache = config.cache_mb << 20
     train = cnet_dataset(shard_dir, model_config, train_ids, cache)
     val = cnet_dataset(shard_dir, model_config, val_ids, cache)
-    task = Task("cnet", model, train, val, step, "vertex_mm", _identity(model, train_ids, val_ids))
+    task = Task(
+        "cnet", model, train, val, step, "vertex_mm", _identity(model, train_ids, val_ids), _mirroring(config, body)
+    )
     return fit(task, out_dir, config, progress, resume)
 
 
@@ -399,7 +419,9 @@ def train_rnet(
     cache = config.cache_mb << 20
     train = rnet_dataset(rnet_dir, rnet_sequences(rnet_dir, train_ids), cache)
     val = rnet_dataset(rnet_dir, rnet_sequences(rnet_dir, val_ids, ("cnet",)), cache)
-    task = Task("rnet", model, train, val, step, "vertex_mm", _identity(model, train_ids, val_ids))
+    task = Task(
+        "rnet", model, train, val, step, "vertex_mm", _identity(model, train_ids, val_ids), _mirroring(config, body)
+    )
     return fit(task, out_dir, config, progress, resume)
 
 
@@ -431,5 +453,7 @@ def train_anet(
     cache = config.cache_mb << 20
     train = anet_dataset(shard_dir, model_config, train_ids, cache)
     val = anet_dataset(shard_dir, model_config, val_ids, cache)
-    task = Task("anet", model, train, val, step, "angle_deg", _identity(model, train_ids, val_ids))
+    task = Task(
+        "anet", model, train, val, step, "angle_deg", _identity(model, train_ids, val_ids), _mirroring(config, body)
+    )
     return fit(task, out_dir, config, progress, resume)

@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from grip.inference import DEFAULT_MIRROR, MIRROR_MODES
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Register ``grip transfer``."""
@@ -38,6 +40,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--no-projection", action="store_true", help="the networks' hands as they are (no contact projection)"
     )
+    p.add_argument(
+        "--mirror",
+        choices=MIRROR_MODES,
+        default=DEFAULT_MIRROR,
+        help=f"as grip predict's --mirror (default {DEFAULT_MIRROR})",
+    )
     p.set_defaults(func=cmd_transfer)
 
 
@@ -57,6 +65,7 @@ def cmd_transfer(args: argparse.Namespace) -> int:
             body=body_for_weights(cnet, args.smplx_dir),
             allow_unverified=args.allow_unverified_weights,
             projection=None if args.no_projection else ProjectionConfig(),
+            mirror=args.mirror,
         )
         out_mesh = args.out_mesh or args.out.with_suffix(".ply")
         summary = run_transfer(

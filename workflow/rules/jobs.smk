@@ -36,14 +36,15 @@ def anet_job(sequence):
 
 def cnet_job(sequence):
     source, shards, out = hands_file(sequence), seq_file("sensors", sequence), seq_file("cnet", sequence, ".h5")
-    argv = ["predict-stage", "cnet", source, "--shards", shards, "--cnet", WEIGHTS["cnet"], "--out", out, *BODY_OPTIONS]
+    argv = ["predict-stage", "cnet", source, "--shards", shards, "--cnet", WEIGHTS["cnet"], "--out", out]
+    argv += ["--mirror", config["mirror"], *BODY_OPTIONS]
     return BatchJob(sequence, argv, seq_log("predict_hands", sequence), (out,), inputs=(source, shards))
 
 
 def rnet_job(sequence):
     source, out = seq_file("cnet", sequence, ".h5"), seq_file(REFINED, sequence, ".h5")
     argv = ["predict-stage", "rnet", source, "--mesh", sequence_mesh(sequence), "--rnet", WEIGHTS["rnet"]]
-    argv += ["--out", out, *projection_options(), *BODY_OPTIONS]
+    argv += ["--out", out, "--mirror", config["mirror"], *projection_options(), *BODY_OPTIONS]
     return BatchJob(sequence, argv, seq_log("refine_hands", sequence), (out,), inputs=(source,))
 
 

@@ -158,6 +158,13 @@ properties:
       anet: {type: [string, "null"], default: null}
     additionalProperties: false
     default: {}
+  mirror:
+    type: string
+    enum: [none, left, average]
+    default: none
+    description: >-
+      CNet and RNet on the mirror-image scene too (grip.sensors.mirror): left: the left hand is the networks' right
+      hand there, mirrored back; average: both hands the mean of both passes; none: one pass
   projection:
     type: object
     description: >-

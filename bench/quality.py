@@ -20,7 +20,10 @@ frames of the largest finger-joint rotation from one frame to the next; ``_free`
 frames each hand is free of / touching the object). The same keys with ``networks_`` for CNet + RNet alone,
 and (without physics) with ``mirror_`` for CNet + RNet with ``mirror="left"`` (the left hand from the mirror-image
 pass, ``grip.sensors.mirror``; no projection);
-``projection_ms_per_frame`` and ``projection_mean_change_deg``; ``penetration_by_phase`` (stage -> phase ->
+``symmetric_left_over_right_cc`` and ``symmetric_left_over_right_mpvpe``: ``grip``'s left over right on the
+sequences plus their mirror images (``grip.data.mirror``: each hand meets the same contacts, so what is left is
+the networks' own asymmetry, not which hand the sequences use); ``projection_ms_per_frame`` and
+``projection_mean_change_deg``; ``penetration_by_phase`` (stage -> phase ->
 left / right, cm^3) and ``penetration_by_object`` (object -> stage, cm^3): where the penetration comes from.
 """
 
@@ -31,15 +34,18 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import trimesh
 from tqdm import tqdm
 
 from bench.physics import bench_items
 from grip.body import load_body_model
 from grip.data.input_hands import with_fingers, with_input_hands
+from grip.data.mirror import mirror_mesh_arrays, mirror_sequence
 from grip.data.posing import ground_truth_fingers
 from grip.data.sequence import PHASES
 from grip.evaluate.sequence import HandEvaluator
 from grip.evaluate.tables import HAND_WEIGHTS, aggregate
+from grip.geometry.distance import MeshDistance
 from grip.geometry.rotations import matrix_to_axis_angle
 from grip.inference import DEFAULT_WEIGHTS, Pipeline
 from grip.inference.projection import ContactProjection, ProjectionConfig
@@ -66,6 +72,7 @@ def run(quick: bool = False) -> dict:
     rule: dict[str, list[np.ndarray]] = {k: [] for k in PHYSICS_SETS}
     by_phase: dict[str, dict[str, list[list[float]]]] = {k: {p: [[], []] for p in PHASES} for k in SETS}
     projection_seconds, frames, change_sum, changed_frames = 0.0, 0, 0.0, 0
+    mirrored_summaries: list[dict] = []
     with tempfile.TemporaryDirectory() as tmp:
         items = bench_items(Path(tmp), quick)
         for seq, mesh_path in tqdm(items, desc="quality", unit="seq"):
@@ -83,6 +90,7 @@ def run(quick: bool = False) -> dict:
                 "grip": final.double().numpy(),
                 "mirror": mirrored.predict_sequence(flat, distance).hands.double().numpy(),
             }
+            mirrored_summaries.append(_mirror_image_summary(body, seq, mesh, networks, projection))
             evaluator = HandEvaluator(body, flat, mesh, distance, gt_sequence=seq)
             for kind, rotations in fingers.items():
                 metrics = evaluator.evaluate(rotations)
@@ -105,6 +113,9 @@ def run(quick: bool = False) -> dict:
             continue
         out[f"{prefix}physics_share_over_gt"] = _share(held[kind]) / max(_share(held["gt"]), 1e-9)
         out[f"{prefix}physics_rule_share_over_gt"] = _share(rule[kind]) / max(_share(rule["gt"]), 1e-9)
+    symmetric = _pooled(summaries["grip"] + mirrored_summaries)["hands"]
+    for key in ("cc", "mpvpe"):
+        out[f"symmetric_left_over_right_{key}"] = symmetric["left"][f"{key}_mm"] / symmetric["right"][f"{key}_mm"]
     out["gt_hold_share"], out["gt_rule_share"] = _share(held["gt"]), _share(rule["gt"])
     out["hold_share"], out["rule_share"] = _share(held["grip"]), _share(rule["grip"])
     out["cnet_penetration_cm3"] = _figures(summaries["cnet"], gt, steps["cnet"], contact)["penetration_cm3"]
@@ -116,6 +127,19 @@ def run(quick: bool = False) -> dict:
     }
     out["penetration_by_object"] = _by_object(summaries)
     return _rounded(out)
+
+
+def _mirror_image_summary(body, seq, mesh, networks: Pipeline, projection: ContactProjection) -> dict:
+    """``grip``'s hands on the mirror image of ``seq`` (body, hands and object reflected: ``grip.data.mirror``),
+    measured against its ground truth: the summary of ``HandEvaluator``."""
+    vertices, faces = mirror_mesh_arrays(mesh.vertices, mesh.faces)
+    mirrored, distance = mirror_sequence(seq, body), MeshDistance.build(vertices, faces)
+    flat = with_input_hands(mirrored, body, "flat")
+    hands, _ = projection.project(flat, networks.predict_sequence(flat, distance).hands, distance)
+    evaluator = HandEvaluator(
+        body, flat, trimesh.Trimesh(vertices, faces, process=False), distance, gt_sequence=mirrored
+    )
+    return evaluator.evaluate(hands.double().numpy()).summary
 
 
 def _figures(summaries: list[dict], gt: dict, steps: list[np.ndarray], contact: list[np.ndarray]) -> dict:

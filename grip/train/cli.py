@@ -30,8 +30,9 @@ Splits (sequence ids of the shard folder), first that applies:
                                source (files from `grip synth` carry it).
 
 --config YAML: optional sections `train:` (grip.train.TrainConfig fields: lr, batch_size,
-max_epochs, plateau_*, early_stop_patience, seed, arm_noise, loss: {{...}}) and `model:` (the
-fields of grip.models.{config}); --epochs, --batch, --device and --seed override them.{extra}"""
+max_epochs, plateau_*, early_stop_patience, seed, arm_noise, mirror_share: the share of training
+windows mirrored left <-> right, loss: {{...}}) and `model:` (the fields of grip.models.{config});
+--epochs, --batch, --device and --seed override them.{extra}"""
 
 RNET_EXTRA = """
 

@@ -242,9 +242,11 @@ def test_mirror_augmentation_swaps_the_hands_of_the_drawn_windows(shards, anny, 
     half = mirrored_share(batch, 0.5, torch.Generator().manual_seed(0), anny)
     swapped = [not torch.equal(half["ambient"][i], batch["ambient"][i]) for i in range(len(batch["frame"]))]
     assert 0 < sum(swapped) < len(swapped)
-    config = dataclasses.replace(FAST, max_epochs=1, mirror_share=0.5)
-    plain = train_cnet(shards / "shards", tmp_path / "plain", FAST, TRAIN, VAL, anny, SMALL, progress=False)
+    once = dataclasses.replace(FAST, max_epochs=1)
+    plain = train_cnet(shards / "shards", tmp_path / "plain", once, TRAIN, VAL, anny, SMALL, progress=False)
+    config = dataclasses.replace(once, mirror_share=0.5)
     mirrored = train_cnet(shards / "shards", tmp_path / "mirror", config, TRAIN, VAL, anny, SMALL, progress=False)
-    assert mirrored.epochs == 1 and mirrored.best_metric != plain.best_metric
+    a, b = load_file(str(plain.model_path)), load_file(str(mirrored.model_path))
+    assert mirrored.epochs == 1 and any(not torch.equal(a[k], b[k]) for k in a)  # the same run but for the mirror
     with pytest.raises(ValueError, match="mirror_share"):
         TrainConfig(mirror_share=1.5)

@@ -83,7 +83,8 @@ class Pipeline:
     mirror-image features, ``grip.sensors.mirror``, whose right hand, mirrored back, is the left hand: the
     left hand goes through what the network learnt for the right, where the training data holds more
     grasps) or "average" (both hands the mean of the two passes); the body model must be left-right
-    symmetric (``grip.body.mirror``).
+    symmetric (``grip.body.mirror``). Each stage combines its passes, so RNet refines the pair CNet's two
+    passes made (measured to raise penetration with ``left``: bench/README.md, "left against right").
     """
 
     def __init__(

@@ -8,7 +8,7 @@ import pytest
 import torch
 import trimesh
 
-from grip.body.mirror import REFLECTION, BodyMirror, MirrorError, body_mirror
+from grip.body.mirror import REFLECTION, MirrorError, body_mirror
 from grip.data.mirror import mirror_mesh_arrays, mirror_sequence
 from grip.demo import BOX_HALF, make_demo_sequence
 from grip.geometry.distance import MeshDistance
@@ -68,7 +68,7 @@ def test_mirrored_features_are_the_features_of_the_mirrored_scene(anny):
     assert reflected.is_volume and reflected.volume == pytest.approx(mesh.volume)  # outward normals kept
     mirrored_seq = mirror_sequence(seq, anny)
     truth = sequence_features(anny, mirrored_seq, MeshDistance.build(reflected.vertices, reflected.faces), config)
-    mapped = mirror_features(features, body_mirror(anny), anny)
+    mapped = mirror_features(features, anny)
     assert set(mapped) == set(truth)
     for name in ("proximity", "proximity_sd", "proximity_gt_sd", "ambient", "ambient_sd", "future", "object_velocity"):
         assert np.abs(mapped[name] - truth[name]).max() < 1e-5, name
@@ -77,25 +77,24 @@ def test_mirrored_features_are_the_features_of_the_mirrored_scene(anny):
         a, b = sixd_to_matrix(torch.as_tensor(mapped[name])), sixd_to_matrix(torch.as_tensor(truth[name]))
         assert (a - b).abs().max() < 1e-5, name
     assert (features["proximity"][:, 1] > 0.5).any()  # the right hand touches: the test sees contact
-    assert np.array_equal(mirror_features(mapped, body_mirror(anny), anny)["ambient"], features["ambient"])
+    assert np.array_equal(mirror_features(mapped, anny)["ambient"], features["ambient"])
 
 
 def test_raw_network_6d_mirrors_as_its_rotation_does(anny):
     mirror = body_mirror(anny)
     raw = torch.randn(7, 2, 15, 6, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
-    mapped = mirror_hands6d(raw, mirror, anny)
+    mapped = mirror_hands6d(raw, anny)
     k = torch.as_tensor(mirror.finger_reflection(anny))
     rotations = sixd_to_matrix(raw)
     truth = k.transpose(-1, -2) @ rotations @ k
     assert torch.allclose(sixd_to_matrix(mapped), truth.flip(1), atol=1e-10)
-    assert torch.allclose(mirror_hands6d(mapped, mirror, anny), raw, atol=1e-12)  # raw values, exactly back
+    assert torch.allclose(mirror_hands6d(mapped, anny), raw, atol=1e-12)  # raw values, exactly back
     assert torch.allclose(matrix_to_6d(sixd_to_matrix(mapped)), matrix_to_6d(truth.flip(1)), atol=1e-10)
 
 
-def test_an_unknown_feature_is_named():
-    mirror = BodyMirror(np.arange(2), np.eye(3)[None].repeat(2, 0), np.arange(2), np.zeros(3))
+def test_an_unknown_feature_is_named(anny):
     with pytest.raises(ValueError, match="'pressure'"):
-        mirror_features({"pressure": np.zeros((3, 2, 4))}, mirror, None)
+        mirror_features({"pressure": np.zeros((3, 2, 4))}, anny)
 
 
 def test_a_sequence_mirrored_twice_is_itself(anny):

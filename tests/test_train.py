@@ -221,7 +221,6 @@ def test_train_rnet_refuses_a_cnet_that_fails_its_digest(shards, anny, tmp_path,
 
 
 def test_mirror_augmentation_swaps_the_hands_of_the_drawn_windows(shards, anny, tmp_path):
-    from grip.body.mirror import body_mirror
     from grip.sensors.mirror import mirror_features
     from grip.train.data import mirrored_share
 
@@ -232,7 +231,7 @@ def test_mirror_augmentation_swaps_the_hands_of_the_drawn_windows(shards, anny, 
     assert torch.equal(generator.get_state(), torch.Generator().manual_seed(4).get_state())  # nothing drawn
     every = mirrored_share(batch, 1.0, generator, anny)
     index = ("frame", "sequence_index")
-    expected = mirror_features({k: v for k, v in batch.items() if k not in index}, body_mirror(anny), anny)
+    expected = mirror_features({k: v for k, v in batch.items() if k not in index}, anny)
     assert set(batch) - set(expected) == set(index) and torch.equal(every["frame"], batch["frame"])
     for name, value in expected.items():
         assert torch.allclose(every[name], value), name

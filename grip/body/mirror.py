@@ -65,13 +65,9 @@ class BodyMirror:
         return self.joint_reflection[np.stack([h.finger_joints for h in body.hands])]
 
 
+@lru_cache(maxsize=8)
 def body_mirror(body: BodyModel) -> BodyMirror:
     """The mirror of ``body`` (cached per model object); ``MirrorError`` when its rest pose is not symmetric."""
-    return _mirror_of(body)
-
-
-@lru_cache(maxsize=8)
-def _mirror_of(body: BodyModel) -> BodyMirror:
     shape = body.default_shape()
     rest = body.forward(shape, body.identity_rotations(1), torch.zeros(1, 3, dtype=body.dtype))
     vertices = rest.vertices[0].double().cpu().numpy()
@@ -99,7 +95,7 @@ def _mirror_of(body: BodyModel) -> BodyMirror:
     return mirror
 
 
-SIDE_TOKENS = ((".L", ".R"), ("left_", "right_"), ("_l", "_r"), ("L_", "R_"))
+SIDE_TOKENS = ((".L", ".R"), ("left_", "right_"))  # Anny's suffixes, SMPL-X's prefixes
 
 
 def _partner_joint(names: list[str], name: str) -> int:

@@ -126,7 +126,8 @@ class Pipeline:
         if mirror not in MIRROR_MODES:
             raise ValueError(f"mirror must be one of {MIRROR_MODES}, got {mirror!r}")
         self.mirror = mirror
-        self._mirror = body_mirror(body) if mirror != "none" else None
+        if mirror != "none":
+            body_mirror(body)  # MirrorError now, not at the first sequence, for a body that is not symmetric
 
     @classmethod
     def from_files(
@@ -242,8 +243,6 @@ class Pipeline:
         other.body, other.spec, other._rigs = body, spec, {}
         if self.projection is not None:
             other.projection = ContactProjection(body, self.projection.config)
-        if self.mirror != "none":
-            other._mirror = body_mirror(body)
         return other
 
     def check_sequence(self, seq: Sequence) -> None:
@@ -289,7 +288,7 @@ class Pipeline:
         hands = network(features)
         if self.mirror == "none":
             return hands
-        mirrored = mirror_hands6d(network(mirror_features(features, self._mirror, self.body)), self._mirror, self.body)
+        mirrored = mirror_hands6d(network(mirror_features(features, self.body)), self.body)
         if self.mirror == "left":
             return torch.stack([mirrored[:, 0], hands[:, 1]], dim=1)
         return 0.5 * (hands + mirrored)

@@ -7,7 +7,7 @@ samples and the ambient points are mirror images), joint rotations go to their p
 ``K^T R K``, the object's world velocity is reflected, and the shape is unchanged. So a network can be
 run on the mirror-image scene without building it, and a hand it predicts there mirrored back.
 
-``mirror_features(features, mirror, body)`` maps a dict named as in the shards (any leading axes:
+``mirror_features(features, body)`` maps a dict named as in the shards (any leading axes:
 (T, ...) per frame or (B, F, ...) windows): ``body_rot6d`` (..., J, 6); the hands (..., 2, 15, 6)
 ``hands_gt_rot6d``, ``hands_in_rot6d``; per hand (..., 2, N) ``proximity``, ``proximity_in``,
 ``proximity_sd``, ``proximity_gt_sd``, ``ambient``, ``ambient_sd``, ``voxel``; ``future`` (..., 2, n, 2);
@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from grip.body.base import BodyModel
-from grip.body.mirror import REFLECTION, BodyMirror
+from grip.body.mirror import REFLECTION, body_mirror
 from grip.geometry.rotations import matrix_to_6d, sixd_to_matrix
 
 PER_HAND = ("proximity", "proximity_in", "proximity_sd", "proximity_gt_sd", "ambient", "ambient_sd", "voxel")
@@ -34,9 +34,11 @@ __all__ = ["MIRRORED_FEATURES", "mirror_features", "mirror_hands6d"]
 Array = np.ndarray | torch.Tensor
 
 
-def mirror_features(features: dict[str, Array], mirror: BodyMirror, body: BodyModel) -> dict[str, Array]:
-    """The features of the mirror-image scene (module docstring); each value keeps its type and dtype.
-    ValueError for a feature name this module does not know how to mirror."""
+def mirror_features(features: dict[str, Array], body: BodyModel) -> dict[str, Array]:
+    """The features of the mirror-image scene (module docstring) for ``body`` (``grip.body.mirror.body_mirror``,
+    ``MirrorError`` unless it is symmetric); each value keeps its type and dtype. ValueError for a feature
+    name this module does not know how to mirror."""
+    mirror = body_mirror(body)
     out: dict[str, Array] = {}
     for name, value in features.items():
         if name in UNCHANGED:
@@ -46,21 +48,22 @@ def mirror_features(features: dict[str, Array], mirror: BodyMirror, body: BodyMo
         elif name == "future":
             out[name] = _swap_hands(value, axis=-3)
         elif name in HANDS_6D:
-            out[name] = mirror_hands6d(value, mirror, body)
+            out[name] = mirror_hands6d(value, body)
         elif name == "body_rot6d":
             out[name] = _apply(value, lambda x: matrix_to_6d(mirror.rotations(sixd_to_matrix(x))))
         elif name == "object_velocity":
             out[name] = _apply(value, lambda x: x @ torch.as_tensor(REFLECTION, dtype=x.dtype))
         else:
-            raise ValueError(f"feature {name!r} has no mirror image (grip.sensors.mirror knows {_known()})")
+            known = ", ".join(sorted(MIRRORED_FEATURES))
+            raise ValueError(f"feature {name!r} has no mirror image (grip.sensors.mirror knows {known})")
     return out
 
 
-def mirror_hands6d(hands6d: Array, mirror: BodyMirror, body: BodyModel) -> Array:
+def mirror_hands6d(hands6d: Array, body: BodyModel) -> Array:
     """(..., 2, 15, 6) hands (left, right) -> those of the mirror-image scene, exact on raw (not orthonormal)
     6D wherever the finger reflections keep the first two axes among themselves (Anny: diag(-1, 1, 1)),
     else through the rotation matrices."""
-    reflection = mirror.finger_reflection(body)[::-1].copy()  # (2, 15, 3, 3), the SOURCE hand's K per output
+    reflection = body_mirror(body).finger_reflection(body)[::-1].copy()  # (2, 15, 3, 3), the SOURCE hand's K per output
     return _apply(_swap_hands(hands6d, axis=-3), lambda x: _conjugate6d(x, torch.as_tensor(reflection, dtype=x.dtype)))
 
 
@@ -87,7 +90,3 @@ def _apply(value: Array, function) -> Array:
     if isinstance(value, torch.Tensor):
         return function(value.double()).to(value.dtype)
     return function(torch.from_numpy(np.asarray(value, dtype=np.float64))).numpy().astype(value.dtype)
-
-
-def _known() -> str:
-    return ", ".join([*UNCHANGED, *PER_HAND, "future", *HANDS_6D, "body_rot6d", "object_velocity"])

@@ -19,7 +19,6 @@ import torch
 from tqdm import tqdm
 
 from grip.body.base import BodyModel
-from grip.body.mirror import body_mirror
 from grip.data.sequence import read_sequence
 from grip.data.shards import ShardConfig, ShardDataset, ShardWriter, iter_sequence, read_index
 from grip.files import sha256_file
@@ -74,21 +73,7 @@ def check_shards_fit(folder: str | Path, spec: InputSpec) -> None:
         raise SpecMismatchError(where, "shape_dim (body_shape)", shape, spec.shape_dim)
 
 
-# -- CNet --------------------------------------------------------------------------------------------
-
-
-def cnet_dataset(
-    folder: str | Path, config: CNetConfig, sequences: list[str], cache_bytes: int = 64 << 20
-) -> ShardDataset:
-    return ShardDataset(folder, cnet_features(config), past=0, future=1, sequences=sequences, cache_bytes=cache_bytes)
-
-
-def cnet_targets(window: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-    """Ground-truth hands (B, 2, 2, 15, 6) and sample distances (B, 2, 2, 99) of frames t and t+1."""
-    return window["hands_gt_rot6d"][:, :2], window["proximity_gt_sd"][:, :2]
-
-
-# -- RNet --------------------------------------------------------------------------------------------
+# -- every network: mirrored windows -----------------------------------------------------------------
 
 
 def mirrored_share(
@@ -105,12 +90,29 @@ def mirrored_share(
         return batch
     names = [name for name in batch if name in MIRRORED_FEATURES]
     rows = rows.to(batch[names[0]].device)
-    mirrored = mirror_features({name: batch[name][rows] for name in names}, body_mirror(body), body)
+    mirrored = mirror_features({name: batch[name][rows] for name in names}, body)
     out = dict(batch)
     for name in names:
         out[name] = batch[name].clone()
         out[name][rows] = mirrored[name]
     return out
+
+
+# -- CNet --------------------------------------------------------------------------------------------
+
+
+def cnet_dataset(
+    folder: str | Path, config: CNetConfig, sequences: list[str], cache_bytes: int = 64 << 20
+) -> ShardDataset:
+    return ShardDataset(folder, cnet_features(config), past=0, future=1, sequences=sequences, cache_bytes=cache_bytes)
+
+
+def cnet_targets(window: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Ground-truth hands (B, 2, 2, 15, 6) and sample distances (B, 2, 2, 99) of frames t and t+1."""
+    return window["hands_gt_rot6d"][:, :2], window["proximity_gt_sd"][:, :2]
+
+
+# -- RNet --------------------------------------------------------------------------------------------
 
 
 def perturb_rot6d(rot6d: torch.Tensor, std: torch.Tensor | float, generator: torch.Generator) -> torch.Tensor:

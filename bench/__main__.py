@@ -14,6 +14,7 @@ BENCHMARKS = {
     "fk": "bench.fk",
     "inference": "bench.inference",
     "physics": "bench.physics",
+    "projection": "bench.projection",
     "quality": "bench.quality",
     "reliability": "bench.reliability",
     "retarget": "bench.retarget",

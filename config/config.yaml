@@ -36,7 +36,7 @@ mirror: none  # CNet and RNet: left = the left hand from the mirror-image pass (
 projection:  # after RNet: fingers smoothed in time, then moved out of the object
   enabled: true
   smooth_sigma: 3.0  # frames
-  margin_mm: 1.0
+  margin_mm: 0.5
 physics:
   every: 3
   max_frames: 24

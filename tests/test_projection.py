@@ -178,3 +178,17 @@ def test_projection_settings_are_checked():
         ProjectionConfig(iterations=-1)
     assert ProjectionConfig(**ProjectionConfig().to_json()) == ProjectionConfig()
     assert dataclasses.replace(ProjectionConfig(), prior=0.5).to_json()["prior"] == 0.5
+
+
+def test_the_deep_term_reaches_what_the_regularisers_leave_buried(anny, scene):
+    """With the regularisers of the defaults, a strong smoothness term spreads each correction over
+    neighbouring frames and leaves the deepest vertices inside; the deep term (vertices beyond ``deep_mm``
+    pay ``deep`` times more) takes those out, and shallower contacts are as they were without it."""
+    seq, curled, distance, box = scene
+    right = HANDS.index("right")
+    smooth = dataclasses.replace(ProjectionConfig(), smooth_sigma=0.0, accel=600.0, deep=0.0)
+    deep = dataclasses.replace(smooth, deep=30.0, deep_mm=2.0)
+    without = _depths(anny, seq, ContactProjection(anny, smooth).project(seq, curled, distance)[0], box)
+    with_deep = _depths(anny, seq, ContactProjection(anny, deep).project(seq, curled, distance)[0], box)
+    assert without[:, right].max() > 8.0  # left inside by the regularisers
+    assert with_deep[:, right].max() < 0.5 * without[:, right].max()  # 10.1 -> 4.1 mm when written

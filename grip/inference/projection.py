@@ -12,18 +12,22 @@ is skinned to finger bones alone), so moving the fingers alone can remove it.
    ``R_t exp([d_t])`` with per-joint axis-angle offsets d_t (t frames, 15 joints), found by Adam from
    d = 0 (its step decayed linearly to 0, so the offsets settle rather than rattle) on
 
-       w_k * sum_v relu(-sd_v - margin)^2                penetration, mm^2 (surface vertices v)
-     + contact * sum_(v touching) relu(sd_v + depth)^2   what touched keeps pressing, mm^2
+       w_k * sum_v [relu(-sd_v - margin)^2               penetration, mm^2 (surface vertices v)
+                    + deep * relu(-sd_v - deep_mm)^2]    ... and much more of it for the deep ones
+     + contact * sum_(v closing) relu(sd_v + depth)^2    what is near closes onto the surface, mm^2
      + prior * sum_v |x_v - x_v^0|^2                     stay near the smoothed surface, mm^2
      + accel * sum_j |d_(t+1)j - 2 d_tj + d_(t-1)j|^2    no new jitter over consecutive frames, degrees^2
 
    where w_k grows from 1 to ``penetration_growth`` over the iterations (a penalty that tends to a
-   constraint) and the touching vertices are those within ``contact_band_mm`` of the surface at the start
-   (their weight fading to 0 over the next 0.5 mm). The contact term is there because the calibrated
-   physics holds an object through the pads' overlap (skin is soft): fingers pushed just clear of the
-   surface would hold nothing. Every term is continuous in the input, so inputs equal to rounding give
+   constraint; its ``deep`` part reaches the few vertices buried far, which the smoothness term, spreading
+   each correction over neighbouring frames, otherwise leaves inside) and the closing vertices are those
+   within ``contact_band_mm`` of the surface (or inside) at the start, their weight fading to 0 over the
+   next 0.5 mm. The contact term is there because the calibrated physics holds an object through the pads'
+   overlap (skin is soft): fingers pushed just clear of the surface hold nothing, and on the carried frames
+   the ground truth holds and the networks' hands drop, their fingers hover millimetres off the surface
+   where the ground truth's touch it. Every term is continuous in the input, so inputs equal to rounding give
    fingers equal to about that (no threshold decides which frames or vertices count); a frame where
-   nothing reaches in or touches gets no gradient and is only smoothed.
+   nothing reaches in or comes near gets no gradient and is only smoothed.
 
    sd is read from the object's distance grids (``GridSDF``, trilinear: differentiable). The surfaces
    come from ``grip.body.fingers.FingerSurfaces``: exact, the arm and the palm held where the body puts
@@ -65,26 +69,31 @@ class ProjectionConfig:
         smooth_sigma: frames; the Gaussian's standard deviation (0: no smoothing).
         iterations: Adam steps (0: no projection).
         step: Adam's learning rate (radians per step, about).
-        margin_mm: the depth left alone (skin is soft: the ground truth's contacts are ~1 mm deep).
+        margin_mm: the depth left alone (skin is soft: the ground truth's pads are 0.4-1.2 mm inside).
         reach: metres; a frame is projected while the hand is this close to the object.
         prior: weight of the squared vertex displacement (mm^2) against the penetration (mm^2).
         accel: weight of the offsets' squared second difference over consecutive frames (degrees^2).
         contact: weight of the contact term: vertices within ``contact_band_mm`` of the surface (or inside) at
-            the start pulled to ``contact_depth_mm`` inside (mm^2; the weight fades to 0 over the next 0.5 mm).
+            the start pulled to ``contact_depth_mm`` inside (mm^2; the weight fades to 0 over the next 0.5 mm):
+            the fingers close onto the object, which is what the physics needs to hold it.
         penetration_growth: the penetration term's weight grows from 1 to this over the iterations.
+        deep_mm, deep: vertices deeper than ``deep_mm`` pay ``deep`` times more per mm^2 beyond it (the
+            thumb buried 15 mm in a frame or two, which the other terms leave where it is).
     """
 
     smooth_sigma: float = 3.0
     iterations: int = 60
     step: float = 0.03
-    margin_mm: float = 1.0
+    margin_mm: float = 0.5
     reach: float = 0.01
     prior: float = 0.01
     accel: float = 60.0
-    contact: float = 0.6
-    contact_depth_mm: float = 0.5
-    contact_band_mm: float = 2.0
+    contact: float = 0.3
+    contact_depth_mm: float = 0.2
+    contact_band_mm: float = 8.0
     penetration_growth: float = 10.0
+    deep_mm: float = 2.0
+    deep: float = 10.0
 
     def __post_init__(self) -> None:
         if self.iterations < 0:
@@ -246,23 +255,25 @@ class ContactProjection:
         with torch.no_grad():
             start = scene.hands.hand(held, h, fingers)  # (K, V, 3)
         near = torch.empty(0, 2, dtype=torch.long)
-        with torch.no_grad():  # the vertices touching the surface now keep pressing on it (weights fade to 0)
+        with torch.no_grad():  # the vertices near the surface now close onto it (weights fade to 0)
             start_sd = scene.grid(scene.local(start, chosen)) * MM
             fade = ((c.contact_band_mm - start_sd) / CONTACT_FADE_MM).clamp(0.0, 1.0)
-            touching = torch.nonzero(fade > 0)
-            touch_weight = fade[touching[:, 0], touching[:, 1]]
+            closing = torch.nonzero(fade > 0)
+            close_weight = fade[closing[:, 0], closing[:, 1]]
         for k in range(c.iterations):
             vertices = scene.hands.hand(held, h, fingers @ axis_angle_to_matrix(offsets))
             if k % REFRESH == 0:  # the vertices that can reach into the object before the next refresh
                 with torch.no_grad():
                     near = torch.nonzero(scene.grid(scene.local(vertices, chosen)) < NEAR_BAND)
             sd = scene.grid(scene.points_local(vertices, near, chosen))
-            penetration = torch.relu(-sd * MM - c.margin_mm).square().sum()
+            depth = -sd * MM
+            penetration = torch.relu(depth - c.margin_mm).square().sum()
+            penetration = penetration + c.deep * torch.relu(depth - c.deep_mm).square().sum()
             prior = ((vertices - start) * MM).square().sum()
             degrees = offsets * DEGREES
             accel = ((degrees[2:] - 2 * degrees[1:-1] + degrees[:-2]).square() * step2).sum()
-            pressing = scene.grid(scene.points_local(vertices, touching, chosen))
-            contact = (touch_weight * torch.relu(pressing * MM + c.contact_depth_mm).square()).sum()
+            pressing = scene.grid(scene.points_local(vertices, closing, chosen))
+            contact = (close_weight * torch.relu(pressing * MM + c.contact_depth_mm).square()).sum()
             weight = c.penetration_growth ** (k / c.iterations)  # towards a constraint: deep vertices end out
             loss = weight * penetration + c.contact * contact + c.prior * prior + c.accel * accel
             optimiser.zero_grad()

@@ -173,7 +173,7 @@ properties:
     properties:
       enabled: {type: boolean, default: true, description: "false: the networks' hands as they are"}
       smooth_sigma: {type: number, minimum: 0, default: 3.0, description: "frames: the fingers' Gaussian smoothing (0: none)"}
-      margin_mm: {type: number, minimum: 0, default: 1.0, description: finger depth inside the object left alone}
+      margin_mm: {type: number, minimum: 0, default: 0.5, description: finger depth inside the object left alone}
     additionalProperties: false
     default: {}
   physics:

@@ -77,9 +77,13 @@ def synth_items(synth_dir: Path) -> list[tuple[Sequence, Path]]:
 def bench_items(folder: Path, quick: bool) -> list[tuple[Sequence, Path]]:
     """The demo's sequences (meshes cleaned into ``folder``), and without ``quick`` the test split of the
     ``grip synth`` folder ``GRIP_BENCH_SYNTH_DIR`` names, if it is set."""
-    items = demo_items(folder)
+    return demo_items(folder) + split_items(quick)
+
+
+def split_items(quick: bool) -> list[tuple[Sequence, Path]]:
+    """Without ``quick``, the test split of the ``grip synth`` folder ``GRIP_BENCH_SYNTH_DIR`` names (if set)."""
     synth = os.environ.get("GRIP_BENCH_SYNTH_DIR")
-    return items + synth_items(Path(synth)) if synth and not quick else items
+    return synth_items(Path(synth)) if synth and not quick else []
 
 
 def hand_sets(body, pipeline: Pipeline, seq: Sequence, distance) -> dict[str, Sequence]:

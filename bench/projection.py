@@ -1,6 +1,6 @@
 """The contact projection's settings against each other: penetration, smoothness and physics per setting.
 
-Workload: the shipped demo (``bench.physics.bench_items``; flat input hands, the shipped weights' CNet + RNet
+Workload: the shipped demo (``bench.physics.demo_items``; flat input hands, the shipped weights' CNet + RNet
 once per sequence) and, without ``--quick``, the test split of the ``grip synth`` folder
 ``GRIP_BENCH_SYNTH_DIR`` names. Each setting of ``VARIANTS`` (``--quick``: the default and the one before it)
 projects the same network hands (``grip.inference.projection``); ``HandEvaluator`` measures them against the
@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from bench.physics import bench_items, demo_items
+from bench.physics import demo_items, split_items
 from bench.quality import _figures, _pooled, _rounded
 from grip.body import load_body_model
 from grip.data.input_hands import with_fingers, with_input_hands
@@ -67,13 +67,13 @@ def run(quick: bool = False) -> dict:
     names = QUICK if quick else tuple(VARIANTS)
     projections = {n: ContactProjection(body, dataclasses.replace(ProjectionConfig(), **VARIANTS[n])) for n in names}
     with tempfile.TemporaryDirectory() as tmp:
-        n_demo = len(demo_items(Path(tmp)))
-        items = bench_items(Path(tmp), quick)
+        demo = demo_items(Path(tmp))
+        items = demo + split_items(quick)
         readings = [
             _sequence(body, networks, projections, seq, path, 8 if quick else 12)
             for seq, path in tqdm(items, desc="projection settings", unit="seq")
         ]
-    parts = {"demo": readings[:n_demo]} | ({"split": readings[n_demo:]} if len(readings) > n_demo else {})
+    parts = {"demo": readings[: len(demo)]} | ({"split": readings[len(demo) :]} if len(readings) > len(demo) else {})
     return _rounded({part: {n: _summary(rs, n) for n in names} for part, rs in parts.items()})
 
 

@@ -183,7 +183,7 @@ def test_projection_settings_are_checked():
 def test_the_deep_term_reaches_what_the_regularisers_leave_buried(anny, scene):
     """With the regularisers of the defaults, a strong smoothness term spreads each correction over
     neighbouring frames and leaves the deepest vertices inside; the deep term (vertices beyond ``deep_mm``
-    pay ``deep`` times more) takes those out, and shallower contacts are as they were without it."""
+    pay ``deep`` times more) takes those out."""
     seq, curled, distance, box = scene
     right = HANDS.index("right")
     smooth = dataclasses.replace(ProjectionConfig(), smooth_sigma=0.0, accel=600.0, deep=0.0)

@@ -69,7 +69,7 @@ class ProjectionConfig:
         smooth_sigma: frames; the Gaussian's standard deviation (0: no smoothing).
         iterations: Adam steps (0: no projection).
         step: Adam's learning rate (radians per step, about).
-        margin_mm: the depth left alone (skin is soft: the ground truth's pads are 0.4-1.2 mm inside).
+        margin_mm: the depth left alone (skin is soft: the ground truth's pads are mostly 0.3-1.3 mm inside).
         reach: metres; a frame is projected while the hand is this close to the object.
         prior: weight of the squared vertex displacement (mm^2) against the penetration (mm^2).
         accel: weight of the offsets' squared second difference over consecutive frames (degrees^2).

@@ -121,6 +121,57 @@ def test_check_physics_supports_the_box_only_with_gravity_into_the_palm(scene, a
     assert not along_palm["rule_stable"].any() and not along_palm["hold_stable"].any()
 
 
+def held_sequence(body, n_frames: int = 12) -> Sequence:
+    """The palm sequence's last frame held still: the box rests 5 cm lower on the first two frames (no contact),
+    then is at the palm, each frame 0.3 mm further from it than the one before (so every frame reads apart)."""
+    seq = palm_sequence(body, 40)
+    rotation, transl = seq.object_rotation[-1], seq.object_transl[-1]
+    away = np.clip(np.arange(n_frames) - 2, 0, None)[:, None] * 0.0003 * (rotation @ PERMUTATION.T)[:, 0]
+    lowered = np.where(np.arange(n_frames)[:, None] < 2, [0.0, 0.0, -0.05], 0.0)
+    contact = np.zeros((n_frames, 2), bool)
+    contact[2:, 1] = True
+    return dataclasses.replace(
+        seq,
+        sequence_id="held",
+        root_orient=np.repeat(seq.root_orient[-1:], n_frames, axis=0),
+        pose=np.repeat(seq.pose[-1:], n_frames, axis=0),
+        root_transl=np.repeat(seq.root_transl[-1:], n_frames, axis=0),
+        hands_gt=np.repeat(seq.hands_gt[-1:], n_frames, axis=0),
+        object_rotation=np.repeat(seq.object_rotation[-1:], n_frames, axis=0),
+        object_transl=transl + lowered - away,
+        contact=contact,
+        phase=None if seq.phase is None else np.repeat(seq.phase[-1:], n_frames, axis=0),
+    )
+
+
+def test_check_physics_reads_the_input_hands_on_a_sample_of_the_same_frames(scene, anny):
+    """The input hands on 3 of the 10 carried frames (evenly spaced, both ends): given the sequence itself as its
+    input, each sampled frame reads exactly as the full check read it (every check is a fresh world)."""
+    path = write_sequence(held_sequence(anny), scene / "held.h5")
+    out = scene / "held.json"
+    run_cli(
+        *("check-physics", path, "--mesh", scene / "box.ply", "--out", out, "--every", "1", "--no-gravity-world"),
+        *("--input-hands", path, "--input-max-frames", "3"),
+    )
+    summary, frames = json.loads(out.read_text()), np.load(out.with_suffix(".npz"))
+    assert frames["frames"].tolist() == list(range(2, 12)) and len(set(frames["protocol_displacement"])) == 10
+    inputs = summary["input_hands"]
+    assert inputs["frames_checked"] == 3 and inputs["max_frames"] == 3
+    sampled = np.isin(frames["frames"], [2, 6, 11])  # evenly spaced over the ten: indices 0, 4.5 -> 4, 9
+    for reading in ("rule", "protocol", "hold"):
+        key = f"{reading}_displacement_mm_mean"
+        assert inputs[key] == pytest.approx(1000 * frames[f"{reading}_displacement"][sampled].mean(), rel=1e-12)
+    assert inputs["failing_frames"]["hold"] == frames["frames"][sampled & ~frames["hold_stable"]].tolist()
+
+
+def test_check_physics_refuses_a_negative_input_sample(scene, anny, capsys):
+    path = write_sequence(held_sequence(anny, 4), scene / "held4.h5")
+    argv = ["check-physics", str(path), "--mesh", str(scene / "box.ply"), "--out", str(scene / "bad.json")]
+    assert main([*argv, "--input-hands", str(path), "--input-max-supported", "-1"]) == 2
+    assert "--input-max-supported must be >= 0, got -1" in capsys.readouterr().err
+    assert not (scene / "bad.json").exists()
+
+
 def test_check_physics_runs_graspttas_protocol_and_names_its_parameters(scene, anny):
     path = write_sequence(palm_sequence(anny, 40, lifted=True), scene / "palm_tta.h5")
     out = scene / "physics_tta.json"

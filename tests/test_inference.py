@@ -204,6 +204,19 @@ def test_the_projection_runs_after_the_networks_in_every_path(data, anny):
     assert "predict_projection" not in plain.provenance()
 
 
+def test_a_stage_pipeline_is_built_once_per_file_and_settings(anny):
+    """A chunk job's sequences share one stage pipeline (network, rigs, projection surfaces): the same file's
+    bytes and settings give the same pipeline, other settings another."""
+    rnet = DEFAULT_WEIGHTS["rnet"]
+    first = Pipeline.for_stage("rnet", rnet, projection=ProjectionConfig())
+    assert Pipeline.for_stage("rnet", rnet, projection=ProjectionConfig()) is first
+    assert Pipeline.for_stage("rnet", rnet, projection=ProjectionConfig(margin_mm=1.0)) is not first
+    assert Pipeline.for_stage("rnet", rnet, batch_size=64, projection=ProjectionConfig()) is not first
+    assert Pipeline.for_stage("rnet", rnet) is not first
+    shape = np.zeros(first.body.shape_dim)
+    assert first.rig(shape) is Pipeline.for_stage("rnet", rnet).rig(shape)  # rigs: one per process and body
+
+
 def test_windowed_anet_is_the_mean_of_its_windows_estimates(data, anny):
     """A "noisy" ANet's frame t is the chordal mean of R_t C_k over the windows t-k holding it: checked against
     one ``anet_step`` per window (edges repeated), and an ANet that corrects nothing returns its input."""

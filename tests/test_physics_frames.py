@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import grip  # noqa: F401  (first: sets OMP_WAIT_POLICY)
 
 # isort: split
@@ -17,9 +19,9 @@ from grip.body.forearms import ForearmPoser, forearm_vertices
 from grip.body.hand_meshes import HandBones, static_meshes
 from grip.geometry.rotations import axis_angle_to_matrix
 from grip.physics import PROTOCOLS, StabilityChecker, Support, protocol_config, stability
-from grip.physics.frames import LIFT_CLEARANCE, frame_kinds, lowest_points, resting_heights
+from grip.physics.frames import LIFT_CLEARANCE, evenly_spaced, frame_kinds, lowest_points, resting_heights
 from grip.physics.protocols import protocol_readings
-from grip.physics.sequence import SequencePhysics, subject_rigs
+from grip.physics.sequence import SequencePhysics, plan_frames, subject_rigs
 from grip.physics.vhacd import decompose
 
 TABLE, SHELF = 0.75, 1.0
@@ -181,3 +183,33 @@ def test_sequences_of_one_object_and_subject_build_them_once(anny, monkeypatch):
         other = subject_rigs(anny, shape + 0.1)
         assert other.forearms is not first.forearms and other.hands[0] is not first.hands[0]
     stability.clear_object_shapes()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.integers(0, 10_000), unique=True, max_size=60), st.integers(0, 70))
+def test_evenly_spaced_keeps_count_frames_from_the_first_to_the_last(frames, count):
+    frames = np.array(sorted(frames), dtype=np.int64)
+    kept = evenly_spaced(frames, count)
+    assert len(kept) == min(count, len(frames)) and np.isin(kept, frames).all() and (np.diff(kept) > 0).all()
+    if 2 <= count <= len(frames):
+        assert kept[0] == frames[0] and kept[-1] == frames[-1]
+        gaps = np.diff(np.searchsorted(frames, kept))  # positions in frames: spread within one of each other
+        assert gaps.max() - gaps.min() <= 1
+
+
+def test_a_plans_sample_takes_its_frames_from_the_plan():
+    lowest, contact = lift_to_shelf()
+    box = trimesh.creation.box(extents=(0.1, 0.1, 0.1))
+    T = len(lowest)
+    rotation = np.broadcast_to(np.eye(3), (T, 3, 3))
+    transl = np.c_[np.zeros((T, 2)), lowest + 0.05]
+    seq = SimpleNamespace(object_rotation=rotation, object_transl=transl)  # the fields plan_frames reads
+    plan = plan_frames(seq, box, contact, every=1, max_frames=12, max_supported=6)
+    sample = plan.sample(4, 2)
+    assert len(plan.carried) == 12 and len(sample.carried) == 4 and len(sample.supported) == 2
+    assert np.isin(sample.carried, plan.carried).all() and np.isin(sample.supported, plan.supported).all()
+    assert (sample.max_frames, sample.max_supported) == (4, 2) and sample.kinds is plan.kinds
+    same = plan.sample(None, None)
+    assert same.carried is plan.carried and same.max_frames == 12
+    with pytest.raises(ValueError, match="count must be >= 0"):
+        plan.sample(-1, 2)

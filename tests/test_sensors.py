@@ -10,8 +10,8 @@ import trimesh
 from grip.demo import BOX_HALF, box_signed_distance, make_demo_sequence
 from grip.geometry.distance import MeshDistance
 from grip.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
-from grip.sensors import SensorConfig, compute_sensors, hemisphere_points
-from grip.sensors.features import SensorRig, future_cues
+from grip.sensors import SensorConfig, compute_sensors, features, hemisphere_points
+from grip.sensors.features import SensorRig, future_cues, sensor_rig
 
 
 @pytest.fixture(scope="module")
@@ -128,3 +128,20 @@ def test_config_digest_and_validation():
     assert SensorConfig().digest() != SensorConfig(n_future=5).digest()
     with pytest.raises(ValueError, match="hand_input"):
         SensorConfig(hand_input="open")
+
+
+def test_a_sensor_rig_is_built_once_per_body_shape_and_config(anny, demo, monkeypatch):
+    monkeypatch.setattr(features, "_RIGS", features.OrderedDict())
+    monkeypatch.setattr(features, "RIG_CACHE", 2)
+    config, shape = SensorConfig(n_ambient=32), demo.shape
+    rig = sensor_rig(anny, shape, config)
+    assert sensor_rig(anny, shape.copy(), config) is rig and sensor_rig(anny, torch.as_tensor(shape), config) is rig
+    fresh = SensorRig(anny, torch.as_tensor(shape, dtype=anny.dtype), config)
+    rotations = demo.joint_rotations(anny.dtype)[:5]
+    transl = torch.as_tensor(demo.root_transl[:5], dtype=anny.dtype)
+    for cached, built in zip(rig.hand_points(rotations, transl), fresh.hand_points(rotations, transl), strict=True):
+        assert torch.equal(cached, built)
+    other = sensor_rig(anny, shape, SensorConfig(n_ambient=16))
+    assert other is not rig and other.ambient_local.shape[1] == 16
+    sensor_rig(anny, shape + 0.1, config)  # a third entry: the oldest (``rig``) goes
+    assert sensor_rig(anny, shape, config) is not rig

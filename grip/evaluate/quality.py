@@ -29,8 +29,8 @@ HEADER = (
     "sequences",
     *(h for h, _, _ in HAND_COLUMNS),
     "object moving unheld (frames, cm)",
-    "carried: rule / hold",
-    "supported: rule / hold",
+    "carried: rule / hold (frames)",
+    "supported: rule / hold (frames)",
 )
 DISPLAY_SIDES = ("right", "left")  # the paper's R / L order
 SCALE = {"jitter_mm_s3": 1e-3}  # shown in m/s^3
@@ -92,7 +92,8 @@ def _row(group: str, hand_set: str, pool: dict[str, Any]) -> list[str]:
     supported = physics.get("supported") or {}
     for readings in (physics, supported):
         shares = [readings.get(k) for k in ("rule_stable_share", "hold_stable_share")]
-        cells.append(" / ".join(format_value(v, "{:.0%}") for v in shares))
+        checked = f" ({readings['frames_checked']})" if "frames_checked" in readings else ""
+        cells.append(" / ".join(format_value(v, "{:.0%}") for v in shares) + checked)
     return cells
 
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
@@ -60,10 +61,11 @@ from grip.models.config import InputSpec, check_equal, to_json
 from grip.models.inputs import cnet_features, cnet_inputs, sequence_windows
 from grip.models.verify import verify_weights
 from grip.runtime import resolve_device, torch_threads
-from grip.sensors.features import SensorConfig, SensorRig, compute_sensors, sequence_features
+from grip.sensors.features import SensorConfig, SensorRig, compute_sensors, sensor_rig, sequence_features
 from grip.sensors.mirror import mirror_features, mirror_hands6d
 
-RIG_CACHE = 32  # sensor rigs kept (one per body shape)
+STAGE_CACHE = 4  # stage pipelines a process keeps (``Pipeline.for_stage``)
+_STAGE_PIPELINES: OrderedDict[tuple, Pipeline] = OrderedDict()
 
 
 class Pipeline:
@@ -121,7 +123,6 @@ class Pipeline:
         copied = dtype != torch.float32  # cast copies, so the given networks stay float32
         self.models = {k: (copy.deepcopy(m) if copied else m).eval().to(self.device, dtype) for k, m in given.items()}
         self.cnet, self.rnet, self.anet = (self.models.get(k) for k in ("cnet", "rnet", "anet"))
-        self._rigs: dict[bytes, SensorRig] = {}
         self.projection = None if projection is None else ContactProjection(body, projection)
         if mirror not in MIRROR_MODES:
             raise ValueError(f"mirror must be one of {MIRROR_MODES}, got {mirror!r}")
@@ -184,12 +185,21 @@ class Pipeline:
         """The pipeline of one model file (``kind`` "anet", "cnet" or "rnet") for running its stage alone
         (``grip.inference.stages``): verified first as in ``from_files``, then the body model and sensor
         config its header names (SMPL-X weights: from ``smplx_dir``), on the CPU in float32, per-frame work
-        on the caller's torch threads; ``projection`` (the RNet stage's) as in ``Pipeline``."""
+        on the caller's torch threads; ``projection`` (the RNet stage's) as in ``Pipeline``.
+
+        Verified at every call; built once per process for the same file bytes (sha256) and settings, so the
+        sequences of a chunk job share the network, its rigs and the projection's surfaces (the last
+        ``STAGE_CACHE`` kept)."""
         check = verify_weights(path, allow_unverified)
+        settings = None if projection is None else json.dumps(projection.to_json(), sort_keys=True)
+        key = (cls, kind, check.sha256, check.verified_by, batch_size, str(smplx_dir), settings, mirror)
+        if key in _STAGE_PIPELINES:  # the same file's bytes with the same settings: this process built it
+            _STAGE_PIPELINES.move_to_end(key)
+            return _STAGE_PIPELINES[key]
         body, sensor = body_for_weights(path, smplx_dir), sensor_config_of(path)
         model = load_model(path, body, sensor, kind=kind)
         models = {k: model if k == kind else None for k in ("cnet", "rnet", "anet")}
-        return cls(
+        pipeline = _STAGE_PIPELINES[key] = cls(
             body,
             **models,
             sensor_config=sensor,
@@ -200,6 +210,9 @@ class Pipeline:
             projection=projection,
             mirror=mirror,
         )
+        while len(_STAGE_PIPELINES) > STAGE_CACHE:
+            _STAGE_PIPELINES.popitem(last=False)
+        return pipeline
 
     @property
     def weights_verified(self) -> bool:
@@ -218,13 +231,8 @@ class Pipeline:
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
     def rig(self, shape: np.ndarray) -> SensorRig:
-        """The sensor rig of a body shape (cached)."""
-        key = np.asarray(shape, dtype=np.float64).tobytes()
-        if key not in self._rigs:
-            if len(self._rigs) >= RIG_CACHE:
-                self._rigs.pop(next(iter(self._rigs)))
-            self._rigs[key] = SensorRig(self.body, torch.as_tensor(shape, dtype=self.body.dtype), self.sensor_config)
-        return self._rigs[key]
+        """The sensor rig of a body shape (``grip.sensors.features.sensor_rig``: cached per process)."""
+        return sensor_rig(self.body, shape, self.sensor_config)
 
     def for_sequence(self, seq: Sequence, smplx_dir: str | Path | None = None) -> Pipeline:
         """This pipeline on ``seq``'s own variant of the weights' body model (an SMPL-X subject of another gender
@@ -240,7 +248,7 @@ class Pipeline:
         theirs.pop("body_model")
         check_equal(f"{body.name} ({seq.gender}) against the weights' ({gender})", mine, theirs)
         other = copy.copy(self)
-        other.body, other.spec, other._rigs = body, spec, {}
+        other.body, other.spec = body, spec
         if self.projection is not None:
             other.projection = ContactProjection(body, self.projection.config)
         return other

@@ -40,6 +40,7 @@ is skinned to finger bones alone), so moving the fingers alone can remove it.
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
@@ -58,6 +59,7 @@ REFRESH = 10  # iterations between re-reads of which vertices are near the objec
 NEAR_BAND = 0.005  # m: vertices this close (or inside) are read from the grid; others cannot reach in by then
 DEPTH_CHUNK = 256  # frames posed at once for the exact depths
 ADAM_EPS = 1.0  # the loss's gradients are 1e2-1e4 per radian where a term acts (mm^2 terms)
+SURFACE_CACHE = 16  # body shapes whose finger surfaces a projection keeps
 CONTACT_FADE_MM = 0.5  # the contact term's weight fades from 1 to 0 over this much beyond contact_band_mm
 
 
@@ -165,14 +167,19 @@ class ContactProjection:
     def __init__(self, body: BodyModel, config: ProjectionConfig | None = None) -> None:
         self.body = body
         self.config = config or ProjectionConfig()
-        self._surfaces: dict[bytes, FingerSurfaces] = {}
+        self._surfaces: OrderedDict[bytes, FingerSurfaces] = OrderedDict()
 
     def surfaces(self, shape: np.ndarray) -> FingerSurfaces:
-        """The finger-only surfaces of a body shape (the last shape's kept)."""
+        """The finger-only surfaces of a body shape (the last ``SURFACE_CACHE`` shapes' kept: a chunk job's
+        subjects)."""
         key = np.asarray(shape, dtype=np.float64).tobytes()
-        if key not in self._surfaces:
-            self._surfaces = {key: FingerSurfaces(self.body, torch.as_tensor(shape, dtype=self.body.dtype))}
-        return self._surfaces[key]
+        if key in self._surfaces:
+            self._surfaces.move_to_end(key)
+            return self._surfaces[key]
+        surfaces = self._surfaces[key] = FingerSurfaces(self.body, torch.as_tensor(shape, dtype=self.body.dtype))
+        while len(self._surfaces) > SURFACE_CACHE:
+            self._surfaces.popitem(last=False)
+        return surfaces
 
     def project(
         self, seq: Sequence, fingers: torch.Tensor, distance: MeshDistance

@@ -54,6 +54,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="the same sequence with its input hands (the file before upgrading): checked on the same frames, beside",
     )
+    p.add_argument(
+        "--input-max-frames",
+        type=int,
+        default=None,
+        help="check the input hands on at most this many of the carried frames, evenly spaced (default: all)",
+    )
+    p.add_argument(
+        "--input-max-supported",
+        type=int,
+        default=None,
+        help="... and on at most this many of the supported frames (default: all)",
+    )
     p.add_argument("--smplx-dir", default=None, help="SMPL-X model folder (SMPL-X sequences only)")
     p.set_defaults(func=cmd_check_physics)
 
@@ -92,6 +104,12 @@ def cmd_check_physics(args: argparse.Namespace) -> int:
     from grip.physics.sequence import check_sequence_physics
 
     start = time.perf_counter()
+    for option, value in (
+        ("--input-max-frames", args.input_max_frames),
+        ("--input-max-supported", args.input_max_supported),
+    ):
+        if value is not None and value < 0:
+            return cli_error("check-physics", ValueError(f"{option} must be >= 0, got {value}"))
     try:
         seq, body, mesh, distance = stage_inputs(args.sequence, args.mesh, args.smplx_dir)
         input_seq = read_sequence(args.input_hands) if args.input_hands else None
@@ -107,6 +125,8 @@ def cmd_check_physics(args: argparse.Namespace) -> int:
             args.max_supported,
             args.protocol,
             input_seq,
+            args.input_max_frames,
+            args.input_max_supported,
         )
     except (ValueError, OSError) as exc:
         return cli_error("check-physics", exc)

@@ -99,7 +99,15 @@ def select_frames(mask: np.ndarray, every: int = 3, max_frames: int = 40) -> np.
     """(K,) frame indices: the True frames of a (T,) mask, every ``every``-th, at most ``max_frames`` evenly spaced."""
     if every < 1 or max_frames < 0:
         raise ValueError(f"every must be >= 1 and max_frames >= 0, got {every} and {max_frames}")
-    frames = np.flatnonzero(np.asarray(mask, dtype=bool))[::every]
-    if len(frames) > max_frames:
-        frames = frames[np.unique(np.round(np.linspace(0, len(frames) - 1, max_frames)).astype(np.int64))]
-    return frames
+    return evenly_spaced(np.flatnonzero(np.asarray(mask, dtype=bool))[::every], max_frames)
+
+
+def evenly_spaced(frames: np.ndarray, count: int) -> np.ndarray:
+    """At most ``count`` of the (K,) ``frames``, evenly spaced from the first to the last
+    (all when K <= count)."""
+    frames = np.asarray(frames)
+    if count < 0:
+        raise ValueError(f"count must be >= 0, got {count}")
+    if len(frames) <= count:
+        return frames
+    return frames[np.unique(np.round(np.linspace(0, len(frames) - 1, count)).astype(np.int64))]

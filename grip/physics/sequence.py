@@ -37,7 +37,7 @@ from grip.data.jsonable import json_ready
 from grip.data.posing import HandPosing, PosedHands, contact_mask, signed_distances
 from grip.data.sequence import Sequence
 from grip.geometry.distance import MeshDistance
-from grip.physics.frames import FrameKinds, frame_kinds, lowest_points, select_frames
+from grip.physics.frames import FrameKinds, evenly_spaced, frame_kinds, lowest_points, select_frames
 from grip.physics.protocols import DEFAULT_PROTOCOL, protocol_config, protocol_readings
 from grip.physics.stability import PhysicsConfig, StabilityChecker, StabilityReadings
 
@@ -63,6 +63,20 @@ class PhysicsFrames:
     def checked_supported(self, readings: StabilityReadings) -> np.ndarray:
         """The supported frames those readings cover (none when the check skipped them)."""
         return self.supported[: len(readings)]
+
+    def sample(self, max_frames: int | None, max_supported: int | None) -> PhysicsFrames:
+        """At most ``max_frames`` of the carried and ``max_supported`` of the supported frames of this plan, evenly
+        spaced (None: all of that kind)."""
+        carried = self.carried if max_frames is None else evenly_spaced(self.carried, max_frames)
+        supported = self.supported if max_supported is None else evenly_spaced(self.supported, max_supported)
+        return PhysicsFrames(
+            self.kinds,
+            carried,
+            supported,
+            self.every,
+            self.max_frames if max_frames is None else min(max_frames, self.max_frames),
+            self.max_supported if max_supported is None else min(max_supported, self.max_supported),
+        )
 
     def left_out(self) -> dict[str, int]:
         """Frames not checked, by reason."""
@@ -284,19 +298,23 @@ def check_sequence_physics(
     max_supported: int | None = None,
     protocol: str = DEFAULT_PROTOCOL,
     input_seq: Sequence | None = None,
+    input_max_frames: int | None = None,
+    input_max_supported: int | None = None,
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """``grip check-physics`` on one sequence: the hands of ``seq.pose`` at its subsampled carried frames,
     and at its supported frames with the support present.
 
     ``config``: the simulation (default: the ``protocol``'s). ``input_seq``: the same sequence with its input
-    hands, checked on the same frames (its readings under ``input_hands``). Returns the JSON-ready summary (no
-    timings: the same inputs give the same bytes) and the per-frame arrays (``physics_arrays``).
+    hands, checked on the same frames, or on at most ``input_max_frames`` carried and ``input_max_supported``
+    supported of them, evenly spaced (None: all); its readings under ``input_hands``. Returns the JSON-ready
+    summary (no timings: the same inputs give the same bytes) and the per-frame arrays (``physics_arrays``).
     """
     config = config if config is not None else protocol_config(protocol)
     hands = subject_rigs(body, seq.shape).posing(seq)
     sd = signed_distances(distance, seq, hands.surfaces)
     contact, source = contact_mask(seq.contact, sd[:, :, :-1])
     plan = plan_frames(seq, mesh, contact.any(axis=1), every, max_frames, max_supported)
+    input_plan = plan.sample(input_max_frames, input_max_supported)
     empty = StabilityReadings.stack([])
     carried, supported = empty, empty
     inputs: dict[str, Any] | None = None
@@ -304,9 +322,11 @@ def check_sequence_physics(
         with SequencePhysics(body, seq.shape, mesh, config) as physics:
             carried, supported = physics.check_planned(seq, hands, sd, plan, gravity_world)
             if input_seq is not None:
-                inputs = input_physics(physics, body, seq, input_seq, distance, plan, gravity_world)
+                inputs = input_physics(physics, body, seq, input_seq, distance, input_plan, gravity_world)
     elif input_seq is not None:
         inputs = readings_summary(plan.carried, empty) | {"supported": readings_summary(plan.supported, empty)}
+    if inputs is not None:
+        inputs |= {"max_frames": input_plan.max_frames, "max_supported": input_plan.max_supported}
     summary = {
         "sequence": seq.sequence_id,
         "object_id": seq.object_id,
@@ -335,7 +355,8 @@ def input_physics(
     plan: PhysicsFrames,
     gravity_world: bool,
 ) -> dict[str, Any]:
-    """Readings of ``input_seq``'s hands (the input of ``seq``) on the frames ``plan`` chose for ``seq``."""
+    """Readings of ``input_seq``'s hands (the input of ``seq``) on the frames ``plan`` chose for ``seq`` (or a
+    ``PhysicsFrames.sample`` of them)."""
     if input_seq.n_frames != seq.n_frames:
         raise ValueError(f"input hands: {input_seq.n_frames} frames, the sequence has {seq.n_frames}")
     hands = subject_rigs(body, input_seq.shape).posing(input_seq)

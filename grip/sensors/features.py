@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections import OrderedDict
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -33,6 +34,7 @@ from grip.geometry.rotations import axis_angle_to_6d, axis_angle_to_matrix
 from grip.sensors.hemisphere import hemisphere_points, palm_axes_in_wrist_frame
 
 HAND_INPUTS = ("flat", "mean", "sequence")
+RIG_CACHE = 32  # sensor rigs a process keeps (``sensor_rig``: one per body shape and config)
 
 
 @dataclass(frozen=True)
@@ -94,6 +96,26 @@ class SensorRig:
         return ambient + pose.middle_base[:, :, None, :], pose.samples
 
 
+_RIGS: OrderedDict[tuple[int, str, bytes, str], tuple[BodyModel, SensorRig]] = OrderedDict()
+
+
+def sensor_rig(body: BodyModel, shape: np.ndarray | torch.Tensor, config: SensorConfig) -> SensorRig:
+    """The ``SensorRig`` of ``body`` with shape (S,) under ``config``, built once per process (0.2-0.3 s on Anny)
+    for the same body, shape values and config: a chunk job's sequences of one subject, its stages' pipelines;
+    the last ``RIG_CACHE`` are kept."""
+    values = np.asarray(torch.as_tensor(shape).detach().cpu(), dtype=np.float64)
+    key = (id(body), str(values.shape), values.tobytes(), config.digest())
+    entry = _RIGS.get(key)
+    if entry is not None and entry[0] is body:
+        _RIGS.move_to_end(key)
+        return entry[1]
+    rig = SensorRig(body, torch.as_tensor(values, dtype=body.dtype), config)
+    _RIGS[key] = (body, rig)
+    while len(_RIGS) > RIG_CACHE:
+        _RIGS.popitem(last=False)
+    return rig
+
+
 def sequence_rotations(
     body: BodyModel, seq: Sequence, config: SensorConfig, fingers: torch.Tensor | None = None
 ) -> torch.Tensor:
@@ -126,7 +148,7 @@ def compute_sensors(
         rig: a ``SensorRig`` to reuse across sequences with the same body shape.
         ambient: False skips the ambient points (their features come back empty, (T, 2, 0)).
     """
-    rig = rig or SensorRig(body, torch.as_tensor(seq.shape, dtype=body.dtype), config)
+    rig = rig or sensor_rig(body, seq.shape, config)
     rotations = sequence_rotations(body, seq, config, fingers)
     transl = torch.as_tensor(seq.root_transl, dtype=body.dtype)
     obj_rot = torch.as_tensor(seq.object_rotation, dtype=body.dtype)
@@ -191,7 +213,7 @@ def sequence_features(
     ``hands_gt_rot6d`` (T, 2, 15, 6) and ``proximity_gt_sd`` (T, 2, 99) (signed distances of the
     ground-truth hands' samples). ``ambient`` False skips the ambient points (``compute_sensors``).
     """
-    rig = rig or SensorRig(body, torch.as_tensor(seq.shape, dtype=body.dtype), config)
+    rig = rig or sensor_rig(body, seq.shape, config)
     features = compute_sensors(body, seq, distance, config, rig=rig, ambient=ambient).as_dict()
     features["voxel"] = features["voxel"].astype(np.uint8)
     features["body_rot6d"] = body_rot6d(seq.joint_rotvec())

@@ -36,7 +36,7 @@ from grip.models.inputs import (
     cnet_inputs,
     sequence_windows,
 )
-from grip.sensors.features import SensorRig, compute_sensors
+from grip.sensors.features import compute_sensors, sensor_rig
 from grip.sensors.mirror import MIRRORED_FEATURES, mirror_features
 from grip.sensors.precompute import sensor_config_from_shards
 
@@ -169,7 +169,7 @@ def rnet_inputs_from_cnet(
                 raise ValueError(f"{attrs['source']}: the sequence file changed since the shards were computed")
             seq = read_sequence(attrs["source"])
             distance = distance_for_mesh(Path(attrs["mesh"]))
-            rig = SensorRig(body, torch.as_tensor(seq.shape, dtype=body.dtype), sensor)
+            rig = sensor_rig(body, seq.shape, sensor)
             gt = torch.from_numpy(features["hands_gt_rot6d"])
             windows = sequence_windows(features, cnet_features(cnet.config, targets=False), future=1)
             hands = {"cnet": cnet.predict_hands(cnet_inputs(windows, cnet.spec, cnet.config))}

@@ -185,6 +185,12 @@ properties:
       every: {type: integer, minimum: 1, default: 3, description: check every N-th carried or supported frame ...}
       max_frames: {type: integer, minimum: 1, default: 24, description: ... at most this many carried frames}
       max_supported: {type: integer, minimum: 0, default: 8, description: ... and this many supported frames}
+      input_max_frames:
+        type: integer
+        minimum: 0
+        default: 8
+        description: the input hands (the reference beside the upgraded ones) on at most this many of those carried frames
+      input_max_supported: {type: integer, minimum: 0, default: 2, description: ... and this many of the supported ones}
       protocol:
         type: string
         enum: [grip, grasptta]

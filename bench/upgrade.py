@@ -11,8 +11,7 @@ over chunk jobs of two or more sequences: the job's wall time not spent in its s
 first command's excess over the others' median: imports, body model, networks, the object's structures),
 ``peak_rss_mb`` (the largest job), ``jobs`` (Snakemake jobs run), and ``extrapolated_400k_frames_min`` (linear in
 frames: check that per-sequence cost is flat by running two sizes). ``--quick``: 12 sequences of three demo
-objects (4 per object, one chunk each) with at most 6 carried and 2 supported frames checked per sequence (the
-input hands on 2 and 1 of them, about the default's proportions).
+objects (4 per object, one chunk each) with at most 6 carried and 2 supported frames checked per sequence.
 ``GRIP_BENCH_UPGRADE_N``: the size of a full run (default 60, all six objects); ``GRIP_BENCH_KEEP``: a folder
 (new or empty) to copy the work folder to (inputs, results, logs, benchmark files) for profiling a stage.
 """
@@ -63,7 +62,7 @@ def write_config(work: Path, data: Path, quick: bool) -> Path:
     config["source"] = config["source"] | {"adapter": "generic", "root": str(data)}
     config["transfer"] = {"pairs": []}
     if quick:
-        config["physics"] |= {"max_frames": 6, "max_supported": 2, "input_max_frames": 2, "input_max_supported": 1}
+        config["physics"] |= {"max_frames": 6, "max_supported": 2}
     path = work / "config.yaml"
     path.write_text(yaml.safe_dump(config))
     return path

@@ -41,8 +41,8 @@ physics:
   every: 3
   max_frames: 24
   max_supported: 8
-  input_max_frames: 8  # the input hands: on at most 8 of those carried frames (the reference beside)
-  input_max_supported: 2  # and 2 of the supported ones
+  input_max_frames: null  # the input hands (the reference beside): on the same frames (or at most this many)
+  input_max_supported: null
   protocol: grip
 preview:
   width: 1920  # the video frame: input | upgraded close-ups side by side, 960 x 720 each

@@ -37,8 +37,7 @@ from grip.files import is_failure_marker
 from grip.metrics import heatmap_similarity
 
 QUALITY_TITLE = (
-    "Quality without ground truth (generated hands, and the input hands measured the same way, their physics on a "
-    "sample of the same frames; R / L: right / left)"
+    "Quality without ground truth (generated hands, and the input hands measured the same way; R / L: right / left)"
 )
 PLOTS = ("metrics.png", "per_object.png", "physics.png", "heatmaps.png")
 CAPTIONS = {

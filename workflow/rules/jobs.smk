@@ -79,8 +79,10 @@ def physics_job(sequence):
     argv = ["check-physics", hands, "--mesh", sequence_mesh(sequence), "--out", summary, "--frames-npz", frames]
     argv += ["--every", str(physics["every"]), "--max-frames", str(physics["max_frames"])]
     argv += ["--max-supported", str(physics["max_supported"]), "--protocol", physics["protocol"]]
-    argv += ["--input-hands", given, "--input-max-frames", str(physics["input_max_frames"])]
-    argv += ["--input-max-supported", str(physics["input_max_supported"]), *BODY_OPTIONS]
+    argv += ["--input-hands", given]
+    for key in ("input_max_frames", "input_max_supported"):
+        argv += [] if physics[key] is None else [f"--{key.replace('_', '-')}", str(physics[key])]
+    argv += BODY_OPTIONS
     return BatchJob(sequence, argv, seq_log("check_physics", sequence), (summary, frames), inputs=(hands, given))
 
 

@@ -186,11 +186,15 @@ properties:
       max_frames: {type: integer, minimum: 1, default: 24, description: ... at most this many carried frames}
       max_supported: {type: integer, minimum: 0, default: 8, description: ... and this many supported frames}
       input_max_frames:
-        type: integer
+        type: [integer, "null"]
         minimum: 0
-        default: 8
-        description: the input hands (the reference beside the upgraded ones) on at most this many of those carried frames
-      input_max_supported: {type: integer, minimum: 0, default: 2, description: ... and this many of the supported ones}
+        default: null
+        description: the input hands (the reference beside the upgraded ones) on at most this many of those carried frames, evenly spaced (null - all of them)
+      input_max_supported:
+        type: [integer, "null"]
+        minimum: 0
+        default: null
+        description: ... and on at most this many of the supported ones (null - all)
       protocol:
         type: string
         enum: [grip, grasptta]

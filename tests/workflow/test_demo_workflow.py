@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from tests.workflow.run import ROOT, job_stats, snakemake
+from tests.workflow.run import ROOT, job_stats, shell_commands, snakemake
 from tests.workflow.synth_folder import write_synth_folder
 
 STAGES = (
@@ -64,6 +64,22 @@ def test_previews_are_planned_for_the_sample_and_the_named_sequences_only(demo_w
     text = out.stdout + out.stderr
     assert job_stats(text)["render_preview"] == 1 and job_stats(text)["check_physics"] == 6
     assert "previews/duck_s01_00002.mp4" in text and "previews/box_large_s00_00000.mp4" not in text
+
+
+def test_the_input_hands_physics_sample_reaches_every_physics_command_when_set(demo_work, tmp_path):
+    config = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+    texts = {}
+    for name, physics in (("default", {}), ("sampled", {"input_max_frames": 4, "input_max_supported": 1})):
+        config["physics"] |= physics
+        (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump(config))
+        out = run_demo(demo_work, "--dry-run", "--printshellcmds", configfile=tmp_path / f"{name}.yaml")
+        assert out.returncode == 0, out.stderr[-3000:]
+        texts[name] = [words for stage, words in shell_commands(out.stdout + out.stderr) if stage == "check_physics"]
+    assert len(texts["default"]) == len(texts["sampled"]) == 6
+    assert not any("--input-max-frames" in words or "--input-max-supported" in words for words in texts["default"])
+    for words in texts["sampled"]:
+        assert words[words.index("--input-max-frames") + 1] == "4"
+        assert words[words.index("--input-max-supported") + 1] == "1"
 
 
 def test_the_slurm_profile_submits_one_job_per_chunk_and_stage(demo_work):

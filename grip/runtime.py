@@ -1,11 +1,16 @@
-"""Where torch runs: the device a command asked for and the threads a block uses."""
+"""Where torch runs: the device a command asked for and the threads a block uses; what a process keeps for its
+next commands (``ProcessCache``)."""
 
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+from collections import OrderedDict
+from collections.abc import Callable, Hashable, Iterator
+from typing import Generic, TypeVar
 
 import torch
+
+V = TypeVar("V")
 
 
 def resolve_device(name: str) -> torch.device:
@@ -34,3 +39,28 @@ def torch_threads(count: int | None) -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(before)
+
+
+class ProcessCache(Generic[V]):
+    """The last ``size`` values ``get`` built, the least recently used dropped first: what one process builds once
+    and its next commands reuse (the sequences of a chunk job: one subject's rigs, one stage's pipeline)."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self._values: OrderedDict[Hashable, V] = OrderedDict()
+
+    def get(self, key: Hashable, build: Callable[[], V]) -> V:
+        """The value kept under ``key``, else ``build()`` kept under it."""
+        if key in self._values:
+            self._values.move_to_end(key)
+            return self._values[key]
+        value = self._values[key] = build()
+        while len(self._values) > self.size:
+            self._values.popitem(last=False)
+        return value
+
+    def clear(self) -> None:
+        self._values.clear()
+
+    def __len__(self) -> int:
+        return len(self._values)

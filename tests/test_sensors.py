@@ -131,8 +131,7 @@ def test_config_digest_and_validation():
 
 
 def test_a_sensor_rig_is_built_once_per_body_shape_and_config(anny, demo, monkeypatch):
-    monkeypatch.setattr(features, "_RIGS", features.OrderedDict())
-    monkeypatch.setattr(features, "RIG_CACHE", 2)
+    monkeypatch.setattr(features, "_RIGS", features.ProcessCache(2))
     config, shape = SensorConfig(n_ambient=32), demo.shape
     rig = sensor_rig(anny, shape, config)
     assert sensor_rig(anny, shape.copy(), config) is rig and sensor_rig(anny, torch.as_tensor(shape), config) is rig

@@ -29,7 +29,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
@@ -60,12 +59,12 @@ from grip.models import ANet, CNet, RNet, load_model
 from grip.models.config import InputSpec, check_equal, to_json
 from grip.models.inputs import cnet_features, cnet_inputs, sequence_windows
 from grip.models.verify import verify_weights
-from grip.runtime import resolve_device, torch_threads
+from grip.runtime import ProcessCache, resolve_device, torch_threads
 from grip.sensors.features import SensorConfig, SensorRig, compute_sensors, sensor_rig, sequence_features
 from grip.sensors.mirror import mirror_features, mirror_hands6d
 
 STAGE_CACHE = 4  # stage pipelines a process keeps (``Pipeline.for_stage``)
-_STAGE_PIPELINES: OrderedDict[tuple, Pipeline] = OrderedDict()
+_STAGE_PIPELINES: ProcessCache[Pipeline] = ProcessCache(STAGE_CACHE)
 
 
 class Pipeline:
@@ -193,26 +192,24 @@ class Pipeline:
         check = verify_weights(path, allow_unverified)
         settings = None if projection is None else json.dumps(projection.to_json(), sort_keys=True)
         key = (cls, kind, check.sha256, check.verified_by, batch_size, str(smplx_dir), settings, mirror)
-        if key in _STAGE_PIPELINES:  # the same file's bytes with the same settings: this process built it
-            _STAGE_PIPELINES.move_to_end(key)
-            return _STAGE_PIPELINES[key]
-        body, sensor = body_for_weights(path, smplx_dir), sensor_config_of(path)
-        model = load_model(path, body, sensor, kind=kind)
-        models = {k: model if k == kind else None for k in ("cnet", "rnet", "anet")}
-        pipeline = _STAGE_PIPELINES[key] = cls(
-            body,
-            **models,
-            sensor_config=sensor,
-            batch_size=batch_size,
-            weights_sha256={kind: check.sha256},
-            step_threads=None,
-            verified_by={kind: check.verified_by},
-            projection=projection,
-            mirror=mirror,
-        )
-        while len(_STAGE_PIPELINES) > STAGE_CACHE:
-            _STAGE_PIPELINES.popitem(last=False)
-        return pipeline
+
+        def build() -> Pipeline:
+            body, sensor = body_for_weights(path, smplx_dir), sensor_config_of(path)
+            model = load_model(path, body, sensor, kind=kind)
+            models = {k: model if k == kind else None for k in ("cnet", "rnet", "anet")}
+            return cls(
+                body,
+                **models,
+                sensor_config=sensor,
+                batch_size=batch_size,
+                weights_sha256={kind: check.sha256},
+                step_threads=None,
+                verified_by={kind: check.verified_by},
+                projection=projection,
+                mirror=mirror,
+            )
+
+        return _STAGE_PIPELINES.get(key, build)
 
     @property
     def weights_verified(self) -> bool:

@@ -40,7 +40,6 @@ is skinned to finger bones alone), so moving the fingers alone can remove it.
 from __future__ import annotations
 
 import time
-from collections import OrderedDict
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
@@ -52,6 +51,7 @@ from grip.data.sequence import Sequence
 from grip.geometry.distance import MeshDistance
 from grip.geometry.grid_sdf import GridSDF
 from grip.geometry.rotations import axis_angle_to_matrix, smooth_rotations
+from grip.runtime import ProcessCache
 
 DEGREES = 180.0 / np.pi
 MM = 1000.0
@@ -167,19 +167,13 @@ class ContactProjection:
     def __init__(self, body: BodyModel, config: ProjectionConfig | None = None) -> None:
         self.body = body
         self.config = config or ProjectionConfig()
-        self._surfaces: OrderedDict[bytes, FingerSurfaces] = OrderedDict()
+        self._surfaces: ProcessCache[FingerSurfaces] = ProcessCache(SURFACE_CACHE)
 
     def surfaces(self, shape: np.ndarray) -> FingerSurfaces:
         """The finger-only surfaces of a body shape (the last ``SURFACE_CACHE`` shapes' kept: a chunk job's
         subjects)."""
         key = np.asarray(shape, dtype=np.float64).tobytes()
-        if key in self._surfaces:
-            self._surfaces.move_to_end(key)
-            return self._surfaces[key]
-        surfaces = self._surfaces[key] = FingerSurfaces(self.body, torch.as_tensor(shape, dtype=self.body.dtype))
-        while len(self._surfaces) > SURFACE_CACHE:
-            self._surfaces.popitem(last=False)
-        return surfaces
+        return self._surfaces.get(key, lambda: FingerSurfaces(self.body, torch.as_tensor(shape, dtype=self.body.dtype)))
 
     def project(
         self, seq: Sequence, fingers: torch.Tensor, distance: MeshDistance

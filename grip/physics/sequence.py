@@ -22,7 +22,6 @@ The protocol (``grip.physics.protocols``) names the simulation settings; every s
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -40,6 +39,7 @@ from grip.geometry.distance import MeshDistance
 from grip.physics.frames import FrameKinds, evenly_spaced, frame_kinds, lowest_points, select_frames
 from grip.physics.protocols import DEFAULT_PROTOCOL, protocol_config, protocol_readings
 from grip.physics.stability import PhysicsConfig, StabilityChecker, StabilityReadings
+from grip.runtime import ProcessCache
 
 PHYSICS_REACH = 0.01  # m: hand bones with no vertex this close to the object are left out of the world
 SUBJECT_CACHE_SIZE = 4  # body shapes whose ``SubjectRigs`` a process keeps (``subject_rigs``)
@@ -119,7 +119,7 @@ class SubjectRigs:
     forearms: ForearmPoser
 
 
-_SUBJECTS: OrderedDict[tuple[int, str, tuple[int, ...], bytes], tuple[BodyModel, SubjectRigs]] = OrderedDict()
+_SUBJECTS: ProcessCache[SubjectRigs] = ProcessCache(SUBJECT_CACHE_SIZE)
 
 
 def subject_rigs(body: BodyModel, shape: np.ndarray) -> SubjectRigs:
@@ -127,18 +127,13 @@ def subject_rigs(body: BodyModel, shape: np.ndarray) -> SubjectRigs:
     values (the hand sets of one sequence, its input hands, a subject's other sequences); the last
     ``SUBJECT_CACHE_SIZE`` are kept."""
     values = np.asarray(shape)
-    key = (id(body), values.dtype.str, values.shape, values.tobytes())
-    entry = _SUBJECTS.get(key)
-    if entry is not None and entry[0] is body:
-        _SUBJECTS.move_to_end(key)
-        return entry[1]
-    shape_t = torch.as_tensor(values, dtype=body.dtype)
+    return _SUBJECTS.get((body, values.dtype.str, values.shape, values.tobytes()), lambda: _rigs(body, values))
+
+
+def _rigs(body: BodyModel, shape: np.ndarray) -> SubjectRigs:
+    shape_t = torch.as_tensor(shape, dtype=body.dtype)
     hands = (HandBones(body, shape_t, HANDS[0]), HandBones(body, shape_t, HANDS[1]))
-    rigs = SubjectRigs(HandPosing(body, values), hands, ForearmPoser(body, shape_t))
-    _SUBJECTS[key] = (body, rigs)
-    while len(_SUBJECTS) > SUBJECT_CACHE_SIZE:
-        _SUBJECTS.popitem(last=False)
-    return rigs
+    return SubjectRigs(HandPosing(body, shape), hands, ForearmPoser(body, shape_t))
 
 
 class SequencePhysics:
@@ -324,7 +319,9 @@ def check_sequence_physics(
             if input_seq is not None:
                 inputs = input_physics(physics, body, seq, input_seq, distance, input_plan, gravity_world)
     elif input_seq is not None:
-        inputs = readings_summary(plan.carried, empty) | {"supported": readings_summary(plan.supported, empty)}
+        inputs = readings_summary(input_plan.carried, empty) | {
+            "supported": readings_summary(input_plan.supported, empty)
+        }
     if inputs is not None:
         inputs |= {"max_frames": input_plan.max_frames, "max_supported": input_plan.max_supported}
     summary = {

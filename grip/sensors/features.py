@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections import OrderedDict
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -31,6 +30,7 @@ from grip.body.base import BodyModel
 from grip.data.sequence import Sequence
 from grip.geometry.distance import MeshDistance
 from grip.geometry.rotations import axis_angle_to_6d, axis_angle_to_matrix
+from grip.runtime import ProcessCache
 from grip.sensors.hemisphere import hemisphere_points, palm_axes_in_wrist_frame
 
 HAND_INPUTS = ("flat", "mean", "sequence")
@@ -96,7 +96,7 @@ class SensorRig:
         return ambient + pose.middle_base[:, :, None, :], pose.samples
 
 
-_RIGS: OrderedDict[tuple[int, str, bytes, str], tuple[BodyModel, SensorRig]] = OrderedDict()
+_RIGS: ProcessCache[SensorRig] = ProcessCache(RIG_CACHE)
 
 
 def sensor_rig(body: BodyModel, shape: np.ndarray | torch.Tensor, config: SensorConfig) -> SensorRig:
@@ -104,16 +104,8 @@ def sensor_rig(body: BodyModel, shape: np.ndarray | torch.Tensor, config: Sensor
     for the same body, shape values and config: a chunk job's sequences of one subject, its stages' pipelines;
     the last ``RIG_CACHE`` are kept."""
     values = np.asarray(torch.as_tensor(shape).detach().cpu(), dtype=np.float64)
-    key = (id(body), str(values.shape), values.tobytes(), config.digest())
-    entry = _RIGS.get(key)
-    if entry is not None and entry[0] is body:
-        _RIGS.move_to_end(key)
-        return entry[1]
-    rig = SensorRig(body, torch.as_tensor(values, dtype=body.dtype), config)
-    _RIGS[key] = (body, rig)
-    while len(_RIGS) > RIG_CACHE:
-        _RIGS.popitem(last=False)
-    return rig
+    key = (body, values.shape, values.tobytes(), config.digest())
+    return _RIGS.get(key, lambda: SensorRig(body, torch.as_tensor(values, dtype=body.dtype), config))
 
 
 def sequence_rotations(
